@@ -1,0 +1,41 @@
+# hopeplan: everything runs from the virtual environment in .venv, made on first use.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: install demo test lint bench sweep serve clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+## The main job: both paper scenarios x three planners, a table and the result figure.
+demo: $(STAMP)
+	$(VENV)/bin/hopeplan compare --out results
+
+## Lint and the whole test suite.
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check . || true
+
+bench: $(STAMP)
+	$(VENV)/bin/hopeplan bench
+
+## The larger randomized closed-loop sweep (safety properties over many scenarios).
+sweep: $(STAMP)
+	$(PY) -m clients.sweep --runs 2000
+
+serve: $(STAMP)
+	$(VENV)/bin/hopeplan serve
+
+clean:
+	rm -rf $(VENV) results .pytest_cache .ruff_cache .hypothesis

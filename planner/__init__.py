@@ -1,0 +1,41 @@
+"""hopeplan's planner core: pure numerics (numpy; casadi and osqp for smoothing only)."""
+
+from planner.config import ENV_DEFAULT, Limits, PlannerConfig
+from planner.errors import ConfigError, HopeplanError, SmoothingError
+from planner.planners import Plan, Planner, PlanningSession, Status, Trajectory, Variant
+from planner.state import EgoState, Observation, VehicleObs
+from planner.tracker import HiddenTracker
+from planner.visibility import (
+    CrestVisibility,
+    RangeVisibility,
+    TableVisibility,
+    Visibility,
+    visibility_from_dict,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ENV_DEFAULT",
+    "ConfigError",
+    "CrestVisibility",
+    "EgoState",
+    "HiddenTracker",
+    "HopeplanError",
+    "Limits",
+    "Observation",
+    "Plan",
+    "Planner",
+    "PlannerConfig",
+    "PlanningSession",
+    "RangeVisibility",
+    "SmoothingError",
+    "Status",
+    "TableVisibility",
+    "Trajectory",
+    "Variant",
+    "VehicleObs",
+    "Visibility",
+    "__version__",
+    "visibility_from_dict",
+]

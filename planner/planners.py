@@ -1,0 +1,169 @@
+"""The three planners of the paper's comparison, and a session that tracks hidden participants.
+
+- `hope_only`: the tree with feasibility and hope only;
+- `safety_filter`: `hope_only`, then the plan's first segment + braking is checked against every
+  evolution from now; if it fails the vehicle brakes (status `intervention`);
+- `contingency`: the full tree with prepare and first-level safety (status `fallback` when no
+  branch survives: the vehicle brakes).
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.errors import ConfigError
+from planner.segments import brake_actions
+from planner.state import Observation
+from planner.tracker import HiddenTracker
+from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
+from planner.tree import check_first_level as _first_level
+from planner.visibility import DEFAULT_VISIBILITY, Visibility
+
+
+class Variant(enum.StrEnum):
+    HOPE_ONLY = "hope_only"
+    SAFETY_FILTER = "safety_filter"
+    CONTINGENCY = "contingency"
+
+
+class Status(enum.StrEnum):
+    NOMINAL = "nominal"
+    FALLBACK = "fallback"
+    INTERVENTION = "intervention"
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """Sampled plan on a uniform grid: absolute `t` [s], `p, v, a` and forward-difference `j`."""
+
+    dt: float
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+
+    @classmethod
+    def from_samples(cls, dt: float, t: np.ndarray, p: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> Trajectory:
+        j = np.zeros_like(a)
+        j[:-1] = np.diff(a) / dt
+        return cls(dt, t, p, v, a, j)
+
+    def jerk_cost(self) -> float:
+        """`∫ j² dt` from the sampled accelerations (jumps included)."""
+        return float(np.sum(self.j[:-1] ** 2) * self.dt)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"dt": self.dt, **{k: getattr(self, k).tolist() for k in ("t", "p", "v", "a", "j")}}
+
+
+@dataclass(slots=True)
+class Plan:
+    status: Status
+    t0: float
+    trajectory: Trajectory
+    hidden_lower: float
+    plan_ms: float
+    levels: list[dict[str, int]]
+    reason: str = ""
+    smoothing: dict[str, Any] = field(default_factory=lambda: {"applied": False,
+                                                                "status": "disabled"})
+    branch: Branch | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The PLAN document of the public contract (JSON-ready, finite numbers only)."""
+        lower = self.hidden_lower if np.isfinite(self.hidden_lower) else None
+        return {
+            "status": str(self.status),
+            "t0": self.t0,
+            "reason": self.reason,
+            "trajectory": self.trajectory.to_dict(),
+            "smoothing": self.smoothing,
+            "hidden": {"lower": lower},
+            "stats": {"plan_ms": self.plan_ms, "levels": self.levels},
+        }
+
+
+def output_times(cfg: PlannerConfig) -> np.ndarray:
+    n = round(cfg.horizon / cfg.dt_out)
+    return np.arange(n + 1) * cfg.dt_out
+
+
+class Planner:
+    """One planner variant with its configuration and visibility model (stateless per plan)."""
+
+    def __init__(self, config: PlannerConfig | None = None, visibility: Visibility | None = None,
+                 variant: Variant | str = Variant.CONTINGENCY, smoothing: bool = False) -> None:
+        self.config = config or PlannerConfig()
+        self.visibility = visibility or DEFAULT_VISIBILITY
+        try:
+            self.variant = Variant(variant)
+        except ValueError:
+            raise ConfigError("planner", f"must be one of {[v.value for v in Variant]}, "
+                                         f"got {variant!r}") from None
+        self.smoothing = smoothing
+        self._times = output_times(self.config)
+
+    def fov_end(self, obs: Observation) -> float:
+        return float(obs.fov_end if obs.fov_end is not None
+                     else self.visibility.fov_end(obs.ego.p))
+
+    def world(self, obs: Observation, hidden_lower: float) -> World:
+        x = np.array([v.p for v in obs.vehicles], dtype=float)
+        u = np.array([v.v for v in obs.vehicles], dtype=float)
+        return World(x, u, float(hidden_lower))
+
+    def plan(self, obs: Observation, hidden_lower: float | None = None) -> Plan:
+        """Plan from an observation; without `hidden_lower` the hidden set starts at fov_end."""
+        t_start = time.perf_counter()
+        h0 = self.fov_end(obs) if hidden_lower is None else float(hidden_lower)
+        world = self.world(obs, h0)
+        cfg, ego = self.config, obs.ego
+        checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
+        result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, self.visibility, checks)
+        status, reason, branch = Status.NOMINAL, "", result.branch
+        if branch is None:
+            status, reason = Status.FALLBACK, "no branch of the tree survived its checks"
+        elif self.variant is Variant.SAFETY_FILTER and not bool(
+                _first_level(branch.segments[0], world, cfg)[0]):
+            status, reason = Status.INTERVENTION, \
+                "first segment + braking may collide with a reachable participant"
+            branch = None
+        if branch is None:
+            seg = brake_actions(np.array([ego.p]), np.array([ego.v]), cfg.ego_limits.a_min,
+                                cfg.horizon)
+            p, v, a = (x[0] for x in seg.state_at(self._times[None, :]))
+        else:
+            p, v, a = branch.sample(self._times)
+        traj = Trajectory.from_samples(cfg.dt_out, obs.t + self._times, p, v, a)
+        plan_ms = (time.perf_counter() - t_start) * 1e3
+        return Plan(status, obs.t, traj, h0, plan_ms, [s.to_dict() for s in result.levels],
+                    reason, branch=branch)
+
+
+class PlanningSession:
+    """A planner plus the hidden-participant tracker it keeps between observations."""
+
+    def __init__(self, planner: Planner, entries: tuple[float, ...] = ()) -> None:
+        self.planner = planner
+        self.entries = entries
+        self.tracker: HiddenTracker | None = None
+        self.last_t: float | None = None
+
+    def step(self, obs: Observation) -> Plan:
+        if self.last_t is not None and not obs.t > self.last_t:
+            raise ConfigError("t", f"must increase: {obs.t} after {self.last_t}")
+        fov = self.planner.fov_end(obs)
+        if self.tracker is None:
+            env_v = self.planner.config.env_limits.v_max
+            self.tracker = HiddenTracker(env_v, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
+        self.tracker.update(obs.t, (obs.ego.p, fov), [v.p for v in obs.vehicles])
+        self.last_t = obs.t
+        return self.planner.plan(obs, hidden_lower=self.tracker.lower)

@@ -1,0 +1,137 @@
+"""Reachable bounds and the exact fallback check, in closed form.
+
+Others are ahead of the ego, so only the *lower* bound of their reachable positions matters:
+- a seen participant observed at `(x, u)` is lowest when it brakes at `a_min` of the
+  environment to standstill (piecewise quadratic in time);
+- a hidden participant is lowest standing still at the lower end of the hidden set.
+
+The ego's fallback holds its acceleration for `t_hold` (one planning cycle: the next plan's
+first segment; zero for braking *now*), velocity kept in `[0, v_max]`, then brakes at its
+`a_min` to standstill. Both are piecewise constant-acceleration profiles, so their gap is a
+piecewise quadratic whose minimum over all time is found exactly: at the breakpoints and at
+the vertices inside each piece.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+INF = np.inf
+
+# The planner's own checks keep this much extra room [m], so that they are never weaker than an
+# independent re-computation of the same bound in another order of floating-point operations.
+MARGIN = 1e-6
+
+
+def _profile_state(
+    p: np.ndarray, v: np.ndarray, phases: list[tuple[np.ndarray, np.ndarray]], tau: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State at time `tau` of a profile starting at `(p, v)` through `(duration, accel)` phases.
+
+    After the last phase the participant rests. `tau` broadcasts against the state arrays.
+    Returns `(p, v, a)` where `a` is the acceleration of the phase that starts at `tau` (the
+    right limit), zero at rest.
+    """
+    start = np.zeros_like(p)
+    pos, vel = p + 0.0 * tau, v + 0.0 * tau
+    acc = np.zeros_like(pos)
+    for dur, a in phases:
+        s = np.clip(tau - start, 0.0, dur)
+        pos = pos + vel * s + 0.5 * a * s * s
+        vel = vel + a * s
+        acc = np.where((tau >= start) & (tau < start + dur), a, acc)
+        start = start + dur
+    return pos, np.maximum(vel, 0.0), acc
+
+
+def ego_fallback_phases(
+    v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float, a_min: float
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Phases of the ego fallback: hold `a` for `t_hold` (clipped at 0 and `v_max`), brake."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_bound = np.where(a < 0, v / -a, np.where(a > 0, (v_max - v) / a, INF))
+    t_a = np.minimum(np.maximum(to_bound, 0.0), t_hold)
+    v_h = np.clip(v + a * t_a, 0.0, v_max)
+    zero = np.zeros_like(v)
+    return [
+        (t_a, a + zero),
+        (t_hold - t_a, zero),
+        (v_h / -a_min, zero + a_min),
+    ]
+
+
+def other_brake_phases(u: np.ndarray, a_min_env: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(u / -a_min_env, np.zeros_like(u) + a_min_env)]
+
+
+def ego_stop_position(p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float,
+                      a_min: float) -> np.ndarray:
+    """Where the ego fallback comes to rest (closed form)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_bound = np.where(a < 0, v / -a, np.where(a > 0, (v_max - v) / a, INF))
+    t_a = np.minimum(np.maximum(to_bound, 0.0), t_hold)
+    v_h = np.clip(v + a * t_a, 0.0, v_max)
+    return p + v * t_a + 0.5 * a * t_a**2 + v_h * (t_hold - t_a) + v_h**2 / (-2.0 * a_min)
+
+
+def other_lower(x: np.ndarray, u: np.ndarray, tau: np.ndarray, a_min_env: float) -> np.ndarray:
+    """Lowest reachable rear position at `tau` after observing `(x, u)` (brake to rest)."""
+    s = np.minimum(tau, u / -a_min_env)
+    return x + u * s + 0.5 * a_min_env * s * s
+
+
+def min_gap_profiles(
+    ego: tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]],
+    other: tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]],
+) -> np.ndarray:
+    """Exact `min over τ ≥ 0` of `x_other(τ) - p_ego(τ)` for two phase profiles."""
+    pe, ve, ph_e = ego
+    po, vo, ph_o = other
+    shape = np.broadcast_shapes(pe.shape, po.shape)
+    breaks = [np.zeros(shape)]
+    for phases in (ph_e, ph_o):
+        acc = np.zeros(shape)
+        for dur, _ in phases:
+            acc = acc + dur
+            breaks.append(acc)
+    bt = np.sort(np.stack(np.broadcast_arrays(*breaks), axis=-1), axis=-1)
+    bt = np.where(np.isfinite(bt), bt, 0.0)
+    ex = lambda z: np.asarray(z)[..., None]  # noqa: E731
+    ph_e_x = [(ex(d), ex(a)) for d, a in ph_e]
+    ph_o_x = [(ex(d), ex(a)) for d, a in ph_o]
+    pe_t, ve_t, ae_t = _profile_state(ex(pe), ex(ve), ph_e_x, bt)
+    po_t, vo_t, ao_t = _profile_state(ex(po), ex(vo), ph_o_x, bt)
+    d0 = po_t - pe_t
+    best = d0.min(axis=-1)
+    d1 = (vo_t - ve_t)[..., :-1]
+    d2 = (ao_t - ae_t)[..., :-1]
+    length = np.diff(bt, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_star = np.where(d2 > 0, -d1 / d2, -1.0)
+    inside = (s_star > 0) & (s_star < length)
+    s_star = np.where(inside, s_star, 0.0)
+    vertex = d0[..., :-1] + d1 * s_star + 0.5 * d2 * s_star * s_star
+    vertex = np.where(inside, vertex, INF)
+    return np.minimum(best, vertex.min(axis=-1))
+
+
+def fallback_clear_of_seen(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float,
+    x: np.ndarray, u: np.ndarray,
+    v_max: float, a_min: float, a_min_env: float, gap: float,
+) -> np.ndarray:
+    """Ego fallback from `(p, v, a)` stays behind a participant braking from `(x, u)`.
+
+    Arrays broadcast; the whole trace is checked, not only the stop instant.
+    """
+    ego = (p, v, ego_fallback_phases(v, a, t_hold, v_max, a_min))
+    other = (x, u, other_brake_phases(u, a_min_env))
+    return min_gap_profiles(ego, other) >= gap + MARGIN
+
+
+def fallback_clear_of_hidden(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, h: np.ndarray,
+    v_max: float, a_min: float, gap: float,
+) -> np.ndarray:
+    """Ego fallback comes to rest at least `gap` behind the hidden lower bound `h`."""
+    return ego_stop_position(p, v, a, t_hold, v_max, a_min) <= h - gap - MARGIN

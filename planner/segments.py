@@ -1,0 +1,181 @@
+"""Trajectory segments of the tree, in closed form and vectorised over candidates.
+
+A segment starts at `(p0, v0)` with acceleration `a0` and follows, for `tau1` seconds,
+
+    p(t) = p0 + v0 t + a0 t²/2 + c3 t³ + c4 t⁴,
+
+then holds the velocity it reached (zero acceleration) until the segment's end `T`.
+Two kinds of action share this form:
+
+- the Werling quartic to an end state `(v_f, a_f = 0)` at time `t_f` (`tau1 = min(t_f, T)`;
+  a quartic longer than the segment is cut at `T`);
+- the fallback, braking at `a_min` (`c3 = c4 = 0`, `a0 = a_min`) until standstill.
+
+All functions take numpy arrays that broadcast against each other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EPS_T = 1e-12
+
+
+def quartic_coefficients(
+    v0: np.ndarray, a0: np.ndarray, v_f: np.ndarray, t_f: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`(c3, c4)` of the quartic with `v(t_f) = v_f` and `a(t_f) = 0` (Werling 2010)."""
+    t_f = np.maximum(t_f, EPS_T)
+    dv = v_f - v0 - a0 * t_f
+    c4 = -(dv + 0.5 * a0 * t_f) / (2.0 * t_f**3)
+    c3 = (-a0 - 12.0 * c4 * t_f**2) / (6.0 * t_f)
+    return c3, c4
+
+
+@dataclass(slots=True)
+class Segments:
+    """A batch of segments (one row per candidate); all arrays have the same shape."""
+
+    p0: np.ndarray
+    v0: np.ndarray
+    a0: np.ndarray
+    c3: np.ndarray
+    c4: np.ndarray
+    tau1: np.ndarray
+    T: float
+
+    def __len__(self) -> int:
+        return int(self.p0.shape[0])
+
+    def take(self, idx: np.ndarray) -> Segments:
+        return Segments(self.p0[idx], self.v0[idx], self.a0[idx], self.c3[idx], self.c4[idx],
+                        self.tau1[idx], self.T)
+
+    @property
+    def v1(self) -> np.ndarray:
+        """Velocity held after `tau1`."""
+        s = self.tau1
+        return self.v0 + self.a0 * s + 3 * self.c3 * s**2 + 4 * self.c4 * s**3
+
+    def state_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(p, v, a)` at segment-local time `t` (shape `[n]` or `[n, m]`), left limits."""
+        col = (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
+        p0, v0, a0, c3, c4, tau1 = (col(x) for x in
+                                    (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
+        s = np.minimum(t, tau1)
+        s2 = s * s
+        v_s = v0 + a0 * s + 3 * c3 * s2 + 4 * c4 * s2 * s
+        p = p0 + v0 * s + 0.5 * a0 * s2 + c3 * s2 * s + c4 * s2 * s2 + v_s * (t - s)
+        a = np.where(t <= tau1, a0 + 6 * c3 * s + 12 * c4 * s2, 0.0)
+        return p, v_s, a
+
+    def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.state_at(np.full_like(self.p0, self.T))
+
+
+def quartic_actions(
+    p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, v_f: np.ndarray, t_f: np.ndarray, T: float
+) -> Segments:
+    c3, c4 = quartic_coefficients(v0, a0, v_f, t_f)
+    return Segments(p0, v0, a0, c3, c4, np.minimum(t_f, T), T)
+
+
+def brake_actions(p0: np.ndarray, v0: np.ndarray, a_min: float, T: float) -> Segments:
+    zeros = np.zeros_like(p0)
+    return Segments(p0, v0, np.full_like(p0, a_min), zeros, zeros,
+                    np.minimum(v0 / -a_min, T), T)
+
+
+def feasible(seg: Segments, v_max: float, a_min: float, a_max: float,
+             tol: float = 1e-9) -> np.ndarray:
+    """Velocity in `[0, v_max]` and acceleration in `[a_min, a_max]` over the whole segment.
+
+    Exact: besides the ends, the interior extrema of `a` (where the jerk vanishes) and of `v`
+    (where `a` vanishes) are checked.
+    """
+    a0, c3, c4, tau1 = seg.a0, seg.c3, seg.c4, seg.tau1
+
+    def a_at(t: np.ndarray) -> np.ndarray:
+        return a0 + 6 * c3 * t + 12 * c4 * t * t
+
+    def v_at(t: np.ndarray) -> np.ndarray:
+        return seg.v0 + a0 * t + 3 * c3 * t * t + 4 * c4 * t**3
+
+    def inside(t: np.ndarray) -> np.ndarray:
+        return np.isfinite(t) & (t > 0) & (t < tau1)
+
+    ok = (a_at(np.zeros_like(a0)) >= a_min - tol) & (a_at(np.zeros_like(a0)) <= a_max + tol)
+    a_end = a_at(tau1)
+    ok &= (a_end >= a_min - tol) & (a_end <= a_max + tol)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_star = np.where(np.abs(c4) > 1e-15, -c3 / (4 * c4), np.nan)
+    a_star = np.where(inside(t_star), a_at(np.nan_to_num(t_star)), 0.0)
+    ok &= (a_star >= a_min - tol) & (a_star <= a_max + tol)
+    # Roots of a(t) = 12 c4 t² + 6 c3 t + a0 are the velocity's interior extrema.
+    A, B, C = 12 * c4, 6 * c3, a0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = B * B - 4 * A * C
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        quad = np.abs(A) > 1e-12
+        r1 = np.where(quad, (-B - sq) / (2 * A), -C / B)
+        r2 = np.where(quad, (-B + sq) / (2 * A), np.nan)
+        r1 = np.where(quad & (disc < 0), np.nan, r1)
+        r2 = np.where(quad & (disc < 0), np.nan, r2)
+    for r in (np.zeros_like(a0), tau1, r1, r2):
+        rr = np.where(np.isfinite(r) & (r >= 0) & (r <= tau1), r, 0.0)
+        vv = v_at(np.nan_to_num(rr))
+        ok &= (vv >= -tol) & (vv <= v_max + tol)
+    return ok
+
+
+def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
+         dt_jump: float) -> np.ndarray:
+    """`∫ j² + λ (v - v_des)² dt` over the segment, in closed form.
+
+    Acceleration jumps (into braking, and out of it at standstill) cost `Δa² / dt_jump`.
+    """
+    tau, T = seg.tau1, seg.T
+    c3, c4 = seg.c3, seg.c4
+    jerk = 36 * c3**2 * tau + 144 * c3 * c4 * tau**2 + 192 * c4**2 * tau**3
+    k = (seg.v0 - v_des, seg.a0, 3 * c3, 4 * c4)
+    vel = np.zeros_like(tau)
+    for i in range(4):
+        for j in range(4):
+            n = i + j + 1
+            vel = vel + k[i] * k[j] * tau**n / n
+    vel = vel + (seg.v1 - v_des) ** 2 * (T - tau)
+    a_end = seg.a0 + 6 * c3 * tau + 12 * c4 * tau**2
+    moving = tau > EPS_T
+    jumps = np.where(moving, (seg.a0 - a_prev) ** 2, 0.0)
+    jumps = jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)
+    return jerk + lambda_v * vel + jumps / dt_jump
+
+
+def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v_max: float,
+                   a_min: float, a_max: float, t_min: float, t_max: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The `Q = samples` end conditions `(v_f, t_f)` per parent, shape `[n, Q]`.
+
+    Half spread `v_f` over `[0, v_max]` (plus the parent's own speed, to hold it), each
+    reached firmly and gently; the other half hold `v_f = v_des` over a spread of `t_f`.
+    Durations account for the parent's acceleration, which the quartic must unwind.
+    """
+    n_vel = samples // 2
+    n_grid = max(n_vel // 2, 1)
+    grid = np.linspace(0.0, v_max, n_grid)
+    v0c, a0c = v0[:, None], a0[:, None]
+    v_f = np.concatenate([np.broadcast_to(grid[:-1], (len(v0), n_grid - 1)), v0c], axis=1) \
+        if n_grid > 1 else v0c
+    dv = v_f - v0c
+    a_ref = np.where(dv >= 0, a_max, -a_min)
+    base = np.abs(dv) / a_ref + np.abs(a0c) / a_ref
+    firm = np.clip(1.4 * base, t_min, t_max)
+    gentle = np.clip(3.5 * base + 1.0, t_min, t_max)
+    vel_v = np.concatenate([v_f, v_f], axis=1)[:, :n_vel]
+    vel_t = np.concatenate([firm, gentle], axis=1)[:, :n_vel]
+    n_des = samples - vel_v.shape[1]
+    des_t = np.broadcast_to(np.linspace(t_min, t_max, n_des), (len(v0), n_des))
+    des_v = np.full((len(v0), n_des), v_des)
+    return np.concatenate([vel_v, des_v], axis=1), np.concatenate([vel_t, des_t], axis=1)

@@ -1,0 +1,66 @@
+"""States and observations the planner consumes (SI units, positions along the ego lane)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner.errors import ConfigError
+
+
+def _num(name: str, value: Any, lo: float = -1e7, hi: float = 1e7) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(name, f"must be a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(name, f"must be a finite number in [{lo}, {hi}], got {value}")
+    return value
+
+
+@dataclass(frozen=True, slots=True)
+class EgoState:
+    """Ego front position `p` [m], velocity `v` [m/s], acceleration `a` [m/s²]."""
+
+    p: float
+    v: float
+    a: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p", _num("ego.p", self.p))
+        object.__setattr__(self, "v", _num("ego.v", self.v, 0.0, 100.0))
+        object.__setattr__(self, "a", _num("ego.a", self.a, -30.0, 30.0))
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleObs:
+    """A seen participant: rear position `p` [m] and velocity `v` [m/s]."""
+
+    id: str
+    p: float
+    v: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not 1 <= len(self.id) <= 128:
+            raise ConfigError("vehicles.id", "must be a string of 1 to 128 characters")
+        object.__setattr__(self, "p", _num(f"vehicles[{self.id}].p", self.p))
+        object.__setattr__(self, "v", _num(f"vehicles[{self.id}].v", self.v, 0.0, 100.0))
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the ego knows at time `t` [s]: its state, the seen participants, its view's end."""
+
+    t: float
+    ego: EgoState
+    vehicles: tuple[VehicleObs, ...] = field(default_factory=tuple)
+    fov_end: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t", _num("t", self.t))
+        object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        if self.fov_end is not None:
+            object.__setattr__(self, "fov_end", _num("fov_end", self.fov_end))
+        ids = [v.id for v in self.vehicles]
+        if len(set(ids)) != len(ids):
+            raise ConfigError("vehicles", "ids must be unique")

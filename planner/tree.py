@@ -1,0 +1,254 @@
+"""The hope/prepare trajectory tree (Algorithm 1 of the paper), vectorised per level.
+
+A level is a batch of candidate segments (`[parents × (Q + 1)]`: `Q` sampled quartics and the
+brake action from every kept parent). Checks are pure functions returning boolean masks:
+
+- feasibility: `v` and `a` within the ego's limits over the whole segment (exact);
+- hope: no contact with the seen participants' constant-velocity predictions;
+- prepare: from the state at every planning instant inside the segment, the fallback (hold the
+  acceleration one cycle, then brake at `a_min`) stays clear of the reachable sets of the
+  hoped-for world at that instant: seen participants braking from their predicted states, hidden
+  ones standing at the hidden set's lower end after *seeing nothing* along the branch,
+  `h = max(h0, running max of fov_end(p))`;
+- first-level safety (level 0): the first segment followed by braking now never touches the
+  reachable sets from the current observation (every evolution of the others).
+
+Pruning keeps the cheapest candidate per bin of end velocity over the range reached at that
+level. The plan is the cheapest leaf's branch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.reach import (
+    MARGIN,
+    fallback_clear_of_hidden,
+    fallback_clear_of_seen,
+    other_lower,
+)
+from planner.segments import Segments, brake_actions, cost, feasible, quartic_actions, sample_targets
+from planner.visibility import Visibility
+
+
+@dataclass(frozen=True, slots=True)
+class World:
+    """What the tree plans against, at the tree's root time (relative time 0)."""
+
+    x: np.ndarray  # seen participants' rear positions [m]
+    u: np.ndarray  # their velocities [m/s]
+    h0: float  # lower end of the hidden set now [m] (inf: nothing can hide)
+
+
+@dataclass(frozen=True, slots=True)
+class Checks:
+    """Which conditions a candidate must pass (the three planners differ only here)."""
+
+    prepare: bool
+    first_level: bool
+
+
+HOPE_ONLY = Checks(prepare=False, first_level=False)
+CONTINGENCY = Checks(prepare=True, first_level=True)
+
+
+@dataclass(slots=True)
+class LevelStats:
+    candidates: int
+    feasible: int
+    hope: int
+    prepared: int
+    kept: int
+
+    def to_dict(self) -> dict[str, int]:
+        return {"candidates": self.candidates, "feasible": self.feasible, "hope": self.hope,
+                "prepared": self.prepared, "kept": self.kept}
+
+
+@dataclass(slots=True)
+class Branch:
+    """The chosen branch: one segment per level with the level's start time."""
+
+    segments: list[Segments]
+    starts: list[float]
+    cost: float
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(p, v, a)` at relative `times` (left limits at the joints between levels)."""
+        return sample_branch(self.segments, self.starts, times)
+
+
+@dataclass(slots=True)
+class TreeResult:
+    branch: Branch | None
+    levels: list[LevelStats] = field(default_factory=list)
+
+
+def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    p = np.empty_like(times)
+    v = np.empty_like(times)
+    a = np.empty_like(times)
+    for k, (seg, s) in enumerate(zip(segments, starts, strict=True)):
+        last = k == len(segments) - 1
+        lo = -np.inf if k == 0 else s + 1e-12
+        hi = np.inf if last else s + seg.T + 1e-12
+        mask = (times > lo) & (times <= hi)
+        if k == 0:
+            mask = times <= hi
+        local = np.clip(times[mask] - s, 0.0, None)
+        pp, vv, aa = seg.state_at(np.broadcast_to(local, (1, local.size)))
+        p[mask], v[mask], a[mask] = pp[0], vv[0], aa[0]
+    return p, v, a
+
+
+def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
+    """Segment-local times of the planning instants in `(start, start + duration]`."""
+    first = math.floor(start / t_p + 1e-9) + 1
+    last = math.floor((start + duration) / t_p + 1e-9)
+    ks = np.arange(first, last + 1)
+    local = ks * t_p - start
+    if local.size == 0 or local[-1] < duration - 1e-9:
+        local = np.append(local, duration)  # the segment's end is always checked
+    return local
+
+
+def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) -> np.ndarray:
+    """No contact with the seen participants at constant velocity (sampled every t_p / 2)."""
+    ok = np.ones(len(seg), dtype=bool)
+    if world.x.size == 0:
+        return ok
+    m = max(2, math.ceil(seg.T / (cfg.t_p / 2)) + 1)
+    tl = np.linspace(0.0, seg.T, m)
+    p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
+    for x, u in zip(world.x, world.u, strict=True):
+        ok &= np.all(p <= x + u * (start + tl) - cfg.min_gap, axis=1)
+    return ok
+
+
+def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: World,
+                  cfg: PlannerConfig, vis: Visibility) -> tuple[np.ndarray, np.ndarray]:
+    """Prepare at every planning instant of the segment; returns `(ok, h at the end)`."""
+    lim = cfg.ego_limits
+    local = planning_instants(start, seg.T, cfg.t_p)
+    n, m = len(seg), local.size
+    p, v, a = seg.state_at(np.broadcast_to(local, (n, m)))
+    h = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), h_parent[:, None])
+    h = np.maximum(h, world.h0)
+    ok = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, h, lim.v_max, lim.a_min,
+                                         cfg.min_gap), axis=1)
+    for x, u in zip(world.x, world.u, strict=True):
+        rows = np.flatnonzero(ok)
+        if rows.size == 0:
+            break
+        t_abs = start + local
+        clear = fallback_clear_of_seen(
+            p[rows], v[rows], a[rows], cfg.t_p, x + u * t_abs, np.full(m, u),
+            lim.v_max, lim.a_min, cfg.env_limits.a_min, cfg.min_gap)
+        ok[rows] = np.all(clear, axis=1)
+    return ok, h[:, -1]
+
+
+def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
+    """First segment, then braking now, against every evolution from the current observation.
+
+    During the segment the ego position is monotone, and so is each participant's lower bound,
+    so `p(t_{i+1}) ≤ x_low(t_i)` on a grid of `dt_out` is a sound (conservative) check; after
+    the segment the braking trace is checked exactly.
+    """
+    lim, env = cfg.ego_limits, cfg.env_limits
+    pe, ve, ae = seg.end_state()
+    ok = fallback_clear_of_hidden(pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max,
+                                  lim.a_min, cfg.min_gap)
+    if world.x.size == 0:
+        return ok
+    m = max(2, round(seg.T / cfg.dt_out) + 1)
+    tl = np.linspace(0.0, seg.T, m)
+    p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
+    for x, u in zip(world.x, world.u, strict=True):
+        low = other_lower(np.float64(x), np.float64(u), tl, env.a_min)
+        ok &= np.all(p[:, 1:] <= low[:-1] - cfg.min_gap - MARGIN, axis=1)
+        s = min(seg.T, u / -env.a_min)
+        x_t = x + u * s + 0.5 * env.a_min * s * s
+        u_t = max(u + env.a_min * seg.T, 0.0)
+        ok &= fallback_clear_of_seen(pe, ve, ae, 0.0, np.float64(x_t), np.float64(u_t),
+                                     lim.v_max, lim.a_min, env.a_min, cfg.min_gap)
+    return ok
+
+
+def prune(v_end: np.ndarray, cum_cost: np.ndarray, valid: np.ndarray, bins: int) -> np.ndarray:
+    """Indices of the cheapest valid candidate per bin of end velocity (range reached)."""
+    idx = np.flatnonzero(valid)
+    if idx.size == 0:
+        return idx
+    v = v_end[idx]
+    lo, hi = v.min(), v.max()
+    width = (hi - lo) / bins
+    b = np.zeros(idx.size, dtype=np.int64) if width <= 1e-12 else \
+        np.minimum(((v - lo) / width).astype(np.int64), bins - 1)
+    order = np.lexsort((cum_cost[idx], b))
+    _, first = np.unique(b[order], return_index=True)
+    return idx[order[first]]
+
+
+def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig,
+               vis: Visibility, checks: Checks) -> TreeResult:
+    """Build the tree from the ego state and return the cheapest leaf's branch."""
+    lim = cfg.ego_limits
+    q = cfg.samples
+    par_p = np.array([p0], dtype=float)
+    par_v = np.array([v0], dtype=float)
+    par_a = np.array([a0], dtype=float)
+    par_cost = np.zeros(1)
+    par_h = np.array([world.h0], dtype=float)
+    history: list[tuple[Segments, np.ndarray]] = []  # kept segments and their parents
+    stats: list[LevelStats] = []
+    t_max = cfg.horizon
+    for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
+        n_par = par_p.size
+        v_f, t_f = sample_targets(par_v, par_a, q, cfg.v_des, lim.v_max, lim.a_min, lim.a_max,
+                                  t_min=min(cfg.t_p, T), t_max=t_max)
+        rep = lambda x: np.repeat(x, q)  # noqa: E731
+        quart = quartic_actions(rep(par_p), rep(par_v), rep(par_a), v_f.ravel(), t_f.ravel(), T)
+        brake = brake_actions(par_p, par_v, lim.a_min, T)
+        seg = Segments(*(np.concatenate([getattr(quart, k), getattr(brake, k)])
+                         for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
+        parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
+        a_prev = par_a[parent]
+        cum = par_cost[parent] + cost(seg, cfg.v_des, cfg.lambda_v, a_prev, cfg.dt_out)
+        ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max)
+        n_feas = int(ok.sum())
+        rows = np.flatnonzero(ok)
+        ok[rows] = check_hope(seg.take(rows), start, world, cfg)
+        n_hope = int(ok.sum())
+        h_end = np.full(len(seg), world.h0)
+        if checks.prepare:
+            rows = np.flatnonzero(ok)
+            ok_p, h_rows = check_prepare(seg.take(rows), start, par_h[parent[rows]], world,
+                                         cfg, vis)
+            ok[rows] = ok_p
+            h_end[rows] = h_rows
+        if checks.first_level and start == 0.0:
+            rows = np.flatnonzero(ok)
+            ok[rows] = check_first_level(seg.take(rows), world, cfg)
+        n_prep = int(ok.sum())
+        p_end, v_end, a_end = seg.end_state()
+        keep = prune(v_end, cum, ok, cfg.bins)
+        stats.append(LevelStats(len(seg), n_feas, n_hope, n_prep, int(keep.size)))
+        if keep.size == 0:
+            return TreeResult(None, stats)
+        history.append((seg.take(keep), parent[keep]))
+        par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
+        par_cost, par_h = cum[keep], h_end[keep]
+    best = int(np.argmin(par_cost))
+    chain: list[Segments] = []
+    node = best
+    for seg_kept, parents in reversed(history):
+        chain.append(seg_kept.take(np.array([node])))
+        node = int(parents[node])
+    chain.reverse()
+    return TreeResult(Branch(chain, list(cfg.level_starts), float(par_cost[best])), stats)

@@ -1,0 +1,132 @@
+"""Visibility models: where the field of view ends, as a function of the ego position.
+
+`fov_end(p)` is the absolute position beyond which nothing is seen; it accepts scalars and
+numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from planner.errors import ConfigError
+
+
+class Visibility(Protocol):
+    kind: str
+
+    def fov_end(self, p: Any) -> Any: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+def _num(name: str, value: Any, lo: float, hi: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(name, f"must be a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(name, f"must be a finite number in [{lo}, {hi}], got {value}")
+    return value
+
+
+@dataclass(frozen=True, slots=True)
+class CrestVisibility:
+    """The paper's crest: range `r_max` shrinking to `r_crest` as the ego nears `p_crest`.
+
+    fov_end(p) = min(p + r_max, p_crest)  if p < p_crest - r_crest,  else p + r_crest.
+    """
+
+    r_max: float = 50.0
+    r_crest: float = 15.0
+    p_crest: float = 50.0
+    kind: str = "crest"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "r_max", _num("visibility.r_max", self.r_max, 0.0, 1e4))
+        object.__setattr__(self, "r_crest", _num("visibility.r_crest", self.r_crest, 0.0, 1e4))
+        object.__setattr__(self, "p_crest", _num("visibility.p_crest", self.p_crest, -1e6, 1e6))
+        if self.r_crest > self.r_max:
+            raise ConfigError("visibility.r_crest", "must not exceed r_max")
+
+    def fov_end(self, p: Any) -> Any:
+        before = np.minimum(p + self.r_max, self.p_crest)
+        return np.where(p < self.p_crest - self.r_crest, before, p + self.r_crest)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "crest", "r_max": self.r_max, "r_crest": self.r_crest,
+                "p_crest": self.p_crest}
+
+
+@dataclass(frozen=True, slots=True)
+class RangeVisibility:
+    """A constant sensor range `r`."""
+
+    r: float = 50.0
+    kind: str = "range"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "r", _num("visibility.r", self.r, 0.0, 1e4))
+
+    def fov_end(self, p: Any) -> Any:
+        return p + self.r
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "range", "r": self.r}
+
+
+@dataclass(frozen=True)
+class TableVisibility:
+    """Piecewise linear `fov_end(p_ego)` through `points`, held constant beyond its ends."""
+
+    points: tuple[tuple[float, float], ...]
+    kind: str = "table"
+
+    def __post_init__(self) -> None:
+        pts = self.points
+        if not isinstance(pts, list | tuple) or not 1 <= len(pts) <= 10000:
+            raise ConfigError("visibility.points", "must be a list of 1 to 10000 [p_ego, fov_end]")
+        clean = []
+        for i, pt in enumerate(pts):
+            if not isinstance(pt, list | tuple) or len(pt) != 2:
+                raise ConfigError(f"visibility.points.{i}", "must be a pair [p_ego, fov_end]")
+            p = _num(f"visibility.points.{i}.0", pt[0], -1e6, 1e6)
+            f = _num(f"visibility.points.{i}.1", pt[1], -1e6, 1e6)
+            if f < p:
+                raise ConfigError(f"visibility.points.{i}", "fov_end must not lie behind p_ego")
+            if clean and p <= clean[-1][0]:
+                raise ConfigError(f"visibility.points.{i}.0", "p_ego must increase strictly")
+            clean.append((p, f))
+        object.__setattr__(self, "points", tuple(clean))
+        object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
+        object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
+
+    def fov_end(self, p: Any) -> Any:
+        out = np.interp(p, self._xp, self._fp)  # type: ignore[attr-defined]
+        return out if np.ndim(p) else float(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "table", "points": [list(q) for q in self.points]}
+
+
+def visibility_from_dict(data: Any) -> Visibility:
+    """Build a visibility model from its JSON form (see CONTRACTS.md)."""
+    if not isinstance(data, dict):
+        raise ConfigError("visibility", "must be an object with a 'kind'")
+    kinds = {"crest": CrestVisibility, "range": RangeVisibility, "table": TableVisibility}
+    kind = data.get("kind")
+    if kind not in kinds:
+        raise ConfigError("visibility.kind", f"must be one of {sorted(kinds)}, got {kind!r}")
+    cls = kinds[kind]
+    allowed = {"crest": {"r_max", "r_crest", "p_crest"}, "range": {"r"}, "table": {"points"}}[kind]
+    unknown = sorted(set(data) - allowed - {"kind"})
+    if unknown:
+        raise ConfigError(f"visibility.{unknown[0]}", "is not a known field")
+    if kind == "table" and "points" not in data:
+        raise ConfigError("visibility.points", "is required")
+    return cls(**{k: v for k, v in data.items() if k != "kind"})
+
+
+DEFAULT_VISIBILITY = CrestVisibility()
