@@ -1,0 +1,143 @@
+"""The closed-loop simulator: replan every t_p, follow the plan exactly, move the others.
+
+Observations are cut by the visibility model (`x ≤ fov_end(p_ego)` is seen). The ego follows
+each plan's trajectory samples between replans and starts the next plan from the plan's state
+at `t0 + t_p`. Other vehicles follow their piecewise-constant acceleration commands, clipped
+to the environment's limits, velocity kept in `[0, v_max]`. The run stops at a collision.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from clients.scenario import Scenario
+from clients.transport import InprocTransport, Transport
+from planner import PlannerConfig, visibility_from_dict
+
+
+def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, float]:
+    """Exact constant-acceleration step with the velocity clipped to `[0, v_max]`."""
+    v_new = v + a * dt
+    if a < 0 and v_new < 0:
+        s = v / -a
+        return p + v * s + 0.5 * a * s * s, 0.0
+    if a > 0 and v_new > v_max:
+        s = max((v_max - v) / a, 0.0)
+        return p + v * s + 0.5 * a * s * s + v_max * (dt - s), v_max
+    return p + v * dt + 0.5 * a * dt * dt, min(max(v_new, 0.0), v_max)
+
+
+def simulate(
+    scenario: Scenario,
+    planner: str = "contingency",
+    smoothing: bool = True,
+    transport: Transport | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> dict[str, Any]:
+    """Run one closed loop; returns the trace document of CONTRACTS.md."""
+    cfg = PlannerConfig.from_dict(scenario.planner)
+    vis = visibility_from_dict(scenario.visibility)
+    env = cfg.env_limits
+    transport = transport or InprocTransport()
+    session = transport.open_session(planner, scenario.planner, scenario.visibility, smoothing)
+    dt = scenario.dt
+    steps_per_cycle = round(cfg.t_p / dt)
+    n_steps = round(scenario.duration / dt)
+    ego_p, ego_v, ego_a = scenario.ego["p"], scenario.ego["v"], scenario.ego["a"]
+    veh = {v.id: [v.p, v.v] for v in scenario.vehicles}
+    specs = {v.id: v for v in scenario.vehicles}
+    rows: dict[str, list[float]] = {k: [] for k in ("t", "p", "v", "a", "fov_end")}
+    vrows: dict[str, dict[str, list[Any]]] = {k: {"p": [], "v": [], "seen": []} for k in veh}
+    cycles: list[dict[str, Any]] = []
+    collision_t: float | None = None
+    step = 0
+    plan: dict[str, Any] | None = None
+    try:
+        while step <= n_steps:
+            t = step * dt
+            fov = float(vis.fov_end(ego_p))
+            if step % steps_per_cycle == 0 and step < n_steps:
+                obs = {"t": t, "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
+                       "vehicles": [{"id": k, "p": s[0], "v": s[1]} for k, s in veh.items()
+                                    if s[0] <= fov],
+                       "fov_end": fov}
+                plan = session.plan(obs)
+                cycles.append({"t": t, "status": plan["status"],
+                               "plan_ms": plan["stats"]["plan_ms"],
+                               "smoothed": bool(plan["smoothing"].get("applied", False)),
+                               "reason": plan.get("reason", ""),
+                               "hidden_lower": plan["hidden"]["lower"]})
+                if progress:
+                    progress(t / scenario.duration)
+            assert plan is not None
+            tr = plan["trajectory"]
+            k = round((t - plan["t0"]) / tr["dt"])
+            if abs(k * tr["dt"] - (t - plan["t0"])) < 1e-9:
+                ego_p, ego_v, ego_a = tr["p"][k], tr["v"][k], tr["a"][k]
+            else:
+                tt = np.asarray(tr["t"])
+                ego_p = float(np.interp(t, tt, tr["p"]))
+                ego_v = float(np.interp(t, tt, tr["v"]))
+                ego_a = float(np.interp(t, tt, tr["a"]))
+            rows["t"].append(t)
+            rows["p"].append(ego_p)
+            rows["v"].append(ego_v)
+            rows["a"].append(ego_a)
+            rows["fov_end"].append(fov)
+            for key, (x, u) in veh.items():
+                vrows[key]["p"].append(x)
+                vrows[key]["v"].append(u)
+                vrows[key]["seen"].append(bool(x <= fov))
+                if ego_p > x - cfg.min_gap and collision_t is None:
+                    collision_t = t
+            if collision_t is not None or step == n_steps:
+                break
+            for key, state in veh.items():
+                a = min(max(specs[key].accel_at(t), env.a_min), env.a_max)
+                state[0], state[1] = advance(state[0], state[1], a, dt, env.v_max)
+            step += 1
+    finally:
+        session.close()
+    a_arr = np.asarray(rows["a"])
+    j = np.zeros_like(a_arr)
+    if a_arr.size > 1:
+        j[1:] = np.diff(a_arr) / dt
+    gaps = [min(np.asarray(vr["p"]) - np.asarray(rows["p"])) for vr in vrows.values()]
+    summary = {
+        "collision": collision_t is not None,
+        "collision_t": collision_t,
+        "min_gap": float(min(gaps)) if gaps else None,
+        "min_a": float(a_arr.min()),
+        "jerk_cost": float(np.sum(j**2) * dt),
+        "interventions": sum(c["status"] == "intervention" for c in cycles),
+        "fallbacks": sum(c["status"] == "fallback" for c in cycles),
+        "smoothed_share": (sum(c["smoothed"] for c in cycles) / len(cycles)) if cycles else 0.0,
+        "mean_v": float(np.mean(rows["v"])),
+        "plan_ms_p50": float(np.median([c["plan_ms"] for c in cycles])) if cycles else None,
+    }
+    return {
+        "scenario": scenario.name,
+        "planner": planner,
+        "smoothing": smoothing,
+        "config": cfg.to_dict(),
+        "visibility": vis.to_dict(),
+        "ego": {**rows, "j": j.tolist()},
+        "vehicles": vrows,
+        "cycles": cycles,
+        "summary": summary,
+    }
+
+
+def finite_json(obj: Any) -> Any:
+    """Replace non-finite floats by None so the trace is strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
