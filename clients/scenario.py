@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -108,7 +109,7 @@ def scenario_from_dict(data: Any) -> Scenario:
                 raise ScenarioError(f"{w}.accel[{k}]: must be a pair [t_start, a]")
             cmds.append((_num(f"{w}.accel[{k}][0]", cmd[0], 0.0, 3600.0),
                          _num(f"{w}.accel[{k}][1]", cmd[1], -100.0, 100.0)))
-        if any(b[0] < a[0] for a, b in zip(cmds, cmds[1:], strict=False)):
+        if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
             raise ScenarioError(f"{w}.accel: start times must not decrease")
         vehicles.append(VehicleSpec(vd["id"], _num(f"{w}.p", vd["p"]),
                                     _num(f"{w}.v", vd["v"], 0.0, 100.0), tuple(cmds)))

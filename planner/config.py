@@ -156,7 +156,9 @@ class PlannerConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, base: PlannerConfig | None = None) -> PlannerConfig:
+    def from_dict(
+        cls, data: dict[str, Any] | None, base: PlannerConfig | None = None
+    ) -> PlannerConfig:
         """Build from a (possibly partial) JSON-like dict; unknown fields are an error."""
         return _from_dict(cls, data or {}, "", base or cls())
 

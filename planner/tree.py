@@ -31,7 +31,14 @@ from planner.reach import (
     fallback_clear_of_seen,
     other_lower,
 )
-from planner.segments import Segments, brake_actions, cost, feasible, quartic_actions, sample_targets
+from planner.segments import (
+    Segments,
+    brake_actions,
+    cost,
+    feasible,
+    quartic_actions,
+    sample_targets,
+)
 from planner.visibility import Visibility
 
 
