@@ -1,0 +1,171 @@
+"""The `hopeplan` command line: simulate, compare, serve, bench."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from clients.scenario import BUILTINS, ScenarioError, load_scenario
+from planner import ConfigError, HopeplanError
+
+PLANNERS = ("hope_only", "safety_filter", "contingency")
+
+
+def _progress(label: str):  # pragma: no cover - cosmetic
+    if not sys.stderr.isatty():
+        return None
+
+    def show(frac: float) -> None:
+        print(f"\r{label}: {100 * frac:5.1f} %", end="", file=sys.stderr, flush=True)
+
+    return show
+
+
+@contextlib.contextmanager
+def _transport(args: argparse.Namespace) -> Iterator[Any]:
+    if args.transport == "inproc":
+        from clients.transport import InprocTransport
+
+        yield InprocTransport()
+        return
+    from clients import rest
+
+    if args.transport == "rest":
+        if args.url:
+            t = rest.RestTransport(args.url)
+            try:
+                yield t
+            finally:
+                t.close()
+            return
+        with rest.start_service() as svc:
+            t = rest.RestTransport(svc.url)
+            try:
+                yield t
+            finally:
+                t.close()
+        return
+    from clients import zenoh_client
+
+    if args.zenoh_connect:
+        t = zenoh_client.ZenohTransport(args.zenoh_connect)
+        try:
+            yield t
+        finally:
+            t.close()
+        return
+    with rest.start_service() as svc:
+        t = zenoh_client.ZenohTransport(svc.zenoh)
+        try:
+            yield t
+        finally:
+            t.close()
+
+
+def summary_line(trace: dict[str, Any]) -> str:
+    s = trace["summary"]
+    gap = "-" if s["min_gap"] is None else f"{s['min_gap']:.2f}"
+    return (f"{trace['scenario']:<14} {trace['planner']:<14} "
+            f"{'yes' if s['collision'] else 'no':<9} {gap:>7} {s['min_a']:>6.2f} "
+            f"{s['jerk_cost']:>9.1f} {s['interventions']:>5} {s['fallbacks']:>5} "
+            f"{s['mean_v']:>6.2f} {s['plan_ms_p50']:>7.2f}")
+
+
+HEADER = (f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
+          f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}")
+
+
+def _write_json(path: Path, data: Any) -> None:
+    from clients.simulator import finite_json
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(finite_json(data)) + "\n", encoding="utf-8")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from clients.simulator import simulate
+
+    scenario = load_scenario(args.scenario)
+    with _transport(args) as transport:
+        trace = simulate(scenario, args.planner, smoothing=not args.no_smoothing,
+                         transport=transport, progress=_progress(scenario.name))
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    print(HEADER)
+    print(summary_line(trace))
+    if args.out:
+        _write_json(Path(args.out), trace)
+        print(f"trace written to {args.out}")
+    if args.plot:
+        from clients.plots import trace_figure
+
+        trace_figure(trace, Path(args.plot))
+        print(f"figure written to {args.plot}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from clients.compare import compare
+
+    compare(Path(args.out), smoothing=not args.no_smoothing)
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace, rest: list[str]) -> int:
+    from service.main import main as serve_main
+
+    return serve_main(rest)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from clients.bench import run
+
+    run(quick=args.quick, only=args.only)
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hopeplan", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="run one closed loop")
+    sim.add_argument("scenario", help=f"a built-in ({', '.join(BUILTINS)}) or a scenario file")
+    sim.add_argument("--planner", choices=PLANNERS, default="contingency")
+    sim.add_argument("--transport", choices=("inproc", "rest", "zenoh"), default="inproc")
+    sim.add_argument("--url", help="REST base URL of a running service (else one is started)")
+    sim.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
+    sim.add_argument("--no-smoothing", action="store_true", help="serve the tree's branch as is")
+    sim.add_argument("--out", help="write the trace (JSON) here")
+    sim.add_argument("--plot", help="write a velocity/acceleration figure (PNG) here")
+    cmp_ = sub.add_parser("compare", help="both paper scenarios × three planners")
+    cmp_.add_argument("--out", default="results", help="directory for traces and the figure")
+    cmp_.add_argument("--no-smoothing", action="store_true")
+    sub.add_parser("serve", help="REST and Zenoh planning service (see `hopeplan serve -h`)",
+                   add_help=False)
+    bench = sub.add_parser("bench", help="performance figures")
+    bench.add_argument("--quick", action="store_true", help="fewer repetitions")
+    bench.add_argument("--only", choices=("plan", "smoothing", "transport"), default=None)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "serve":
+        return cmd_serve(argparse.Namespace(), argv[1:])
+    args = parser().parse_args(argv)
+    try:
+        handler = {"simulate": cmd_simulate, "compare": cmd_compare, "bench": cmd_bench}
+        return handler[args.command](args)
+    except (ScenarioError, ConfigError, HopeplanError) as exc:
+        print(f"hopeplan: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
