@@ -37,6 +37,7 @@ def simulate(
     smoothing: bool = True,
     transport: Transport | None = None,
     progress: Callable[[float], None] | None = None,
+    record_observations: bool = False,
 ) -> dict[str, Any]:
     """Run one closed loop; returns the trace document of CONTRACTS.md."""
     cfg = PlannerConfig.from_dict(scenario.planner)
@@ -71,6 +72,8 @@ def simulate(
                                "smoothed": bool(plan["smoothing"].get("applied", False)),
                                "reason": plan.get("reason", ""),
                                "hidden_lower": plan["hidden"]["lower"]})
+                if record_observations:
+                    cycles[-1]["observation"] = obs
                 if progress:
                     progress(t / scenario.duration)
             assert plan is not None

@@ -67,11 +67,13 @@ def other_brake_phases(u: np.ndarray, a_min_env: float) -> list[tuple[np.ndarray
 def ego_stop_position(p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float,
                       a_min: float) -> np.ndarray:
     """Where the ego fallback comes to rest (closed form)."""
+    if t_hold == 0.0:
+        return p + v * v / (-2.0 * a_min)
     with np.errstate(divide="ignore", invalid="ignore"):
-        to_bound = np.where(a < 0, v / -a, np.where(a > 0, (v_max - v) / a, INF))
-    t_a = np.minimum(np.maximum(to_bound, 0.0), t_hold)
+        to_bound = np.where(a < 0, v, v - v_max) / -a  # inf/nan where a == 0: no bound
+    t_a = np.where(np.isnan(to_bound), t_hold, np.clip(to_bound, 0.0, t_hold))
     v_h = np.clip(v + a * t_a, 0.0, v_max)
-    return p + v * t_a + 0.5 * a * t_a**2 + v_h * (t_hold - t_a) + v_h**2 / (-2.0 * a_min)
+    return p + t_a * (v + 0.5 * a * t_a) + v_h * (t_hold - t_a + v_h / (-2.0 * a_min))
 
 
 def other_lower(x: np.ndarray, u: np.ndarray, tau: np.ndarray, a_min_env: float) -> np.ndarray:
@@ -115,6 +117,46 @@ def min_gap_profiles(
     return np.minimum(best, vertex.min(axis=-1))
 
 
+def fallback_gap_min(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float,
+    x: np.ndarray, u: np.ndarray, v_max: float, a_min: float, a_min_env: float,
+) -> np.ndarray:
+    """`min over τ ≥ 0` of the gap between a participant braking from `(x, u)` and the ego
+    fallback, valid when the environment brakes at least as hard as the ego can
+    (`a_min_env ≤ a_min`, the paper's setting).
+
+    Then the gap is concave wherever the other still moves (its deceleration is the larger) and
+    non-increasing where it rests and the ego still moves, so its minimum lies at a breakpoint:
+    start, end of the hold, standstill of either. Those are evaluated in closed form.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_bound = np.where(a < 0, v, v - v_max) / -a
+    t_a = np.where(np.isnan(to_bound), t_hold, np.clip(to_bound, 0.0, t_hold))
+    p_a = p + t_a * (v + 0.5 * a * t_a)
+    v_h = np.clip(v + a * t_a, 0.0, v_max)
+    p_h = p_a + v_h * (t_hold - t_a)
+    t_b = v_h / -a_min
+    p_s = p_h + 0.5 * v_h * t_b
+    t_s = t_hold + t_b
+    t_o = u / -a_min_env
+
+    def low(tau: np.ndarray) -> np.ndarray:
+        s = np.minimum(tau, t_o)
+        return x + s * (u + 0.5 * a_min_env * s)
+
+    d = np.minimum(x - p, low(t_a) - p_a)
+    d = np.minimum(d, low(np.float64(t_hold)) - p_h)
+    d = np.minimum(d, low(t_s) - p_s)
+    # Ego position when the other comes to rest.
+    s1 = np.minimum(t_o, t_a)
+    s2 = np.clip(t_o - t_hold, 0.0, t_b)
+    pe_o = np.where(t_o <= t_a, p + s1 * (v + 0.5 * a * s1),
+                    np.where(t_o <= t_hold, p_a + v_h * (t_o - t_a),
+                             p_h + s2 * (v_h + 0.5 * a_min * s2)))
+    x_s = x + 0.5 * u * t_o
+    return np.minimum(d, x_s - pe_o)
+
+
 def fallback_clear_of_seen(
     p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float,
     x: np.ndarray, u: np.ndarray,
@@ -122,11 +164,29 @@ def fallback_clear_of_seen(
 ) -> np.ndarray:
     """Ego fallback from `(p, v, a)` stays behind a participant braking from `(x, u)`.
 
-    Arrays broadcast; the whole trace is checked, not only the stop instant.
+    Arrays broadcast; the whole trace is checked, not only the stop instant. Cases the ego's
+    standstill settles at once (resting behind the other's present position: clear; beyond its
+    standstill position: not clear) skip the full computation.
     """
-    ego = (p, v, ego_fallback_phases(v, a, t_hold, v_max, a_min))
-    other = (x, u, other_brake_phases(u, a_min_env))
-    return min_gap_profiles(ego, other) >= gap + MARGIN
+    need = gap + MARGIN
+    p_stop = ego_stop_position(p, v, a, t_hold, v_max, a_min)
+    shape = np.broadcast_shapes(p_stop.shape, np.shape(x), np.shape(u))
+    p_stop, x_b, u_b = (np.broadcast_to(z, shape) for z in (p_stop, x, u))
+    clear = p_stop <= x_b - need
+    open_ = ~clear & (p_stop <= x_b + u_b * u_b / (-2.0 * a_min_env) - need)
+    if not open_.any():
+        return clear
+    pb, vb, ab = (np.broadcast_to(z, shape)[open_] for z in (p, v, a))
+    if a_min_env <= a_min and np.all(ab >= a_min_env):
+        gmin = fallback_gap_min(pb, vb, ab, t_hold, x_b[open_], u_b[open_], v_max, a_min,
+                                a_min_env)
+    else:
+        ego = (pb, vb, ego_fallback_phases(vb, ab, t_hold, v_max, a_min))
+        gmin = min_gap_profiles(ego, (x_b[open_], u_b[open_],
+                                      other_brake_phases(u_b[open_], a_min_env)))
+    clear = clear.copy()
+    clear[open_] = gmin >= need
+    return clear
 
 
 def fallback_clear_of_hidden(

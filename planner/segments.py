@@ -65,14 +65,18 @@ class Segments:
         p0, v0, a0, c3, c4, tau1 = (col(x) for x in
                                     (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
         s = np.minimum(t, tau1)
-        s2 = s * s
-        v_s = v0 + a0 * s + 3 * c3 * s2 + 4 * c4 * s2 * s
-        p = p0 + v0 * s + 0.5 * a0 * s2 + c3 * s2 * s + c4 * s2 * s2 + v_s * (t - s)
-        a = np.where(t <= tau1, a0 + 6 * c3 * s + 12 * c4 * s2, 0.0)
+        v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
+        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+        a = (a0 + s * (6 * c3 + s * (12 * c4))) * (t <= tau1)
         return p, v_s, a
 
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.state_at(np.full_like(self.p0, self.T))
+        """`(p, v, a)` at the segment's end `T`."""
+        s, c3, c4, a0, v0 = self.tau1, self.c3, self.c4, self.a0, self.v0
+        v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
+        p = self.p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (self.T - s)
+        a = (a0 + s * (6 * c3 + s * (12 * c4))) * (s >= self.T - EPS_T)
+        return p, v_s, a
 
 
 def quartic_actions(
@@ -93,40 +97,39 @@ def feasible(seg: Segments, v_max: float, a_min: float, a_max: float,
     """Velocity in `[0, v_max]` and acceleration in `[a_min, a_max]` over the whole segment.
 
     Exact: besides the ends, the interior extrema of `a` (where the jerk vanishes) and of `v`
-    (where `a` vanishes) are checked.
+    (where `a` vanishes) are checked. The start state is the parent's end, checked already.
     """
-    a0, c3, c4, tau1 = seg.a0, seg.c3, seg.c4, seg.tau1
+    a0, c3, c4, tau1, v0 = seg.a0, seg.c3, seg.c4, seg.tau1, seg.v0
+    lo_a, hi_a, lo_v, hi_v = a_min - tol, a_max + tol, -tol, v_max + tol
 
     def a_at(t: np.ndarray) -> np.ndarray:
-        return a0 + 6 * c3 * t + 12 * c4 * t * t
+        return a0 + t * (6 * c3 + t * (12 * c4))
 
     def v_at(t: np.ndarray) -> np.ndarray:
-        return seg.v0 + a0 * t + 3 * c3 * t * t + 4 * c4 * t**3
+        return v0 + t * (a0 + t * (3 * c3 + t * (4 * c4)))
 
-    def inside(t: np.ndarray) -> np.ndarray:
-        return np.isfinite(t) & (t > 0) & (t < tau1)
+    def clamp(t: np.ndarray) -> np.ndarray:
+        """Candidate extremum times outside (0, tau1) fall back to the end (checked anyway)."""
+        return np.where((t > 0) & (t < tau1), t, tau1)
 
-    ok = (a_at(np.zeros_like(a0)) >= a_min - tol) & (a_at(np.zeros_like(a0)) <= a_max + tol)
     a_end = a_at(tau1)
-    ok &= (a_end >= a_min - tol) & (a_end <= a_max + tol)
+    v_end = v_at(tau1)
+    ok = (a_end >= lo_a) & (a_end <= hi_a) & (v_end >= lo_v) & (v_end <= hi_v)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_star = np.where(np.abs(c4) > 1e-15, -c3 / (4 * c4), np.nan)
-    a_star = np.where(inside(t_star), a_at(np.nan_to_num(t_star)), 0.0)
-    ok &= (a_star >= a_min - tol) & (a_star <= a_max + tol)
-    # Roots of a(t) = 12 c4 t² + 6 c3 t + a0 are the velocity's interior extrema.
-    A, B, C = 12 * c4, 6 * c3, a0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        disc = B * B - 4 * A * C
+        # a(t) is quadratic: its vertex, where the jerk 6 c3 + 24 c4 t vanishes.
+        a_star = a_at(clamp(np.where(c4 != 0, -c3 / (4 * c4), -1.0)))
+        ok &= (a_star >= lo_a) & (a_star <= hi_a)
+        # v(t) is cubic: its extrema are the roots of a(t) = 12 c4 t² + 6 c3 t + a0.
+        A, B = 12 * c4, 6 * c3
+        disc = B * B - 4 * A * a0
         sq = np.sqrt(np.maximum(disc, 0.0))
         quad = np.abs(A) > 1e-12
-        r1 = np.where(quad, (-B - sq) / (2 * A), -C / B)
-        r2 = np.where(quad, (-B + sq) / (2 * A), np.nan)
-        r1 = np.where(quad & (disc < 0), np.nan, r1)
-        r2 = np.where(quad & (disc < 0), np.nan, r2)
-    for r in (np.zeros_like(a0), tau1, r1, r2):
-        rr = np.where(np.isfinite(r) & (r >= 0) & (r <= tau1), r, 0.0)
-        vv = v_at(np.nan_to_num(rr))
-        ok &= (vv >= -tol) & (vv <= v_max + tol)
+        lin = np.where(B != 0, -a0 / B, -1.0)
+        r1 = np.where(quad, np.where(disc >= 0, (-B - sq) / (2 * A), -1.0), lin)
+        r2 = np.where(quad & (disc >= 0), (-B + sq) / (2 * A), -1.0)
+    for r in (r1, r2):
+        vv = v_at(clamp(r))
+        ok &= (vv >= lo_v) & (vv <= hi_v)
     return ok
 
 
@@ -138,14 +141,15 @@ def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
     """
     tau, T = seg.tau1, seg.T
     c3, c4 = seg.c3, seg.c4
-    jerk = 36 * c3**2 * tau + 144 * c3 * c4 * tau**2 + 192 * c4**2 * tau**3
-    k = (seg.v0 - v_des, seg.a0, 3 * c3, 4 * c4)
-    vel = np.zeros_like(tau)
-    for i in range(4):
-        for j in range(4):
-            n = i + j + 1
-            vel = vel + k[i] * k[j] * tau**n / n
-    vel = vel + (seg.v1 - v_des) ** 2 * (T - tau)
+    jerk = tau * (36 * c3**2 + tau * (144 * c3 * c4 + tau * (192 * c4**2)))
+    # ∫ (k0 + k1 t + k2 t² + k3 t³)² dt, by the coefficients of the squared polynomial.
+    k0, k1, k2, k3 = seg.v0 - v_des, seg.a0, 3 * c3, 4 * c4
+    q = (k0 * k0, 2 * k0 * k1, k1 * k1 + 2 * k0 * k2, 2 * (k0 * k3 + k1 * k2),
+         k2 * k2 + 2 * k1 * k3, 2 * k2 * k3, k3 * k3)
+    vel = q[6] / 7
+    for n in range(5, -1, -1):
+        vel = vel * tau + q[n] / (n + 1)
+    vel = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
     a_end = seg.a0 + 6 * c3 * tau + 12 * c4 * tau**2
     moving = tau > EPS_T
     jumps = np.where(moving, (seg.a0 - a_prev) ** 2, 0.0)
