@@ -184,9 +184,9 @@ def fallback_clear_of_seen(
         ego = (pb, vb, ego_fallback_phases(vb, ab, t_hold, v_max, a_min))
         gmin = min_gap_profiles(ego, (x_b[open_], u_b[open_],
                                       other_brake_phases(u_b[open_], a_min_env)))
-    clear = clear.copy()
-    clear[open_] = gmin >= need
-    return clear
+    clear = np.array(clear, dtype=bool, ndmin=1)
+    clear[np.atleast_1d(open_)] = gmin >= need
+    return clear.reshape(shape)
 
 
 def fallback_clear_of_hidden(

@@ -1,0 +1,128 @@
+"""Randomized closed loops within the model's assumptions, and the safety properties over them.
+
+Scenarios: random crest geometry and initial speed; hidden stationary or slow vehicles beyond
+the crest that may stop at any time; seen leads that brake at the environment's `a_min` at any
+moment (some fast enough to disappear over the crest first). Only safe starts are kept: braking
+at t = 0 must be safe against everything the ego can know of.
+
+Properties checked on every run: no collision, and braking now is safe at every cycle start
+(`clients.audit`). `python -m clients.sweep --runs 2000` is the large sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from clients.audit import audit_trace
+from clients.scenario import Scenario, scenario_from_dict
+from clients.simulator import simulate
+from planner import PlannerConfig, visibility_from_dict
+from planner.reach import fallback_clear_of_seen
+
+
+@dataclass(frozen=True, slots=True)
+class Hidden:
+    beyond: float  # [m] past the initial field of view
+    v: float
+    t_stop: float  # brakes at a_min of the environment from this time
+
+
+@dataclass(frozen=True, slots=True)
+class Lead:
+    ahead: float  # [m] ahead of the ego front, inside the initial field of view
+    v: float
+    a: float  # acceleration until it brakes
+    t_brake: float
+
+
+def build_scenario(v0: float, r_max: float, r_crest: float, p_crest: float,
+                   hidden: list[Hidden], leads: list[Lead], duration: float = 10.0
+                   ) -> Scenario | None:
+    """The scenario, or None if braking at t = 0 would not be safe (not a valid start)."""
+    cfg = PlannerConfig()
+    env = cfg.env_limits
+    vis_d = {"kind": "crest", "r_max": r_max, "r_crest": min(r_crest, r_max), "p_crest": p_crest}
+    fov0 = float(visibility_from_dict(vis_d).fov_end(0.0))
+    if v0 * v0 / (-2 * cfg.ego_limits.a_min) > fov0 - 1e-3:
+        return None
+    vehicles = []
+    for i, h in enumerate(hidden):
+        vehicles.append({"id": f"hidden-{i}", "p": fov0 + h.beyond + 0.01, "v": h.v,
+                         "accel": [[0.0, 0.0], [h.t_stop, env.a_min]]})
+    for i, lead in enumerate(leads):
+        x = lead.ahead
+        if x > fov0:
+            continue
+        ok = fallback_clear_of_seen(np.float64(0.0), np.float64(v0), np.float64(0.0), 0.0,
+                                    np.float64(x), np.float64(lead.v), cfg.ego_limits.v_max,
+                                    cfg.ego_limits.a_min, env.a_min, cfg.min_gap)
+        if not bool(ok):
+            return None
+        vehicles.append({"id": f"lead-{i}", "p": x, "v": lead.v,
+                         "accel": [[0.0, lead.a], [lead.t_brake, env.a_min]]})
+    return scenario_from_dict({"name": "random", "duration": duration, "dt": 0.02,
+                               "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis_d,
+                               "vehicles": vehicles, "planner": {}})
+
+
+def random_scenario(rng: np.random.Generator, duration: float = 10.0) -> Scenario:
+    while True:
+        r_max = rng.uniform(30, 80)
+        sc = build_scenario(
+            v0=rng.uniform(0, 15), r_max=r_max, r_crest=rng.uniform(8, min(25, r_max)),
+            p_crest=rng.uniform(20, 120),
+            hidden=[Hidden(rng.uniform(0, 60), rng.choice([0.0, rng.uniform(0, 4)]),
+                           rng.uniform(0, duration)) for _ in range(rng.integers(0, 3))],
+            leads=[Lead(rng.uniform(5, 60), rng.uniform(0, 20), rng.uniform(-1, 3),
+                        rng.uniform(0, duration)) for _ in range(rng.integers(0, 3))],
+            duration=duration)
+        if sc is not None:
+            return sc
+
+
+def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[str]:
+    """Problems found in one closed loop (empty when both properties hold)."""
+    trace = simulate(scenario, planner, smoothing=smoothing)
+    problems = audit_trace(trace)
+    if trace["summary"]["collision"]:
+        problems.append(f"collision at t={trace['summary']['collision_t']:.2f}")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m clients.sweep", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"),
+                    default="both")
+    ap.add_argument("--no-smoothing", action="store_true")
+    args = ap.parse_args(argv)
+    planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
+    rng = np.random.default_rng(args.seed)
+    failures = 0
+    t0 = time.time()
+    for i in range(args.runs):
+        sc = random_scenario(rng)
+        for planner in planners:
+            problems = check_run(sc, planner, smoothing=not args.no_smoothing)
+            if problems:
+                failures += 1
+                print(f"run {i} ({planner}): {problems[0]}\n  scenario: {sc.to_dict()}",
+                      flush=True)
+        if (i + 1) % 10 == 0 or i + 1 == args.runs:
+            print(f"\r{i + 1}/{args.runs} scenarios, {failures} failing runs, "
+                  f"{time.time() - t0:.0f} s", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    total = args.runs * len(planners)
+    print(f"{total - failures} passed, {failures} failed")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
