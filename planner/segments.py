@@ -152,7 +152,7 @@ def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
     vel = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
     a_end = seg.a0 + 6 * c3 * tau + 12 * c4 * tau**2
     moving = tau > EPS_T
-    jumps = np.where(moving, (seg.a0 - a_prev) ** 2, 0.0)
+    jumps = np.where(moving, (seg.a0 - a_prev) ** 2, a_prev**2)
     jumps = jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)
     return jerk + lambda_v * vel + jumps / dt_jump
 
