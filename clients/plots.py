@@ -8,7 +8,7 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 COLORS = {"hope_only": "tab:red", "safety_filter": "tab:orange", "contingency": "tab:blue"}
 V_STAR = 11.29  # fastest always-safe speed with 15 m sight, t_p = 0.2 s, a_min = -5 (PLANNER §6)
