@@ -48,6 +48,8 @@ AMBIGUITY = 1e-10
 COST_TIE = 1e-9
 # Below this width [m/s] the velocity range of a level is a single bin (the rule's).
 BIN_WIDTH_MIN = 1e-12
+# A phase shorter than this [s] is no phase: a brake from (numerically) zero speed holds still.
+MOVING_T = 1e-12
 
 # Five-point Gauss–Legendre rule on [-1, 1]: exact for polynomials of degree ≤ 9.
 _GL_X = (
@@ -90,7 +92,7 @@ def _trim(c: list[float]) -> list[float]:
 def poly_roots(c: list[float], lo: float, hi: float) -> list[float]:
     """Real roots of `c` in `[lo, hi]` (finite interval), by bisection on monotone pieces."""
     c = _trim(c)
-    if len(c) == 1:
+    if len(c) <= 1:
         return []
     if len(c) == 2:
         r = -c[0] / c[1]
@@ -338,9 +340,10 @@ def segment_cost(seg: RefSegment, a_prev: float, cfg: PlannerConfig) -> float:
     e2 = integrate(lambda t: (poly_eval(vel, t) - cfg.v_des) ** 2, 0.0, seg.tau1)
     e2 += integrate(lambda t: (v_hold - cfg.v_des) ** 2, seg.tau1, seg.T)
     # The acceleration actually applied just after the start, and the jump to zero at tau1.
-    a_start = seg.a0 if seg.tau1 > 0.0 else 0.0
+    moving = seg.tau1 > MOVING_T
+    a_start = seg.a0 if moving else 0.0
     jumps = (a_start - a_prev) ** 2
-    if 0.0 < seg.tau1 < seg.T:
+    if moving and seg.tau1 < seg.T - MOVING_T:
         jumps += poly_eval(seg.acc_poly, seg.tau1) ** 2
     return j2 + cfg.lambda_v * e2 + jumps / cfg.dt_out
 

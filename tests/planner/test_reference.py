@@ -1,0 +1,217 @@
+"""The vectorised tree against the slow scalar reference (`planner.reference`).
+
+Both build the same tree from the same sampled targets; the reference decides every check
+exactly, one candidate at a time. Where the reference reports a decision as numerically
+ambiguous (a value within rounding of its threshold, an end velocity on a bin edge, a cost tie
+between distinct motions) and the two disagree, the example is discarded: both answers are
+right. Seen participants start at least 1 m ahead of the ego: closer than that, the fast
+first-level check's sound but conservative grid (`p(t_{i+1}) ≤ x_low(t_i)` on `dt_out`) may
+reject what the exact check accepts; `test_fast_first_level_check_is_sound` covers that part.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import strategies as st
+
+from planner import reference as ref
+from planner.config import PlannerConfig
+from planner.segments import Segments, quartic_actions, quartic_coefficients
+from planner.tree import CONTINGENCY, HOPE_ONLY, World, build_tree, check_first_level, check_hope
+from planner.visibility import CrestVisibility, RangeVisibility
+
+CREST = CrestVisibility()
+
+
+def fast_end_states(result) -> list[tuple[float, float, float]]:
+    return [tuple(float(x[0]) for x in seg.end_state()) for seg in result.branch.segments]
+
+
+def disagreement(fast, slow) -> str:
+    """Empty when the fast tree and the reference agree, else what differs."""
+    fs = [s.to_dict() for s in fast.levels]
+    rs = [s.to_dict() for s in slow.levels]
+    if fs != rs:
+        return f"level stats differ:\n fast {fs}\n ref  {rs}"
+    if (fast.branch is None) != (slow.branch is None):
+        return "one found a branch, the other did not"
+    if fast.branch is None:
+        return ""
+    fe, re_ = fast_end_states(fast), slow.branch.end_states
+    if not np.allclose(fe, re_, rtol=0.0, atol=1e-9):
+        return f"chosen branch differs:\n fast {fe}\n ref  {re_}"
+    if not math.isclose(fast.branch.cost, slow.branch.cost, rel_tol=1e-9, abs_tol=1e-9):
+        return f"chosen cost differs: fast {fast.branch.cost!r}, ref {slow.branch.cost!r}"
+    return ""
+
+
+def compare(p0, v0, a0, world, cfg, vis, checks) -> None:
+    fast = build_tree(p0, v0, a0, world, cfg, vis, checks)
+    slow = ref.reference_tree(p0, v0, a0, world, cfg, vis, checks)
+    diff = disagreement(fast, slow)
+    if diff and slow.ambiguities:
+        event("discarded: the reference reports a numerically ambiguous decision")
+        assume(False)
+    assert not diff, diff
+
+
+@st.composite
+def tree_cases(draw):
+    cfg = PlannerConfig(
+        samples=draw(st.integers(8, 16)),
+        bins=draw(st.integers(4, 8)),
+        levels=draw(st.integers(2, 3)),
+    )
+    lim = cfg.ego_limits
+    p0 = draw(st.floats(0.0, 60.0))
+    # Tiny non-zero accelerations overflow a division in planner.reach (test_reach documents
+    # it); tiny speeds give a brake of no duration, which both treat alike but is a knife-edge.
+    v0 = draw(st.floats(0.0, lim.v_max).filter(lambda v: v == 0.0 or v > 1e-9))
+    a0 = draw(st.floats(lim.a_min, lim.a_max).filter(lambda a: a == 0.0 or abs(a) > 1e-9))
+    n_seen = draw(st.integers(0, 2))
+    x = [p0 + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
+    u = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_seen)]
+    vis = draw(st.sampled_from([CREST, RangeVisibility(30.0)]))
+    h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0))
+    checks = draw(st.sampled_from([CONTINGENCY, HOPE_ONLY]))
+    return p0, v0, a0, World(np.array(x), np.array(u), h0), cfg, vis, checks
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(tree_cases())
+def test_fast_tree_equals_scalar_reference(case) -> None:
+    compare(*case)
+
+
+@pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
+@pytest.mark.parametrize("p0", [0.0, 20.0, 35.0, 45.0])
+def test_fast_tree_equals_reference_approaching_the_crest(p0: float, checks) -> None:
+    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
+    compare(p0, 14.0, 0.0, world, cfg, CREST, checks)
+
+
+@pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
+def test_fast_tree_equals_reference_behind_a_revealed_stationary_vehicle(checks) -> None:
+    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    world = World(np.array([62.0]), np.array([0.0]), 62.0)
+    compare(38.0, 11.0, -1.0, world, cfg, CREST, checks)
+
+
+def test_contingency_reference_prunes_more_than_hope_only_near_the_crest() -> None:
+    """The reference is not vacuous: prepare removes candidates hope alone keeps."""
+    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    world = World(np.array([]), np.array([]), float(CREST.fov_end(30.0)))
+    cont = ref.reference_tree(30.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
+    hope = ref.reference_tree(30.0, 14.0, 0.0, world, cfg, CREST, HOPE_ONLY)
+    assert sum(s.prepared for s in cont.levels) < sum(s.prepared for s in hope.levels)
+    assert cont.branch is not None and hope.branch is not None
+    assert cont.branch.end_states[-1][0] < hope.branch.end_states[-1][0]
+
+
+def test_reference_reports_no_branch_when_everything_fails() -> None:
+    """A stationary vehicle 1 m ahead of an ego at 14 m/s: first-level safety fails for all."""
+    cfg = PlannerConfig(samples=8, bins=4, levels=2)
+    world = World(np.array([1.0]), np.array([0.0]), 1.0)
+    fast = build_tree(0.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
+    slow = ref.reference_tree(0.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
+    assert slow.branch is None and fast.branch is None
+    assert [s.to_dict() for s in fast.levels] == [s.to_dict() for s in slow.levels]
+    assert slow.levels[0].prepared == 0
+
+
+# The reference's own building blocks -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("degree", range(10))
+def test_reference_quadrature_is_exact_up_to_degree_nine(degree: int) -> None:
+    got = ref.integrate(lambda t: t**degree, 0.3, 2.1)
+    exact = (2.1 ** (degree + 1) - 0.3 ** (degree + 1)) / (degree + 1)
+    assert got == pytest.approx(exact, rel=1e-13)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=6), st.floats(0.0, 5.0))
+def test_reference_poly_min_never_above_dense_samples(coeffs: list[float], length: float) -> None:
+    s = np.linspace(0.0, length, 2001)
+    dense = np.polynomial.polynomial.polyval(s, coeffs).min()
+    exact = ref.poly_min(coeffs, 0.0, length)
+    assert exact <= dense + 1e-9
+    # Between samples a polynomial cannot dip by more than max|c''| h² / 8.
+    h = length / 2000
+    curv = np.abs(np.polynomial.polynomial.polyval(s, np.polynomial.polynomial.polyder(
+        coeffs, 2) if len(coeffs) > 2 else [0.0])).max()
+    assert exact >= dense - curv * h * h / 8 - 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 15.0), st.floats(-5.0, 3.0), st.floats(0.0, 15.0), st.floats(0.2, 5.0))
+def test_quartic_coefficients_equal_the_direct_2x2_solve(v0, a0, v_f, t_f) -> None:
+    c3, c4 = quartic_coefficients(np.array(v0), np.array(a0), np.array(v_f), np.array(t_f))
+    r3, r4 = ref.quartic_c3_c4(v0, a0, v_f, t_f)
+    assert float(c3) == pytest.approx(r3, rel=1e-12, abs=1e-12)
+    assert float(c4) == pytest.approx(r4, rel=1e-12, abs=1e-12)
+
+
+# Known disagreements ---------------------------------------------------------------------------
+
+
+def _dip_case() -> tuple[Segments, float, World, PlannerConfig]:
+    """A quartic from 12 to 9 m/s behind a lead at 10 m/s, placed so that the exact gap dips
+    1.1 mm below zero between two of the hope check's samples (every t_p / 2)."""
+    cfg = PlannerConfig()
+    start, T = cfg.level_starts[1], cfg.level_durations[1]
+    seg = quartic_actions(np.array([0.0]), np.array([12.0]), np.array([0.0]), np.array([9.0]),
+                          np.array([1.2]), T)
+    u = 10.0
+    tl = np.linspace(0.0, T, 13)
+    gaps = u * (start + tl) - seg.state_at(np.broadcast_to(tl, (1, tl.size)))[0][0]
+    r = ref.quartic_segment(0.0, 12.0, 0.0, 9.0, 1.2, T)
+    exact = ref.min_gap([ref.Piece(0.0, math.inf, (u * start, u))], r.trace(), 0.0, T)
+    x = -(exact + gaps.min()) / 2  # exact minimum -δ, every sample +δ
+    return seg, start, World(np.array([x]), np.array([u]), math.inf), cfg
+
+
+def test_hope_dip_case_is_a_real_contact() -> None:
+    seg, start, world, _ = _dip_case()
+    t = np.linspace(0.0, seg.T, 120001)
+    p = seg.state_at(np.broadcast_to(t, (1, t.size)))[0][0]
+    gap = world.x[0] + world.u[0] * (start + t) - p
+    assert gap.min() < -1e-3
+    assert gap[:: 10000].min() > 1e-3  # every t_p / 2 sample is clear
+
+
+@pytest.mark.xfail(strict=True, reason="check_hope samples the gap every t_p / 2 and misses a "
+                                       "contact between samples (see the report)")
+def test_hope_check_rejects_contact_between_samples() -> None:
+    seg, start, world, cfg = _dip_case()
+    assert not check_hope(seg, start, world, cfg)[0]
+
+
+# The fast first-level check against the exact one -------------------------------------------
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.floats(0.0, 15.0), st.floats(-5.0, 3.0), st.floats(0.0, 15.0), st.floats(0.2, 5.0),
+    st.floats(0.0, 30.0), st.floats(0.0, 20.0),
+)
+def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u) -> None:
+    """Whatever the fast first-level check accepts, the exact whole-trace check accepts."""
+    cfg = PlannerConfig()
+    T = cfg.level_durations[0]
+    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
+    world = World(np.array([gap]), np.array([u]), math.inf)
+    rec = ref._Recorder()
+    assume(ref.feasible(r, cfg, rec))
+    exact = ref.first_level(r, world, cfg, rec)
+    fast = bool(check_first_level(seg, world, cfg)[0])
+    assume(not rec.ambiguities)
+    assert exact or not fast
