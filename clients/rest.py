@@ -1,0 +1,335 @@
+"""A synchronous REST client of `hopeplan serve`, its simulator transport, and a helper that
+starts the service as a subprocess exactly as the Docker image runs it.
+
+    with start_service() as svc, RestClient(svc.url) as client:
+        plan = client.plan({"t": 0.0, "ego": {"p": 0.0, "v": 14.0}})
+
+Errors of the service raise `ServiceError` (its `status` is the HTTP code, `field` names the
+offending field).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import os
+import shlex
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import orjson
+
+__all__ = [
+    "DEFAULT_COMMAND",
+    "DOCKERFILE",
+    "RestClient",
+    "RestSession",
+    "RestTransport",
+    "RunningService",
+    "ServiceError",
+    "dockerfile_command",
+    "free_port",
+    "service_command",
+    "start_service",
+]
+
+Doc = dict[str, Any]
+
+DOCKERFILE = Path(__file__).resolve().parents[1] / "docker" / "Dockerfile"
+# The image's command, for installs without the source tree (a test keeps both equal).
+DEFAULT_COMMAND = ("hopeplan", "serve", "--host", "0.0.0.0", "--port", "8000",
+                   "--zenoh-listen", "tcp/0.0.0.0:7447")
+
+
+class ServiceError(Exception):
+    """The service refused a request: `status` (HTTP code), `field`, `detail`, `body`."""
+
+    def __init__(self, status: int, detail: str, field: str = "", body: Any = None) -> None:
+        super().__init__(f"{status}: {detail}")
+        self.status = status
+        self.detail = detail
+        self.field = field
+        self.body = body
+
+    @classmethod
+    def from_body(cls, status: int, body: Any) -> ServiceError:
+        if isinstance(body, dict):
+            return cls(status, str(body.get("detail", body)), str(body.get("field", "")), body)
+        return cls(status, str(body), "", body)
+
+
+def _encode(doc: Any) -> bytes:
+    """Strict JSON: NaN or infinity raise ValueError here rather than reach the service."""
+    return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
+
+
+class RestClient:
+    """`hopeplan serve`'s REST API (CONTRACTS.md), one keep-alive connection."""
+
+    def __init__(self, url: str, timeout: float = 10.0,
+                 transport: httpx.BaseTransport | None = None) -> None:
+        self.url = url.rstrip("/")
+        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport,
+                                  headers={"content-type": "application/json"})
+
+    def __enter__(self) -> RestClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._http.close()
+
+    def _call(self, method: str, path: str, body: Any = None) -> Any:
+        content = None if body is None else _encode(body)
+        r = self._http.request(method, path, content=content)
+        if r.status_code >= 400:
+            try:
+                payload: Any = r.json()
+            except ValueError:
+                payload = r.text
+            raise ServiceError.from_body(r.status_code, payload)
+        return None if r.status_code == 204 or not r.content else orjson.loads(r.content)
+
+    def healthz(self) -> Doc:
+        return self._call("GET", "/healthz")
+
+    def defaults(self) -> Doc:
+        return self._call("GET", "/v1/defaults")
+
+    def plan(self, observation: Doc, *, planner: str = "contingency",
+             config: Doc | None = None, visibility: Doc | None = None,
+             hidden_lower: float | None = None, smoothing: bool = True) -> Doc:
+        """A stateless plan → PLAN."""
+        body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
+                     "hidden_lower": hidden_lower, "smoothing": smoothing}
+        if visibility is not None:
+            body["visibility"] = visibility
+        return self._call("POST", "/v1/plan", body)
+
+    def create_session(self, *, planner: str = "contingency", config: Doc | None = None,
+                       visibility: Doc | None = None, smoothing: bool = True) -> Doc:
+        """Opens a session → `{"id", "config", ...}`."""
+        body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
+        if visibility is not None:
+            body["visibility"] = visibility
+        return self._call("POST", "/v1/sessions", body)
+
+    def session_plan(self, session_id: str, observation: Doc) -> Doc:
+        return self._call("POST", f"/v1/sessions/{session_id}/plan", observation)
+
+    def session(self, session_id: str) -> Doc:
+        return self._call("GET", f"/v1/sessions/{session_id}")
+
+    def delete_session(self, session_id: str) -> None:
+        self._call("DELETE", f"/v1/sessions/{session_id}")
+
+
+class RestSession:
+    """A simulator session (clients.transport.Session) over REST."""
+
+    def __init__(self, client: RestClient, session_id: str, owns_client: bool = False) -> None:
+        self.client = client
+        self.id = session_id
+        self._owns = owns_client
+
+    def plan(self, obs: Doc) -> Doc:
+        return self.client.session_plan(self.id, obs)
+
+    def close(self) -> None:
+        with contextlib.suppress(ServiceError, httpx.HTTPError):
+            self.client.delete_session(self.id)
+        if self._owns:
+            self.client.close()
+
+
+class RestTransport:
+    """The simulator's transport (clients.transport.Transport) to a running service."""
+
+    def __init__(self, url: str, timeout: float = 10.0) -> None:
+        self.client = RestClient(url, timeout)
+
+    def open_session(self, planner: str, config: Doc, visibility: Doc,
+                     smoothing: bool) -> RestSession:
+        doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
+                                         smoothing=smoothing)
+        return RestSession(self.client, doc["id"])
+
+    def close(self) -> None:
+        self.client.close()
+
+
+# Starting the service -------------------------------------------------------------------------
+
+
+def dockerfile_command(path: Path = DOCKERFILE) -> list[str]:
+    """ENTRYPOINT + CMD of the image (exec or shell form), the last of each stage winning."""
+    entry: list[str] = []
+    cmd: list[str] = []
+    lines = path.read_text().replace("\\\n", " ").splitlines()
+    for line in lines:
+        words = line.strip().split(None, 1)
+        if len(words) != 2 or words[0].upper() not in ("CMD", "ENTRYPOINT", "FROM"):
+            continue
+        instr, rest = words[0].upper(), words[1].strip()
+        if instr == "FROM":
+            entry, cmd = [], []
+            continue
+        args = json.loads(rest) if rest.startswith("[") else shlex.split(rest)
+        if instr == "CMD":
+            cmd = [str(a) for a in args]
+        else:
+            entry = [str(a) for a in args]
+    if not entry + cmd:
+        raise ValueError(f"{path}: no CMD or ENTRYPOINT")
+    return entry + cmd
+
+
+def service_command(host: str, port: int, zenoh_listen: str,
+                    extra: Sequence[str] = ()) -> list[str]:
+    """The image's command with the address flags overridden, ready to run here."""
+    try:
+        base = dockerfile_command()
+    except FileNotFoundError:
+        base = list(DEFAULT_COMMAND)
+    overrides = {"--host": host, "--port": str(port), "--zenoh-listen": zenoh_listen}
+    out: list[str] = []
+    args = iter(base)
+    for arg in args:
+        name = arg.split("=", 1)[0]
+        if name in overrides:
+            if "=" not in arg:
+                next(args, None)
+            out += [name, overrides.pop(name)]
+        else:
+            out.append(arg)
+    for name, value in overrides.items():
+        out += [name, value]
+    out += list(extra)
+    if out[:1] == ["hopeplan"]:
+        out = _resolve_hopeplan() + out[1:]
+    return out
+
+
+def _resolve_hopeplan() -> list[str]:
+    """`hopeplan` of this environment; before the CLI exists, its `serve` is service.main."""
+    if importlib.util.find_spec("clients.cli") is None:
+        return [sys.executable, "-c", "import sys; from service.main import main; "
+                "sys.exit(main(sys.argv[2:]))"]
+    script = Path(sys.executable).parent / "hopeplan"
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("hopeplan")
+    return [found] if found else [sys.executable, "-c",
+                                  "import sys; from clients.cli import main; sys.exit(main())"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class RunningService:
+    """A service started by `start_service`."""
+
+    url: str
+    zenoh: str
+    prefix: str
+    process: subprocess.Popen[bytes]
+    command: list[str]
+    log_path: Path
+    exit_code: int | None = field(default=None)
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def stop(self, timeout: float = 5.0) -> int:
+        """SIGTERM, then wait `timeout` s; raises RuntimeError (after killing) if it hangs."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(5.0)
+                raise RuntimeError(f"the service did not exit within {timeout} s of SIGTERM"
+                                   f"\n{self.log()[-2000:]}") from None
+        self.exit_code = self.process.returncode
+        return self.exit_code
+
+
+@contextlib.contextmanager
+def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
+                  env: Mapping[str, str] | None = None, startup_timeout: float = 60.0,
+                  stop_timeout: float = 5.0, prefix: str = "hopeplan",
+                  zenoh: bool = True) -> Iterator[RunningService]:
+    """Run `hopeplan serve` (the image's command) on free loopback ports until the block ends.
+
+    Waits for `/healthz` and (with `zenoh`) the Zenoh liveliness token; on exit sends SIGTERM
+    and raises RuntimeError if the process does not exit within `stop_timeout` seconds.
+    """
+    port = free_port(host)
+    listen = f"tcp/{host}:{free_port(host)}" if zenoh else "none"
+    extra = list(extra_args)
+    if prefix != "hopeplan":
+        extra += ["--zenoh-prefix", prefix]
+    cmd = service_command(host, port, listen, extra)
+    fd, log_name = tempfile.mkstemp(prefix="hopeplan-serve-", suffix=".log")
+    log_path = Path(log_name)
+    root = str(Path(__file__).resolve().parents[1])
+    child_env = {**os.environ, **(env or {})}
+    child_env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (root, child_env.get("PYTHONPATH", "")) if p)
+    with os.fdopen(fd, "wb") as log_file:
+        proc = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, env=child_env)
+    svc = RunningService(f"http://{host}:{port}", listen if zenoh else "", prefix, proc, cmd,
+                         log_path)
+    try:
+        _wait_ready(svc, startup_timeout, zenoh)
+        yield svc
+    finally:
+        try:
+            svc.stop(stop_timeout)
+        finally:
+            with contextlib.suppress(OSError):
+                log_path.unlink()
+
+
+def _wait_ready(svc: RunningService, timeout: float, zenoh: bool) -> None:
+    end = time.monotonic() + timeout
+    with httpx.Client(timeout=1.0) as http:
+        while True:
+            if svc.process.poll() is not None:
+                raise RuntimeError(f"the service exited with {svc.process.returncode}"
+                                   f"\n{svc.log()[-3000:]}")
+            try:
+                if http.get(f"{svc.url}/healthz").status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > end:
+                raise RuntimeError(f"no /healthz within {timeout} s\n{svc.log()[-3000:]}")
+            time.sleep(0.05)
+    if zenoh:
+        from clients.zenoh_client import wait_alive
+
+        if not wait_alive(svc.zenoh, svc.prefix, max(1.0, end - time.monotonic())):
+            raise RuntimeError(f"no Zenoh liveliness token at {svc.zenoh}\n{svc.log()[-3000:]}")

@@ -1,0 +1,181 @@
+"""A synchronous Zenoh client of `hopeplan serve` and its simulator transport.
+
+    with ZenohClient("tcp/127.0.0.1:7447") as client:
+        plan = client.plan({"t": 0.0, "ego": {"p": 0.0, "v": 14.0}})
+
+Peer mode, multicast scouting off, connecting explicitly to the service's endpoint. Error
+replies raise `clients.rest.ServiceError` with the same `status`/`field` as over REST.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+import uuid
+from collections.abc import Callable
+from typing import Any
+
+import orjson
+import zenoh
+
+from clients.rest import ServiceError
+
+__all__ = ["ZenohClient", "ZenohSession", "ZenohTransport", "open_peer", "wait_alive"]
+
+Doc = dict[str, Any]
+JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+def open_peer(connect: str) -> zenoh.Session:
+    """A peer that connects to `connect` only (no listening, no multicast scouting)."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    return zenoh.open(conf)
+
+
+def wait_alive(connect: str, prefix: str = "hopeplan", timeout: float = 10.0) -> bool:
+    """True once the service's liveliness token `{prefix}/v1/alive` is seen."""
+    end = time.monotonic() + timeout
+    with open_peer(connect) as session:
+        while time.monotonic() < end:
+            replies = session.liveliness().get(f"{prefix}/v1/alive", timeout=1.0)
+            if any(r.ok is not None for r in replies):
+                return True
+            time.sleep(0.05)
+    return False
+
+
+def _encode(doc: Any) -> bytes:
+    """Strict JSON: NaN or infinity raise ValueError here rather than reach the service."""
+    return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
+
+
+class ZenohClient:
+    """`hopeplan serve`'s Zenoh API (CONTRACTS.md) over one Zenoh session."""
+
+    def __init__(self, connect: str, prefix: str = "hopeplan", timeout: float = 10.0) -> None:
+        self.connect = connect
+        self.prefix = prefix
+        self.timeout = timeout
+        self.zenoh = open_peer(connect)
+        self._plan_querier = self.zenoh.declare_querier(
+            f"{prefix}/v1/plan", timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
+
+    def __enter__(self) -> ZenohClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.zenoh.close()
+
+    def alive(self, timeout: float = 1.0) -> bool:
+        replies = self.zenoh.liveliness().get(f"{self.prefix}/v1/alive", timeout=timeout)
+        return any(r.ok is not None for r in replies)
+
+    def request(self, selector: str, payload: bytes | None = None) -> Doc:
+        """One query → the first reply's document; an error reply raises ServiceError."""
+        replies = self.zenoh.get(selector, payload=payload,
+                                   encoding=JSON if payload is not None else None,
+                                   timeout=self.timeout,
+                                   consolidation=zenoh.ConsolidationMode.NONE)
+        return _first(replies, selector, self.timeout)
+
+    def plan(self, observation: Doc, *, planner: str = "contingency",
+             config: Doc | None = None, visibility: Doc | None = None,
+             hidden_lower: float | None = None, smoothing: bool = True) -> Doc:
+        """A stateless plan → PLAN."""
+        body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
+                     "hidden_lower": hidden_lower, "smoothing": smoothing}
+        if visibility is not None:
+            body["visibility"] = visibility
+        return self.plan_raw(_encode(body))
+
+    def plan_raw(self, payload: bytes) -> Doc:
+        replies = self._plan_querier.get(payload=payload, encoding=JSON)
+        return _first(replies, f"{self.prefix}/v1/plan", self.timeout)
+
+    def create_session(self, session_id: str | None = None, *, planner: str = "contingency",
+                       config: Doc | None = None, visibility: Doc | None = None,
+                       smoothing: bool = True) -> Doc:
+        """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`."""
+        body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
+        if visibility is not None:
+            body["visibility"] = visibility
+        sid = session_id or uuid.uuid4().hex
+        return self.request(f"{self.prefix}/v1/sessions/{sid}", _encode(body))
+
+    def session_plan(self, session_id: str, observation: Doc) -> Doc:
+        """One OBS → one PLAN (the queryable on the session's plan key)."""
+        return self.request(f"{self.prefix}/v1/sessions/{session_id}/plan", _encode(observation))
+
+    def session(self, session_id: str) -> Doc:
+        return self.request(f"{self.prefix}/v1/sessions/{session_id}")
+
+    def delete_session(self, session_id: str) -> None:
+        self.request(f"{self.prefix}/v1/sessions/{session_id}?op=delete")
+
+    def publish_observation(self, session_id: str, observation: Doc) -> None:
+        """Publish OBS; the PLAN follows on the session's plan key (see `subscribe_plans`)."""
+        self.zenoh.put(f"{self.prefix}/v1/sessions/{session_id}/observation",
+                         _encode(observation), encoding=JSON)
+
+    def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]) -> Any:
+        """Calls `callback(PLAN)` for each plan published for `session_id` ('*' for all);
+        undeclare the returned subscriber when done."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(orjson.loads(sample.payload.to_bytes()))
+
+        return self.zenoh.declare_subscriber(
+            f"{self.prefix}/v1/sessions/{session_id}/plan", on_sample)
+
+
+def _first(replies: Any, selector: str, timeout: float) -> Doc:
+    for reply in replies:
+        if reply.ok is not None:
+            return orjson.loads(reply.ok.payload.to_bytes())
+        body = reply.err.payload.to_bytes()
+        try:
+            doc = json.loads(body)
+        except ValueError:
+            raise ServiceError(500, body.decode(errors="replace")) from None
+        raise ServiceError.from_body(int(doc.get("status", 500)) if isinstance(doc, dict)
+                                     else 500, doc)
+    raise ServiceError(504, f"{selector}: no reply within {timeout} s", "zenoh")
+
+
+class ZenohSession:
+    """A simulator session (clients.transport.Session) over Zenoh queries."""
+
+    def __init__(self, client: ZenohClient, session_id: str) -> None:
+        self.client = client
+        self.id = session_id
+
+    def plan(self, obs: Doc) -> Doc:
+        return self.client.session_plan(self.id, obs)
+
+    def close(self) -> None:
+        with contextlib.suppress(ServiceError, zenoh.ZError):
+            self.client.delete_session(self.id)
+
+
+class ZenohTransport:
+    """The simulator's transport (clients.transport.Transport) to a running service."""
+
+    def __init__(self, connect_endpoint: str, prefix: str = "hopeplan",
+                 timeout: float = 10.0) -> None:
+        self.client = ZenohClient(connect_endpoint, prefix, timeout)
+
+    def open_session(self, planner: str, config: Doc, visibility: Doc,
+                     smoothing: bool) -> ZenohSession:
+        doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
+                                         smoothing=smoothing)
+        return ZenohSession(self.client, doc["id"])
+
+    def close(self) -> None:
+        self.client.close()

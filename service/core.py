@@ -1,0 +1,116 @@
+"""The planning service behind both transports: sessions, planning workers, deadlines.
+
+REST (`service.app`) and Zenoh (`service.zenoh_node`) both call this with validated request
+models and get PLAN documents as JSON bytes (futures that resolve by the deadline).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections import OrderedDict
+from concurrent.futures import Future
+from typing import Any
+
+from planner import Observation
+from service.convert import PlannerSpec, observation, planner_spec
+from service.errors import ServiceError
+from service.fallback import braking_plan
+from service.schemas import ObservationIn, PlanRequest, SessionCreate
+from service.sessions import SessionStore
+from service.settings import Settings
+from service.workers import PlanPool, encode
+
+_WARM_UP_OBS = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
+                "vehicles": [{"id": "warm-up", "p": 40.0, "v": 5.0}], "fov_end": 50.0}
+
+
+class PlanningService:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.deadline_s = settings.deadline_ms / 1e3
+        self.pool = PlanPool(settings.workers)
+        self.sessions = SessionStore(settings.max_sessions, settings.session_ttl_s,
+                                     lambda s: self.pool.close_session(s.id, s.worker))
+
+    def start(self) -> None:
+        spec = planner_spec("contingency", {}, {"kind": "crest"}, True)
+        self.pool.start(warm_up=(spec, observation(ObservationIn.model_validate(_WARM_UP_OBS))))
+
+    def close(self) -> None:
+        self.pool.close()
+
+    # Requests -------------------------------------------------------------------------------
+
+    def plan(self, req: PlanRequest) -> Future[bytes]:
+        """A stateless plan (validated: raises InvalidInput naming the field)."""
+        spec = _spec(req)
+        obs = observation(req.observation, "observation.")
+        lower = spec.fov_end(obs) if req.hidden_lower is None else req.hidden_lower
+        return self._submit(spec, obs, req.hidden_lower, lower)
+
+    def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
+        """A session; the future resolves once its planner is built on its worker (or raises
+        InvalidInput if the planner refuses the configuration, and the session is gone)."""
+        session = self.sessions.create(_spec(req), self.pool.pin, sid)
+        out: Future[dict[str, Any]] = Future()
+
+        def built(f: Future[None]) -> None:
+            exc = f.exception()
+            if exc is None:
+                out.set_result({"id": session.id, **session.spec.describe()})
+                return
+            with contextlib.suppress(ServiceError):
+                self.sessions.delete(session.id)
+            out.set_exception(exc)
+
+        self.pool.open_session(session.id, session.spec, session.worker).add_done_callback(built)
+        return out
+
+    def session_plan(self, sid: str, obs_in: ObservationIn) -> Future[bytes]:
+        """One observation of a session: 404 unknown, 422 invalid, 409 not newer."""
+        session = self.sessions.get(sid)
+        job = session.advance(observation(obs_in))
+        return self._submit(session.spec, job.obs, job.hidden_lower, job.hidden_lower,
+                            (session.id, session.worker))
+
+    def session_info(self, sid: str) -> dict[str, Any]:
+        return self.sessions.get(sid).info(self.sessions.ttl)
+
+    def delete_session(self, sid: str) -> None:
+        self.sessions.delete(sid)
+
+    def _submit(self, spec: PlannerSpec, obs: Observation, hidden_lower: float | None,
+                fallback_lower: float, session: tuple[str, int] | None = None) -> Future[bytes]:
+        start = time.perf_counter()
+
+        def fallback(reason: str) -> bytes:
+            elapsed = (time.perf_counter() - start) * 1e3
+            return encode(braking_plan(spec.config, obs, fallback_lower,
+                                       f"{reason}; braking at a_min", elapsed))
+
+        return self.pool.plan(spec, obs, hidden_lower, self.deadline_s, fallback, session)
+
+
+_SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}
+_SPECS: OrderedDict[bytes, PlannerSpec] = OrderedDict()
+_SPECS_LOCK = threading.Lock()
+SPEC_CACHE = 256
+
+
+def _spec(req: PlanRequest | SessionCreate) -> PlannerSpec:
+    """The request's planner parts, validated (cached: stateless clients repeat them)."""
+    key = req.__pydantic_serializer__.to_json(req, include=_SPEC_FIELDS, exclude_unset=True)
+    with _SPECS_LOCK:
+        spec = _SPECS.get(key)
+        if spec is not None:
+            _SPECS.move_to_end(key)
+            return spec
+    spec = planner_spec(req.planner, req.config.model_dump(exclude_unset=True),
+                        req.visibility.model_dump(), req.smoothing)
+    with _SPECS_LOCK:
+        _SPECS[key] = spec
+        while len(_SPECS) > SPEC_CACHE:
+            _SPECS.popitem(last=False)
+    return spec

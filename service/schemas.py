@@ -1,0 +1,225 @@
+"""Wire schemas (pydantic v2): unknown fields are an error, numbers must be finite, types strict.
+
+Request models check shapes and types and bound the size of the work a request may ask for;
+physical ranges are checked once more when the request becomes planner objects
+(`service.convert`), so both layers name the offending field.
+
+The configuration model is generated from `planner.PlannerConfig`, so a field added there is
+accepted here without a second list to keep in sync.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, create_model
+
+from planner import Limits, PlannerConfig
+
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
+# Bounds on the work one plan may ask for (the planner's own bounds are far larger).
+MAX_LEVELS = 8
+MAX_BINS = 64
+MAX_SAMPLES = 512
+MAX_TREE_WORK = 131_072          # levels × bins × samples (the default is 20 480)
+MAX_TRAJECTORY_SAMPLES = 5_000   # horizon / dt_out (the default is 250)
+MAX_VEHICLES = 64
+MAX_TABLE_POINTS = 1_000
+SESSION_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+
+
+class Strict(BaseModel):
+    model_config = STRICT
+
+
+class LimitsIn(Strict):
+    """Velocity [m/s] and acceleration [m/s²] bounds; omitted fields keep their defaults."""
+
+    v_max: float = Field(None, description="[m/s], > 0")  # type: ignore[assignment]
+    a_min: float = Field(None, description="[m/s²], < 0")  # type: ignore[assignment]
+    a_max: float = Field(None, description="[m/s²], > 0")  # type: ignore[assignment]
+
+
+_BOUNDS = {"levels": MAX_LEVELS, "bins": MAX_BINS, "samples": MAX_SAMPLES}
+
+
+def _config_model() -> type[Strict]:
+    base = PlannerConfig()
+    spec: dict[str, Any] = {}
+    for f in fields(PlannerConfig):
+        default = getattr(base, f.name)
+        if isinstance(default, Limits):
+            spec[f.name] = (LimitsIn | None, None)
+        elif isinstance(default, bool):
+            spec[f.name] = (bool, default)
+        elif isinstance(default, int):
+            spec[f.name] = (Annotated[int, Field(ge=1, le=_BOUNDS.get(f.name, 10**6))], default)
+        elif isinstance(default, float):
+            spec[f.name] = (float, default)
+        else:  # pragma: no cover - a new kind of field needs a wire type here
+            raise TypeError(f"no wire type for PlannerConfig.{f.name}")
+    model = create_model("ConfigIn", __base__=Strict, __doc__=(
+        "Planner configuration; every field optional, the paper's values as defaults "
+        "(see `GET /v1/defaults`)."), **spec)
+    return model
+
+
+ConfigIn = _config_model()
+
+
+class CrestIn(Strict):
+    """The paper's crest: range `r_max` shrinking to `r_crest` near `p_crest` [m]."""
+
+    kind: Literal["crest"] = "crest"
+    r_max: float = 50.0
+    r_crest: float = 15.0
+    p_crest: float = 50.0
+
+
+class RangeIn(Strict):
+    """A constant sensor range `r` [m]."""
+
+    kind: Literal["range"]
+    r: float = 50.0
+
+
+Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class TableIn(Strict):
+    """Piecewise linear `fov_end(p_ego)` through `[p_ego, fov_end]` points."""
+
+    kind: Literal["table"]
+    points: Annotated[list[Point], Field(min_length=1, max_length=MAX_TABLE_POINTS)]
+
+
+def _visibility_kind(value: Any) -> str | None:
+    if isinstance(value, dict):
+        kind = value.get("kind", "crest")
+        return kind if isinstance(kind, str) else None
+    return getattr(value, "kind", None)
+
+
+VisibilityIn = Annotated[
+    Annotated[CrestIn, Tag("crest")] | Annotated[RangeIn, Tag("range")]
+    | Annotated[TableIn, Tag("table")],
+    Discriminator(_visibility_kind, custom_error_type="visibility_kind",
+                  custom_error_message="must be one of 'crest', 'range', 'table'"),
+]
+
+PlannerName = Literal["hope_only", "safety_filter", "contingency"]
+
+
+class EgoIn(Strict):
+    p: float = Field(description="front position [m]")
+    v: float = Field(description="velocity [m/s]")
+    a: float = Field(0.0, description="acceleration [m/s²]")
+
+
+class VehicleIn(Strict):
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    p: float = Field(description="rear position [m]")
+    v: float = Field(description="velocity [m/s]")
+
+
+class ObservationIn(Strict):
+    """OBS: what the ego knows at time `t` [s]."""
+
+    t: float
+    ego: EgoIn
+    vehicles: Annotated[list[VehicleIn], Field(max_length=MAX_VEHICLES)] = []
+    fov_end: float | None = Field(None, description="end of the view [m]; else from the model")
+
+
+class PlanRequest(Strict):
+    """A stateless plan request."""
+
+    planner: PlannerName = "contingency"
+    config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
+    visibility: VisibilityIn = Field(default_factory=CrestIn)
+    observation: ObservationIn
+    hidden_lower: float | None = Field(
+        None, description="lowest position a hidden participant may occupy [m]; "
+                          "null: the hidden set starts at fov_end")
+    smoothing: bool = True
+
+
+class SessionCreate(Strict):
+    """Opens a planning session that keeps the hidden-participant tracker between calls."""
+
+    planner: PlannerName = "contingency"
+    config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
+    visibility: VisibilityIn = Field(default_factory=CrestIn)
+    smoothing: bool = True
+
+
+# Responses (documentation; the service writes these documents itself) -------------------
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+
+
+class TrajectoryOut(BaseModel):
+    dt: float
+    t: list[float]
+    p: list[float]
+    v: list[float]
+    a: list[float]
+    j: list[float]
+
+
+class HiddenOut(BaseModel):
+    lower: float | None = Field(description="null when nothing can hide")
+
+
+class StatsOut(BaseModel):
+    plan_ms: float
+    levels: list[dict[str, int]]
+
+
+class PlanOut(BaseModel):
+    """PLAN: the served trajectory from `t0` over the horizon."""
+
+    status: Literal["nominal", "fallback", "intervention"]
+    t0: float
+    reason: str = ""
+    trajectory: TrajectoryOut
+    smoothing: dict[str, Any]
+    hidden: HiddenOut
+    stats: StatsOut
+
+
+class SessionOut(BaseModel):
+    id: str
+    config: dict[str, Any]
+    planner: PlannerName
+    visibility: dict[str, Any]
+    smoothing: bool
+
+
+class HiddenSetOut(BaseModel):
+    lower: float | None = Field(description="null: nothing can hide (or nothing tracked yet)")
+    intervals: list[list[float | None]] = Field(description="[lo, hi]; hi null for infinity")
+    t: float | None
+
+
+class SessionInfo(SessionOut):
+    t: float | None = Field(description="time of the last observation, null before the first")
+    hidden: HiddenSetOut | None
+    expires_in: float = Field(description="seconds until the session expires unless used")
+
+
+class ErrorItem(BaseModel):
+    field: str
+    message: str
+
+
+class ErrorOut(BaseModel):
+    status: int
+    detail: str
+    field: str
+    errors: list[ErrorItem]

@@ -1,0 +1,139 @@
+"""Planning sessions: the hidden-participant tracker lives here, in the service's process.
+
+Each session wraps a `planner.PlanningSession` whose planner only records what to plan: the
+session advances its tracker (and checks that `t` increases) exactly as in-process, and the plan
+itself is computed by a worker from `(spec, observation, hidden_lower)`.
+"""
+
+from __future__ import annotations
+
+import math
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from planner import ConfigError, Observation, PlanningSession
+from service.convert import PlannerSpec
+from service.errors import Conflict, NotFound, Unavailable
+
+
+@dataclass(frozen=True, slots=True)
+class PlanJob:
+    """What a worker plans: the observation and the hidden set's lower bound [m]."""
+
+    obs: Observation
+    hidden_lower: float
+
+
+class _RecordingPlanner:
+    """Stands in for the session's planner (which lives in its worker): `plan` returns the job
+    instead of computing it. Building a real planner here would cost its smoothing QP's set-up
+    in this process."""
+
+    def __init__(self, spec: PlannerSpec) -> None:
+        self.config = spec.config
+        self.visibility = spec.visibility
+        self.fov_end = spec.fov_end
+
+    def plan(self, obs: Observation, hidden_lower: float | None = None) -> PlanJob:
+        return PlanJob(obs, self.fov_end(obs) if hidden_lower is None else float(hidden_lower))
+
+
+class ServiceSession:
+    def __init__(self, sid: str, spec: PlannerSpec, worker: int) -> None:
+        self.id = sid
+        self.spec = spec
+        self.worker = worker
+        self._session = PlanningSession(_RecordingPlanner(spec))  # type: ignore[arg-type]
+        self._lock = threading.Lock()
+        self.last_used = time.monotonic()
+
+    def advance(self, obs: Observation) -> PlanJob:
+        """Update the tracker with `obs`; 409 (nothing changes) unless `t` increases."""
+        with self._lock:
+            try:
+                job = self._session.step(obs)
+            except ConfigError as exc:
+                raise Conflict(exc.field, exc.reason) from None
+            self.last_used = time.monotonic()
+        return job  # type: ignore[return-value]
+
+    def info(self, ttl: float) -> dict[str, Any]:
+        with self._lock:
+            tracker = self._session.tracker
+            hidden = None
+            if tracker is not None:
+                raw = tracker.to_dict()
+                hidden = {"lower": _finite(raw["lower"]),
+                          "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
+                          "t": raw["t"]}
+            return {"id": self.id, **self.spec.describe(), "t": self._session.last_t,
+                    "hidden": hidden,
+                    "expires_in": max(0.0, ttl - (time.monotonic() - self.last_used))}
+
+
+def _finite(x: Any) -> Any:
+    return x if x is None or math.isfinite(x) else None
+
+
+class SessionStore:
+    """Sessions by id, each expiring `ttl` seconds after its last use; at most `capacity`.
+
+    `on_close(session)` is called for every session that is deleted or expires.
+    """
+
+    def __init__(self, capacity: int, ttl: float,
+                 on_close: Callable[[ServiceSession], None] = lambda s: None) -> None:
+        self.capacity = capacity
+        self.ttl = ttl
+        self._on_close = on_close
+        self._sessions: dict[str, ServiceSession] = {}
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._sessions)
+
+    def create(self, spec: PlannerSpec, worker: Callable[[], int],
+               sid: str | None = None) -> ServiceSession:
+        """A new session (id `sid`, else a fresh one) on the worker `worker()` picks."""
+        with self._lock:
+            expired = self._purge()
+            if sid is not None and sid in self._sessions:
+                raise Conflict("id", f"session {sid!r} exists already")
+            if len(self._sessions) >= self.capacity:
+                raise Unavailable("sessions", f"the maximum of {self.capacity} sessions is "
+                                              "reached; delete one or wait for one to expire")
+            sid = sid or secrets.token_hex(8)
+            session = self._sessions[sid] = ServiceSession(sid, spec, worker())
+        for s in expired:
+            self._on_close(s)
+        return session
+
+    def get(self, sid: str) -> ServiceSession:
+        expired = None
+        with self._lock:
+            session = self._sessions.get(sid)
+            if session is not None and time.monotonic() - session.last_used > self.ttl:
+                expired = self._sessions.pop(sid)
+                session = None
+        if expired is not None:
+            self._on_close(expired)
+        if session is None:
+            raise NotFound("id", f"no session {sid!r}")
+        return session
+
+    def delete(self, sid: str) -> None:
+        session = self.get(sid)
+        with self._lock:
+            removed = self._sessions.pop(sid, None) is session
+        if removed:
+            self._on_close(session)
+
+    def _purge(self) -> list[ServiceSession]:
+        """Remove the expired sessions (lock held); the caller reports them closed."""
+        now = time.monotonic()
+        gone = [k for k, s in self._sessions.items() if now - s.last_used > self.ttl]
+        return [self._sessions.pop(k) for k in gone]

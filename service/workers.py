@@ -1,0 +1,394 @@
+"""Planning workers: CPU-bound plans run in child processes, so they never hold the GIL that
+the HTTP and Zenoh transports of the service need.
+
+Each session is pinned to one worker, which keeps that session's own `Planner` (its smoothing
+QP warm-starts from the session's previous solution, so a session's plans depend on its own
+history only — exactly as in-process). Stateless plans go to any free worker, which keeps a
+small cache of planners by configuration.
+
+`PlanPool.plan` returns a future that always resolves by the job's deadline: to the PLAN
+document (JSON bytes, encoded in the worker) or, when the deadline passes first or the worker
+fails, to the caller's fallback. A worker whose plan was abandoned finishes it (its result is
+dropped) and is then reused. `workers=0` plans in one thread of this process instead (for
+comparison: that is what starves the transports).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import itertools
+import logging
+import multiprocessing
+import signal
+import threading
+import time
+from collections import OrderedDict, deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+import numpy as np
+import orjson
+
+from planner import ConfigError, Observation, Planner
+from service.convert import PlannerSpec
+from service.errors import InvalidInput, ServiceError, Unavailable
+
+log = logging.getLogger("hopeplan.workers")
+
+PLANNER_CACHE = 16
+
+
+def encode(doc: dict[str, Any]) -> bytes:
+    """Compact JSON; floats in their shortest exact form."""
+    return orjson.dumps(doc)
+
+
+class _WorkerState:
+    """What one worker holds: the planners of its sessions and a cache for stateless plans."""
+
+    def __init__(self) -> None:
+        self.sessions: dict[str, Planner] = {}
+        self.cache: OrderedDict[str, Planner] = OrderedDict()
+
+    def _cached(self, spec: PlannerSpec) -> Planner:
+        planner = self.cache.get(spec.key)
+        if planner is None:
+            planner = self.cache[spec.key] = spec.build()
+            while len(self.cache) > PLANNER_CACHE:
+                self.cache.popitem(last=False)
+        else:
+            self.cache.move_to_end(spec.key)
+        return planner
+
+    def handle(self, msg: tuple[Any, ...]) -> tuple[bool, Any] | None:
+        """One message → `(ok, payload)` (None for messages without a reply)."""
+        kind = msg[0]
+        if kind == "close":
+            self.sessions.pop(msg[1], None)
+            return None
+        try:
+            if kind == "open":
+                _, sid, spec = msg
+                self.sessions[sid] = spec.build()
+                return True, b""
+            _, sid, spec, obs, hidden_lower = msg
+            if sid is None:
+                planner = self._cached(spec)
+            else:
+                planner = self.sessions.get(sid)
+                if planner is None:  # e.g. this worker replaced a failed one
+                    planner = self.sessions[sid] = spec.build()
+            return True, _plan_json(planner, obs, hidden_lower)
+        except ConfigError as exc:
+            return False, (exc.field, exc.reason)
+        except Exception as exc:  # reported to the caller, who serves the fallback
+            return False, ("", f"{type(exc).__name__}: {exc}")
+
+
+def _plan_json(planner: Planner, obs: Observation, hidden_lower: float | None) -> bytes:
+    """The PLAN document as JSON; a non-finite trajectory is an error (the caller falls back)."""
+    plan = planner.plan(obs, hidden_lower=hidden_lower)
+    tr = plan.trajectory
+    if not all(np.isfinite(x).all() for x in (tr.t, tr.p, tr.v, tr.a, tr.j)):
+        raise ArithmeticError("the planner returned a non-finite trajectory")
+    return encode(plan.to_dict())
+
+
+def _worker_main(conn: Connection) -> None:
+    """A child process: handle messages until told to stop (None) or orphaned."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    state = _WorkerState()
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        job_id, body = msg
+        reply = state.handle(body)
+        if reply is not None:
+            conn.send((job_id, *reply))
+
+
+@dataclass(eq=False)
+class _Job:
+    job_id: int
+    body: tuple[Any, ...]
+    deadline: float
+    timeout: float
+    fallback: Callable[[str], bytes] | None  # None: an `open`, which fails instead
+    future: Future[Any] = field(default_factory=Future)
+    done: bool = False
+
+
+class _Worker:
+    def __init__(self, ctx: Any) -> None:
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True,
+                                   name="hopeplan-planner")
+        self.process.start()
+        child.close()
+        self.busy: _Job | None = None
+        self.queue: deque[_Job] = deque()
+        self.pinned = 0
+
+    def send(self, msg: Any) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self.conn.send(msg)
+
+
+class PlanPool:
+    """Planning workers with session affinity and per-job deadlines."""
+
+    def __init__(self, workers: int) -> None:
+        if workers < 0:
+            raise ValueError("workers must be ≥ 0")
+        self.n_workers = workers
+        self._ctx = multiprocessing.get_context("spawn")
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self._deadlines: list[tuple[float, int, _Job]] = []
+        self._ids = itertools.count()
+        self._workers: list[_Worker] = []
+        self._shared: deque[_Job] = deque()
+        self._closed = False
+        self._threads: list[threading.Thread] = []
+        self._inline: ThreadPoolExecutor | None = None
+        self._inline_state = _WorkerState()
+        self._wake_r: Connection | None = None
+        self._wake_w: Connection | None = None
+
+    # Life cycle -----------------------------------------------------------------------------
+
+    def start(self, warm_up: tuple[PlannerSpec, Observation] | None = None) -> None:
+        """Start the workers; with `warm_up`, plan it once on each (so none starts cold)."""
+        if self.n_workers == 0:
+            self._inline = ThreadPoolExecutor(1, thread_name_prefix="hopeplan-plan")
+        else:
+            self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
+            self._workers = [_Worker(self._ctx) for _ in range(self.n_workers)]
+            self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
+                                                  name="hopeplan-pool-reader"))
+        self._threads.append(threading.Thread(target=self._deadline_loop, daemon=True,
+                                              name="hopeplan-pool-deadlines"))
+        for t in self._threads:
+            t.start()
+        if warm_up is not None:
+            spec, obs = warm_up
+            futures = [self._submit(("plan", None, spec, obs, None), 300.0, _no_fallback, i)
+                       for i in range(max(self.n_workers, 1))]
+            for f in futures:
+                f.result()
+
+    def close(self, timeout: float = 3.0) -> None:
+        """Fail what is queued or running (fallbacks), stop the workers, join the threads."""
+        with self._cond:
+            if self._closed:
+                return
+            self._closed = True
+            jobs = list(self._shared) + [j for w in self._workers for j in w.queue]
+            jobs += [w.busy for w in self._workers if w.busy is not None]
+            self._shared.clear()
+            for w in self._workers:
+                w.queue.clear()
+            self._cond.notify_all()
+        for job in jobs:
+            self._finish(job, None, "the service is stopping")
+        for w in self._workers:
+            w.send(None)
+        if self._wake_w is not None:
+            with contextlib.suppress(OSError):
+                self._wake_w.send(None)
+        end = time.monotonic() + timeout
+        for w in self._workers:
+            w.process.join(max(0.0, end - time.monotonic()))
+            if w.process.is_alive():
+                w.process.terminate()
+                w.process.join(1.0)
+        for t in self._threads:
+            t.join(max(0.1, end - time.monotonic()))
+        if self._inline is not None:
+            self._inline.shutdown(wait=True, cancel_futures=True)
+        for w in self._workers:
+            w.conn.close()
+        for c in (self._wake_r, self._wake_w):
+            if c is not None:
+                c.close()
+
+    # Sessions -------------------------------------------------------------------------------
+
+    def pin(self) -> int:
+        """The worker for a new session: the one with the fewest sessions."""
+        with self._lock:
+            if not self._workers:
+                return 0
+            w = min(self._workers, key=lambda w: w.pinned)
+            w.pinned += 1
+            return self._workers.index(w)
+
+    def open_session(self, sid: str, spec: PlannerSpec, worker: int,
+                     timeout: float = 60.0) -> Future[None]:
+        """Build the session's planner on its worker; the future raises InvalidInput if the
+        planner refuses the configuration."""
+        return self._submit(("open", sid, spec), timeout, None, worker)
+
+    def close_session(self, sid: str, worker: int) -> None:
+        if self._inline is not None:
+            self._inline.submit(self._inline_state.handle, ("close", sid))
+            return
+        with self._lock:
+            if self._closed:
+                return
+            w = self._workers[worker]
+            w.pinned = max(0, w.pinned - 1)
+            w.send((-1, ("close", sid)))
+
+    # Plans ----------------------------------------------------------------------------------
+
+    def plan(self, spec: PlannerSpec, obs: Observation, hidden_lower: float | None,
+             timeout: float, fallback: Callable[[str], bytes],
+             session: tuple[str, int] | None = None) -> Future[bytes]:
+        """Plan `obs` (for `session` = (id, worker), on its worker with its planner); the future
+        resolves within `timeout` seconds, to `fallback(reason)` if the plan is late."""
+        sid, worker = session if session is not None else (None, None)
+        return self._submit(("plan", sid, spec, obs, hidden_lower), timeout, fallback, worker)
+
+    def _submit(self, body: tuple[Any, ...], timeout: float,
+                fallback: Callable[[str], bytes] | None, worker: int | None) -> Future[Any]:
+        job = _Job(next(self._ids), body, time.monotonic() + timeout, timeout, fallback)
+        with self._cond:
+            closed = self._closed
+            if not closed:
+                heapq.heappush(self._deadlines, (job.deadline, job.job_id, job))
+                self._cond.notify()
+                if self._inline is not None:
+                    self._inline.submit(self._run_inline, job)
+                elif worker is not None:
+                    w = self._workers[worker]
+                    w.queue.append(job)
+                    self._pump(w)
+                else:
+                    idle = next((w for w in self._workers if w.busy is None and not w.queue),
+                                None)
+                    self._shared.append(job)
+                    if idle is not None:
+                        self._pump(idle)
+        if closed:
+            self._finish(job, None, "the service is stopping")
+        return job.future
+
+    def _pump(self, w: _Worker) -> None:
+        """Give a free worker its oldest live job, else the oldest shared one (lock held)."""
+        if w.busy is not None:
+            return
+        for queue in (w.queue, self._shared):
+            while queue:
+                job = queue.popleft()
+                if not job.done:
+                    w.busy = job
+                    w.send((job.job_id, job.body))
+                    return
+
+    def _run_inline(self, job: _Job) -> None:
+        if job.done:
+            return
+        reply = self._inline_state.handle(job.body)
+        if reply is not None:
+            self._reply(job, *reply)
+
+    def _reply(self, job: _Job, ok: bool, payload: Any) -> None:
+        if ok:
+            self._finish(job, payload, "")
+        else:
+            field, reason = payload
+            self._finish(job, None, f"planning failed: {reason}", InvalidInput(
+                f"config.{field}" if field and not field.startswith("visibility") else
+                field or "config", reason))
+
+    def _finish(self, job: _Job, result: Any, reason: str,
+                error: ServiceError | None = None) -> None:
+        """Resolve a job once: with its result, else with its fallback (or an error)."""
+        with self._lock:
+            if job.done:
+                return
+            job.done = True
+        if result is not None:
+            job.future.set_result(None if job.fallback is None else result)
+            return
+        if job.fallback is None:
+            job.future.set_exception(error or Unavailable("planner", reason))
+            return
+        try:
+            job.future.set_result(job.fallback(reason))
+        except Exception as exc:
+            job.future.set_exception(exc)
+
+    # Threads --------------------------------------------------------------------------------
+
+    def _deadline_loop(self) -> None:
+        while True:
+            with self._cond:
+                while not self._closed and (
+                        not self._deadlines or self._deadlines[0][0] > time.monotonic()):
+                    if self._deadlines:
+                        self._cond.wait(self._deadlines[0][0] - time.monotonic())
+                    else:
+                        self._cond.wait()
+                if self._closed:
+                    return
+                _, _, job = heapq.heappop(self._deadlines)
+            if not job.done:
+                self._finish(job, None, f"planning missed its deadline of "
+                                        f"{job.timeout * 1e3:g} ms")
+
+    def _read_loop(self) -> None:
+        wake = self._wake_r
+        if wake is None:
+            return
+        while True:
+            with self._lock:
+                if self._closed:
+                    return
+                conns = {w.conn: w for w in self._workers}
+            for conn in wait([*conns, wake], timeout=1.0):
+                if conn is wake:
+                    return
+                worker = conns[conn]
+                try:
+                    job_id, ok, payload = conn.recv()
+                except (EOFError, OSError):
+                    self._replace(worker)
+                    continue
+                with self._lock:
+                    job = worker.busy
+                    worker.busy = None
+                    if not self._closed:
+                        self._pump(worker)
+                if job is not None and job.job_id == job_id:
+                    self._reply(job, ok, payload)
+
+    def _replace(self, dead: _Worker) -> None:
+        """A worker died: fail its job, start another in its place (sessions rebuild there)."""
+        log.error("planning worker %s exited with %s", dead.process.pid, dead.process.exitcode)
+        with self._lock:
+            if self._closed:
+                return
+            job, dead.busy = dead.busy, None
+            fresh = _Worker(self._ctx)
+            fresh.queue, fresh.pinned = dead.queue, dead.pinned
+            self._workers[self._workers.index(dead)] = fresh
+            self._pump(fresh)
+        dead.conn.close()
+        if job is not None:
+            self._finish(job, None, "the planning worker failed")
+
+
+def _no_fallback(reason: str) -> bytes:
+    raise Unavailable("planner", reason)
+
+

@@ -1,0 +1,242 @@
+"""The Zenoh node of the planning service (eclipse-zenoh 1.x, peer mode), same JSON documents
+as REST.
+
+Key expressions under the prefix `P` (default `hopeplan`):
+
+- queryable `P/v1/plan`: stateless plan request → PLAN, or an error reply;
+- queryable `P/v1/sessions/{id}`: a session-create payload → `{"id", "config", ...}` (the
+  client picks the id); without payload → the session's state; selector `?op=delete` → deletes;
+- subscriber `P/v1/sessions/{id}/observation` (OBS) → PLAN published on `P/v1/sessions/{id}/plan`
+  (an invalid OBS is answered with an error document on `P/v1/sessions/{id}/error`);
+- queryable `P/v1/sessions/{id}/plan`: one OBS → one PLAN;
+- liveliness token `P/v1/alive` while the node serves.
+
+Error replies and documents are the REST error documents (`status` is the HTTP code).
+Each queryable and the subscriber is drained by its own thread; plans run in the service's
+workers and are answered from their completion callbacks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import re
+import threading
+from collections.abc import Callable, Iterable
+from concurrent.futures import Future
+from typing import Any
+
+import zenoh
+from pydantic import TypeAdapter, ValidationError
+
+from service.core import PlanningService
+from service.errors import InvalidInput, PayloadTooLarge, ServiceError, from_validation
+from service.schemas import SESSION_ID_PATTERN, ObservationIn, PlanRequest, SessionCreate
+from service.settings import Settings
+
+log = logging.getLogger("hopeplan.zenoh")
+
+JSON = zenoh.Encoding.APPLICATION_JSON
+_PLAN_REQUEST = TypeAdapter(PlanRequest)
+_SESSION_CREATE = TypeAdapter(SessionCreate)
+_OBSERVATION = TypeAdapter(ObservationIn)
+_ID = re.compile(SESSION_ID_PATTERN)
+
+
+def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
+                 multicast: bool = False) -> zenoh.Config:
+    """A peer-mode configuration; multicast scouting off unless asked for."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    listen, connect = list(listen), list(connect)
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+        conf.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}))
+    return conf
+
+
+def _error_body(exc: ServiceError) -> bytes:
+    return json.dumps(exc.to_dict()).encode()
+
+
+class ZenohNode:
+    def __init__(self, service: PlanningService, settings: Settings) -> None:
+        self.service = service
+        self.settings = settings
+        self.prefix = settings.zenoh_prefix
+        self._session: zenoh.Session | None = None
+        self._declared: list[Any] = []
+        self._threads: list[threading.Thread] = []
+        self._token: zenoh.LivelinessToken | None = None
+
+    # Life cycle -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        s = self.settings
+        connect = [e for e in s.zenoh_connect.split(",") if e]
+        self._session = zenoh.open(zenoh_config([s.zenoh_listen], connect, s.zenoh_multicast))
+        p = self.prefix
+        for key, handle, kind in (
+                (f"{p}/v1/plan", self._on_plan, "queryable"),
+                (f"{p}/v1/sessions/*", self._on_session, "queryable"),
+                (f"{p}/v1/sessions/*/plan", self._on_session_plan, "queryable"),
+                (f"{p}/v1/sessions/*/observation", self._on_observation, "subscriber")):
+            if kind == "queryable":
+                entity = self._session.declare_queryable(key)
+            else:
+                entity = self._session.declare_subscriber(key)
+            self._declared.append(entity)
+            thread = threading.Thread(target=self._drain, args=(entity.handler, handle),
+                                      name=f"hopeplan-zenoh-{key}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        self._token = self._session.liveliness().declare_token(f"{p}/v1/alive")
+
+    def close(self) -> None:
+        """Withdraw the token, undeclare everything, join the handler threads, close."""
+        if self._session is None:
+            return
+        if self._token is not None:
+            self._token.undeclare()
+        for entity in self._declared:
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        for thread in self._threads:
+            thread.join(5.0)
+        self._session.close()
+        for thread in self._threads:
+            thread.join(1.0)
+        self._declared.clear()
+        self._session = None
+
+    def _drain(self, handler: Any, handle: Callable[[Any], None]) -> None:
+        for item in handler:
+            try:
+                handle(item)
+            except Exception:
+                log.exception("zenoh handler failed")
+
+    # Helpers --------------------------------------------------------------------------------
+
+    def _session_id(self, key: str, suffix: str = "") -> str:
+        head = f"{self.prefix}/v1/sessions/"
+        sid = key[len(head):len(key) - len(suffix)] if key.startswith(head) else ""
+        if not _ID.match(sid):
+            raise InvalidInput("id", f"must match {SESSION_ID_PATTERN}")
+        return sid
+
+    def _payload(self, payload: zenoh.ZBytes | None) -> bytes:
+        data = b"" if payload is None else payload.to_bytes()
+        if len(data) > self.settings.max_body_bytes:
+            raise PayloadTooLarge("body", f"is larger than {self.settings.max_body_bytes} bytes")
+        return data
+
+    def _answer(self, query: zenoh.Query, work: Callable[[], Future[Any] | bytes]) -> None:
+        """Reply to `query` with what `work` gives (now or when its future is done)."""
+        key = str(query.key_expr)
+        try:
+            result = work()
+        except ValidationError as exc:
+            self._reply_err(query, from_validation(list(exc.errors())))
+            return
+        except ServiceError as exc:
+            self._reply_err(query, exc)
+            return
+        if isinstance(result, bytes):
+            self._reply(query, key, result)
+            return
+        result.add_done_callback(lambda f: self._reply_future(query, key, f))
+
+    def _reply_future(self, query: zenoh.Query, key: str, future: Future[Any]) -> None:
+        try:
+            result = future.result()
+            body = result if isinstance(result, bytes) else json.dumps(result).encode()
+        except ServiceError as exc:
+            self._reply_err(query, exc)
+            return
+        except Exception as exc:
+            log.exception("plan failed")
+            self._reply_err(query, ServiceError("plan", f"failed: {type(exc).__name__}"))
+            return
+        self._reply(query, key, body)
+
+    def _reply(self, query: zenoh.Query, key: str, body: bytes) -> None:
+        try:
+            query.reply(key, body, encoding=JSON)
+        except zenoh.ZError:
+            log.warning("could not reply on %s", key)
+        finally:
+            query.drop()
+
+    def _reply_err(self, query: zenoh.Query, exc: ServiceError) -> None:
+        try:
+            query.reply_err(_error_body(exc), encoding=JSON)
+        except zenoh.ZError:
+            log.warning("could not send an error reply")
+        finally:
+            query.drop()
+
+    def _put(self, key: str, body: bytes) -> None:
+        session = self._session
+        if session is None:
+            return
+        try:
+            session.put(key, body, encoding=JSON)
+        except zenoh.ZError:
+            log.warning("could not publish on %s", key)
+
+    # Handlers -------------------------------------------------------------------------------
+
+    def _on_plan(self, query: zenoh.Query) -> None:
+        self._answer(query, lambda: self.service.plan(
+            _PLAN_REQUEST.validate_json(self._payload(query.payload) or b"null")))
+
+    def _on_session(self, query: zenoh.Query) -> None:
+        def work() -> Future[Any] | bytes:
+            sid = self._session_id(str(query.key_expr))
+            data = self._payload(query.payload)
+            if data:
+                return self.service.create_session(_SESSION_CREATE.validate_json(data), sid)
+            if query.parameters.get("op") == "delete":
+                self.service.delete_session(sid)
+                return json.dumps({"id": sid, "deleted": True}).encode()
+            return json.dumps(self.service.session_info(sid)).encode()
+
+        self._answer(query, work)
+
+    def _on_session_plan(self, query: zenoh.Query) -> None:
+        def work() -> Future[bytes]:
+            sid = self._session_id(str(query.key_expr), "/plan")
+            obs = _OBSERVATION.validate_json(self._payload(query.payload) or b"null")
+            return self.service.session_plan(sid, obs)
+
+        self._answer(query, work)
+
+    def _on_observation(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        suffix = "/observation"
+        head = key[: -len(suffix)]
+        try:
+            sid = self._session_id(key, suffix)
+            obs = _OBSERVATION.validate_json(self._payload(sample.payload) or b"null")
+            future = self.service.session_plan(sid, obs)
+        except ValidationError as exc:
+            self._put(f"{head}/error", _error_body(from_validation(list(exc.errors()))))
+            return
+        except ServiceError as exc:
+            self._put(f"{head}/error", _error_body(exc))
+            return
+        future.add_done_callback(lambda f: self._publish_plan(f"{head}/plan", f))
+
+    def _publish_plan(self, key: str, future: Future[bytes]) -> None:
+        try:
+            body = future.result()
+        except Exception:
+            log.exception("plan failed")
+            return
+        self._put(key, body)
