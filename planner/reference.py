@@ -304,7 +304,7 @@ def brake_segment(p0: float, v0: float, a_min: float, T: float) -> RefSegment:
 # Checks and cost ------------------------------------------------------------------------------
 
 
-class _Recorder:
+class Recorder:
     """Compares numbers with thresholds and notes the ones that are too close to call."""
 
     def __init__(self) -> None:
@@ -316,7 +316,7 @@ class _Recorder:
         return value >= bound
 
 
-def feasible(seg: RefSegment, cfg: PlannerConfig, rec: _Recorder) -> bool:
+def feasible(seg: RefSegment, cfg: PlannerConfig, rec: Recorder) -> bool:
     lim = cfg.ego_limits
     lo, hi = 0.0, seg.tau1
     v_lo, v_hi = poly_min(seg.vel_poly, lo, hi), poly_max(seg.vel_poly, lo, hi)
@@ -349,7 +349,7 @@ def segment_cost(seg: RefSegment, a_prev: float, cfg: PlannerConfig) -> float:
 
 
 def hope(seg: RefSegment, start: float, world: World, cfg: PlannerConfig,
-         rec: _Recorder) -> bool:
+         rec: Recorder) -> bool:
     """Exact: no contact with any seen participant moving at constant velocity."""
     ok = True
     for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
@@ -378,7 +378,7 @@ def stop_position(p: float, v: float, a: float, t_hold: float, cfg: PlannerConfi
 
 
 def prepare(seg: RefSegment, start: float, h_parent: float, world: World, cfg: PlannerConfig,
-            vis: Visibility, rec: _Recorder) -> tuple[bool, float]:
+            vis: Visibility, rec: Recorder) -> tuple[bool, float]:
     """From every planning instant: hold one cycle, brake; clear of the hoped-for world."""
     lim, env = cfg.ego_limits, cfg.env_limits
     h = max(h_parent, world.h0)
@@ -396,7 +396,7 @@ def prepare(seg: RefSegment, start: float, h_parent: float, world: World, cfg: P
     return ok, h
 
 
-def first_level(seg: RefSegment, world: World, cfg: PlannerConfig, rec: _Recorder) -> bool:
+def first_level(seg: RefSegment, world: World, cfg: PlannerConfig, rec: Recorder) -> bool:
     """The first segment, then braking at once, against every evolution from now (exact)."""
     lim, env = cfg.ego_limits, cfg.env_limits
     p, v, _ = seg.end()
@@ -446,7 +446,7 @@ class ReferenceResult:
     ambiguities: list[str] = field(default_factory=list)
 
 
-def _prune(cands: list[Node], bins: int, rec: _Recorder) -> list[Node]:
+def _prune(cands: list[Node], bins: int, rec: Recorder) -> list[Node]:
     """Cheapest candidate per bin of end velocity over `[min, max]` of the candidates'."""
     if not cands:
         return []
@@ -491,7 +491,7 @@ def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerCo
                    vis: Visibility, checks: Checks) -> ReferenceResult:
     """The tree of `planner.tree.build_tree`, one candidate at a time, in scalar math."""
     lim = cfg.ego_limits
-    rec = _Recorder()
+    rec = Recorder()
     parents = [Node(None, None, 0.0, world.h0, (float(p0), float(v0), float(a0)))]
     stats: list[LevelStats] = []
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):

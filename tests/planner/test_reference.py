@@ -19,12 +19,15 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from planner import reference as ref
-from planner.config import PlannerConfig
+from planner.config import ENV_DEFAULT, Limits, PlannerConfig
 from planner.segments import Segments, quartic_actions, quartic_coefficients
 from planner.tree import CONTINGENCY, HOPE_ONLY, World, build_tree, check_first_level, check_hope
 from planner.visibility import CrestVisibility, RangeVisibility
 
 CREST = CrestVisibility()
+# The paper's others brake harder than the ego (closed-form breakpoint gaps in planner.reach);
+# gentler ones take the general piecewise-quadratic path and allow mid-trace contacts.
+ENVS = st.sampled_from([ENV_DEFAULT, Limits(20.0, -5.0, 3.0), Limits(20.0, -3.0, 3.0)])
 
 
 def fast_end_states(result) -> list[tuple[float, float, float]]:
@@ -65,6 +68,7 @@ def tree_cases(draw):
         samples=draw(st.integers(8, 16)),
         bins=draw(st.integers(4, 8)),
         levels=draw(st.integers(2, 3)),
+        env_limits=draw(ENVS),
     )
     lim = cfg.ego_limits
     p0 = draw(st.floats(0.0, 60.0))
@@ -199,19 +203,62 @@ def test_hope_check_rejects_contact_between_samples() -> None:
 @settings(max_examples=80, deadline=None)
 @given(
     st.floats(0.0, 15.0), st.floats(-5.0, 3.0), st.floats(0.0, 15.0), st.floats(0.2, 5.0),
-    st.floats(0.0, 30.0), st.floats(0.0, 20.0),
+    st.floats(0.0, 30.0), st.floats(0.0, 20.0), ENVS,
 )
-def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u) -> None:
+def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u, env) -> None:
     """Whatever the fast first-level check accepts, the exact whole-trace check accepts."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig(env_limits=env)
     T = cfg.level_durations[0]
     seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
                           np.array([t_f]), T)
     r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
     world = World(np.array([gap]), np.array([u]), math.inf)
-    rec = ref._Recorder()
+    rec = ref.Recorder()
     assume(ref.feasible(r, cfg, rec))
     exact = ref.first_level(r, world, cfg, rec)
     fast = bool(check_first_level(seg, world, cfg)[0])
     assume(not rec.ambiguities)
     assert exact or not fast
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.floats(0.0, 15.0), st.floats(-5.0, 3.0), st.floats(0.0, 15.0), st.floats(0.2, 5.0),
+    st.floats(0.0, 30.0), st.floats(0.0, 20.0), st.floats(0.0, 40.0), ENVS,
+)
+def test_fast_first_level_check_equals_exact_away_from_its_grid(v0, a0, v_f, t_f, gap, u,
+                                                                 h_ahead, env) -> None:
+    """Where the gap during the first segment exceeds what the ego covers in one `dt_out`,
+    the fast check's grid cannot matter: it must decide exactly like the whole-trace check."""
+    cfg = PlannerConfig(env_limits=env)
+    T = cfg.level_durations[0]
+    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
+    world = World(np.array([gap]), np.array([u]), h_ahead)
+    rec = ref.Recorder()
+    assume(ref.feasible(r, cfg, rec))
+    lead = ref.brake_trace(0.0, gap, u, cfg.env_limits.a_min)
+    assume(ref.min_gap(lead, r.trace(), 0.0, T) > cfg.ego_limits.v_max * cfg.dt_out + 1e-6)
+    exact = ref.first_level(r, world, cfg, rec)
+    assume(not rec.ambiguities)
+    assert bool(check_first_level(seg, world, cfg)[0]) == exact
+
+
+def test_first_level_check_catches_a_mid_trace_contact_with_ordered_stops() -> None:
+    """Ego holds 14 m/s for the first 0.2 s, then brakes at -5 (rest at 22.4 m, t = 3 s);
+    a lead 5 m ahead at 9 m/s brakes at only -2 (rest at 25.25 m). The stops are ordered, but
+    the gap is 5.1 - 6t + 1.5t² after the first segment: -0.9 m at t = 2 s."""
+    cfg = PlannerConfig(env_limits=Limits(20.0, -2.0, 3.0))
+    T = cfg.level_durations[0]
+    seg = quartic_actions(np.array([0.0]), np.array([14.0]), np.array([0.0]), np.array([14.0]),
+                          np.array([T]), T)
+    world = World(np.array([5.0]), np.array([9.0]), math.inf)
+    ego_stop = 2.8 + 14.0**2 / 10.0
+    assert ego_stop < 5.0 + 9.0**2 / 4.0  # a stop-instant comparison would pass
+    r = ref.quartic_segment(0.0, 14.0, 0.0, 14.0, T, T)
+    lead = ref.brake_trace(0.0, 5.0, 9.0, -2.0)
+    ego = r.trace() + ref.brake_trace(T, 2.8, 14.0, -5.0)
+    assert ref.min_gap(lead, ego, 0.0, math.inf) == pytest.approx(-0.9)
+    assert not ref.first_level(r, world, cfg, ref.Recorder())
+    assert not check_first_level(seg, world, cfg)[0]
