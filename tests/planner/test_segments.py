@@ -15,6 +15,7 @@ from planner.segments import (
     feasible,
     quartic_actions,
     quartic_coefficients,
+    sample_targets,
 )
 
 V_MAX, A_MIN, A_MAX = 15.0, -5.0, 3.0
@@ -242,3 +243,25 @@ def test_jump_cost_is_the_jerk_integral_of_the_served_samples() -> None:
     a = np.where(t < 0.1 - 1e-9, 1.0, A_MIN)  # one step of Δa = -6
     traj = Trajectory.from_samples(dt, t, np.zeros_like(t), np.zeros_like(t), a)
     assert traj.jerk_cost() == pytest.approx(36.0 / dt)
+
+
+# Sampling ------------------------------------------------------------------------------------
+
+
+@pytest.mark.xfail(strict=True, reason="firm durations are 1.4 |Δv| / a_ref, but a quartic from "
+                                       "rest acceleration peaks at 1.5 |Δv| / t_f: 7 % over the "
+                                       "limit, so no unclipped firm sample is feasible")
+@pytest.mark.parametrize("v0", [0.0, 5.0, 10.0, 14.0])
+def test_firm_speed_change_samples_from_rest_acceleration_are_feasible(v0: float) -> None:
+    """The sampler's firm half must contain feasible firm changes of speed (PLANNER.md §4)."""
+    q, n_firm = 128, 32
+    v_f, t_f = sample_targets(one(v0), one(0.0), q, 15.0, V_MAX, A_MIN, A_MAX, 0.2, 5.0)
+    v_f, t_f = v_f[0, :n_firm], t_f[0, :n_firm]
+    a_ref = np.where(v_f >= v0, A_MAX, -A_MIN)
+    unclipped = (t_f > 0.2) & (t_f < 5.0) & (v_f != v0)
+    assert unclipped.sum() >= 10
+    seg = quartic_actions(np.zeros(n_firm), np.full(n_firm, v0), np.zeros(n_firm), v_f, t_f, 5.0)
+    ok = feasible(seg, V_MAX, A_MIN, A_MAX)
+    # Peak acceleration of these quartics is 1.5 |Δv| / t_f; firm means close to the limit.
+    peak = 1.5 * np.abs(v_f - v0) / t_f
+    assert np.all(ok[unclipped]), f"peaks at {np.round(peak[unclipped] / a_ref[unclipped], 3)}"
