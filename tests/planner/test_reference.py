@@ -20,8 +20,18 @@ from hypothesis import strategies as st
 
 from planner import reference as ref
 from planner.config import ENV_DEFAULT, Limits, PlannerConfig
+from planner.reach import ego_stop_position
 from planner.segments import Segments, quartic_actions, quartic_coefficients
-from planner.tree import CONTINGENCY, HOPE_ONLY, World, build_tree, check_first_level, check_hope
+from planner.tree import (
+    CONTINGENCY,
+    HOPE_ONLY,
+    World,
+    build_tree,
+    check_first_level,
+    check_hope,
+    check_prepare,
+    planning_instants,
+)
 from planner.visibility import CrestVisibility, RangeVisibility
 
 CREST = CrestVisibility()
@@ -264,3 +274,33 @@ def test_first_level_check_catches_a_mid_trace_contact_with_ordered_stops() -> N
     assert ref.min_gap(lead, ego, 0.0, math.inf) == pytest.approx(-0.9)
     assert not ref.first_level(r, world, cfg, ref.Recorder())
     assert not check_first_level(seg, world, cfg)[0]
+
+
+@pytest.mark.parametrize(("start", "T"), [(0.0, 0.2), (0.2, 1.2), (1.4, 1.2), (0.2, 0.5),
+                                          (0.3, 1.0)])
+def test_planning_instants_are_the_cycles_inside_the_segment_and_its_end(start, T) -> None:
+    got = ref.instants(start, T, 0.2)
+    assert got[-1] == pytest.approx(T)
+    assert all(0.0 < t <= T + 1e-9 for t in got)
+    assert all(abs((start + t) / 0.2 - round((start + t) / 0.2)) < 1e-9 for t in got[:-1])
+    np.testing.assert_allclose(planning_instants(start, T, 0.2), got, atol=1e-12)
+
+
+def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -> None:
+    """Over the crest at 14 m/s slowing to 11 m/s: 0.4 s into the second level the ego could
+    no longer stop before the edge it has seen by then, though at the end it could."""
+    cfg = PlannerConfig()
+    start, T = cfg.level_starts[1], cfg.level_durations[1]
+    p0, v0, v_f = 26.5, 14.0, 11.0
+    world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
+    seg = quartic_actions(np.array([p0]), np.array([v0]), np.array([0.0]), np.array([v_f]),
+                          np.array([1.2]), T)
+    pe, ve, ae = seg.end_state()
+    h_end = float(CREST.fov_end(pe[0]))
+    lim = cfg.ego_limits
+    assert ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)[0] < h_end - 0.5
+    r = ref.quartic_segment(p0, v0, 0.0, v_f, 1.2, T)
+    assert ref.feasible(r, cfg, ref.Recorder())
+    ok, _ = ref.prepare(r, start, world.h0, world, cfg, CREST, ref.Recorder())
+    assert not ok
+    assert not check_prepare(seg, start, np.array([world.h0]), world, cfg, CREST)[0][0]
