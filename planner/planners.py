@@ -19,6 +19,7 @@ import numpy as np
 from planner.config import PlannerConfig
 from planner.errors import ConfigError
 from planner.segments import brake_actions
+from planner.smoothing import Smoother
 from planner.state import Observation
 from planner.tracker import HiddenTracker
 from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
@@ -100,7 +101,7 @@ class Planner:
     """One planner variant with its configuration and visibility model (stateless per plan)."""
 
     def __init__(self, config: PlannerConfig | None = None, visibility: Visibility | None = None,
-                 variant: Variant | str = Variant.CONTINGENCY, smoothing: bool = False) -> None:
+                 variant: Variant | str = Variant.CONTINGENCY, smoothing: bool = True) -> None:
         self.config = config or PlannerConfig()
         self.visibility = visibility or DEFAULT_VISIBILITY
         try:
@@ -110,6 +111,11 @@ class Planner:
                                          f"got {variant!r}") from None
         self.smoothing = smoothing
         self._times = output_times(self.config)
+        # The smoothing QP is set up once; it re-checks what each variant checks (the safety
+        # filter's first-level check included, so that what is served passes the filter).
+        self._smoother = Smoother(
+            self.config, self.visibility, prepare=self.variant is Variant.CONTINGENCY,
+            first_level=self.variant is not Variant.HOPE_ONLY) if smoothing else None
 
     def fov_end(self, obs: Observation) -> float:
         return float(obs.fov_end if obs.fov_end is not None
@@ -136,16 +142,28 @@ class Planner:
             status, reason = Status.INTERVENTION, \
                 "first segment + braking may collide with a reachable participant"
             branch = None
+        smoothing: dict[str, Any] = {"applied": False, "status": "disabled", "solve_ms": 0.0,
+                                     "reason": "smoothing is off"}
+        profile = None
+        if self._smoother is not None and branch is not None:
+            smoothed = self._smoother.smooth((ego.p, ego.v, ego.a), branch, world, obs.t)
+            profile, smoothing = smoothed.profile, smoothed.to_dict()
+        elif self._smoother is not None:
+            smoothing = {"applied": False, "status": "skipped", "solve_ms": 0.0,
+                         "reason": f"nothing to smooth: {status}"}
         if branch is None:
             seg = brake_actions(np.array([ego.p]), np.array([ego.v]), cfg.ego_limits.a_min,
                                 cfg.horizon)
             p, v, a = (x[0] for x in seg.state_at(self._times[None, :]))
+        elif profile is not None:  # checked within 1e-9 of the limits; served within them
+            p, v, a = profile.state_at(self._times)
+            v = np.clip(v, 0.0, cfg.ego_limits.v_max)
         else:
             p, v, a = branch.sample(self._times)
         traj = Trajectory.from_samples(cfg.dt_out, obs.t + self._times, p, v, a)
         plan_ms = (time.perf_counter() - t_start) * 1e3
         return Plan(status, obs.t, traj, h0, plan_ms, [s.to_dict() for s in result.levels],
-                    reason, branch=branch)
+                    reason, smoothing=smoothing, branch=branch)
 
 
 class PlanningSession:

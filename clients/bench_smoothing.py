@@ -1,0 +1,122 @@
+"""Benchmark of the smoothing QP: solve time, share served, and the jerk it removes.
+
+The states are the planning cycles of closed-loop runs of both paper scenarios with every
+planner variant (smoothing on). Each run's observations are replayed in order through a fresh
+planner, so the QP sees the same sequence (and warm starts) as in the closed loop. Figures:
+
+- QP solve time (`smoothing.solve_ms`: OSQP updates and solves, all working-set rounds) p50/p99;
+- share of nominal cycles whose smoothed plan was served;
+- `∫ j²` of the served trajectory (`Trajectory.jerk_cost`, jumps included) against the branch's,
+  median over the states of the relative reduction. The branch is measured twice: as the
+  planner samples it, and sampled with the right limits at level joints (robust to the float
+  rounding of the joint times, which can put a spurious `a = 0` sample at a joint).
+
+Benchmarks print figures; they are not timed tests.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from clients.scenario import load_scenario
+from clients.simulator import simulate
+from clients.transport import observation_from_dict
+from planner import Planner, PlannerConfig, Trajectory, visibility_from_dict
+from planner.planners import output_times
+from planner.smoothing import branch_samples
+
+SCENARIOS = ("crest-free", "crest-hidden")
+PLANNERS = ("hope_only", "safety_filter", "contingency")
+
+
+def _reduction(served: float, branch: float) -> float | None:
+    """Relative `∫ j²` reduction; None where the branch has (numerically) no jerk."""
+    if branch <= 1e-9:
+        return None
+    return 1.0 - served / branch
+
+
+def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
+    sc = load_scenario(scenario)
+    trace = simulate(sc, planner, smoothing=True, record_observations=True)
+    return sc, trace["cycles"]
+
+
+def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str, Any]:
+    """Replay the closed-loop states of both scenarios; print and return the figures."""
+    planners = ("contingency",) if quick else PLANNERS
+    rows: list[dict[str, Any]] = []
+    for name in SCENARIOS:
+        for variant in planners:
+            sc, cycles = _states(name, variant)
+            cfg = PlannerConfig.from_dict(sc.planner)
+            planner = Planner(cfg, visibility_from_dict(sc.visibility), variant, smoothing=True)
+            times = output_times(cfg)
+            for cyc in cycles:
+                obs = observation_from_dict(cyc["observation"])
+                lower = cyc["hidden_lower"]
+                t0 = time.perf_counter()
+                plan = planner.plan(obs, np.inf if lower is None else float(lower))
+                plan_ms = (time.perf_counter() - t0) * 1e3
+                sm = plan.smoothing
+                row: dict[str, Any] = {"scenario": name, "planner": variant,
+                                       "status": str(plan.status), "plan_ms": plan_ms,
+                                       "applied": sm["applied"], "qp_status": sm["status"],
+                                       "solve_ms": sm["solve_ms"], "reason": sm["reason"]}
+                if plan.branch is not None:
+                    p, v, a = plan.branch.sample(times)
+                    j_branch = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
+                    p, v, a = branch_samples(plan.branch, times)
+                    j_robust = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
+                    j_served = plan.trajectory.jerk_cost()
+                    row.update(j_branch=j_branch, j_branch_robust=j_robust, j_served=j_served)
+                rows.append(row)
+    nominal = [r for r in rows if r["status"] == "nominal"]
+    solved = [r["solve_ms"] for r in nominal if r["solve_ms"] > 0]
+    share = float(np.mean([r["applied"] for r in nominal])) if nominal else 0.0
+    red = [_reduction(r["j_served"], r["j_branch"]) for r in nominal]
+    red_rob = [_reduction(r["j_served"], r["j_branch_robust"]) for r in nominal]
+    red = [x for x in red if x is not None]
+    red_rob = [x for x in red_rob if x is not None]
+    reasons: dict[str, int] = {}
+    for r in nominal:
+        if not r["applied"]:
+            key = r["reason"] or r["qp_status"]
+            reasons[key] = reasons.get(key, 0) + 1
+    out = {
+        "states": len(rows),
+        "nominal": len(nominal),
+        "solve_ms_p50": float(np.percentile(solved, 50)) if solved else None,
+        "solve_ms_p99": float(np.percentile(solved, 99)) if solved else None,
+        "solve_ms_max": float(np.max(solved)) if solved else None,
+        "plan_ms_p50": float(np.percentile([r["plan_ms"] for r in rows], 50)),
+        "served_share": share,
+        "jerk_reduction_median": float(np.median(red)) if red else None,
+        "jerk_reduction_median_robust_branch": float(np.median(red_rob)) if red_rob else None,
+        "jerk_states": len(red),
+        "jerk_states_robust": len(red_rob),
+        "not_served": reasons,
+    }
+    report(f"smoothing QP over {out['states']} states ({out['nominal']} nominal) of "
+           f"{', '.join(SCENARIOS)} x {', '.join(planners)}")
+    report(f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
+           f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms")
+    report(f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms")
+    report(f"  smoothed plan served in {100 * share:.1f} % of nominal cycles")
+    if red:
+        med = out["jerk_reduction_median"]
+        report(f"  ∫j² reduction, median over {len(red)} states: {100 * med:.1f} %"
+               f" (against the branch as sampled), "
+               f"{100 * out['jerk_reduction_median_robust_branch']:.1f} % over {len(red_rob)}"
+               " states (against the branch sampled with right limits at joints)")
+    for why, count in sorted(reasons.items(), key=lambda kv: -kv[1]):
+        report(f"  not served ({count}): {why}")
+    return out
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,627 @@
+"""Smoothing of the tree's chosen branch by a quadratic program (PLANNER.md §7).
+
+The branch is piecewise quartic with kinks in jerk (and jumps in acceleration where a brake
+action starts or ends). It is refined on a time grid `0 = τ_0 < … < τ_N = horizon` (the
+`qp_dt` grid plus the planning instants): states `p, v, a` at the knots, constant jerk `j_k` on
+`[τ_k, τ_k+1]`, exact constant-jerk dynamics, the initial state fixed to the ego state.
+
+Reference and variables. The variables are deviations from a *reference*: the branch projected
+onto the grid — the constant-jerk profile from the ego state that has the branch's acceleration
+at every knot (right limits where a level starts). The reference satisfies the dynamics exactly,
+so every dynamics row has right-hand side zero, and every bound below is widened so that the
+reference (zero deviation) is feasible: the QP is never infeasible by construction. Where the
+branch's own jerk leaves `[j_min, j_max]` (an acceleration jump spread over one interval) the
+jerk bound of that interval is *widened* to the reference's jerk (not clipped), so that the
+reference stays a feasible point.
+
+Cost: `∫ j² + λ (v - v_des)² dt` exactly (Gauss–Legendre on each piece) plus a light pull
+`qp_w_ref ∫ (δp² + δv² + δa²)` towards the reference.
+
+Bounds derived from the tree's reachability. At each planning instant the fallback's rest
+position is `S = q + w² / (2 |a_min|)` with `q = p + v t_p + a t_p²/2` (where the ego is after
+holding its acceleration for one cycle) and `w = v + a t_p` (its speed then). For each
+constraint family — hidden participants at `max(h0, fov_end(p))` (the better of the two pieces;
+`fov_end` linearised with slope `σ` at the reference, a lower bound where it is convex), and
+each seen participant at its predicted state (the exact closed-form gap, with the rest position
+as the moving part) — the exact checks leave a slack `s ≥ 0` at the reference. The matrix is
+fixed, so the slack is split between three rows with constant coefficients:
+`δq ≤ (1-α) s` (or `δq - δp ≤ (1-α) s` where `fov_end` moves with the ego, `σ = 1`; both
+where `0 < σ < 1`) and `δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`. Because
+`S` is exactly quadratic in `w`, any point satisfying these rows satisfies the linearised-and-
+curvature-bounded condition `δS ≤ s`, i.e. the fallback check itself (in the unclipped regime).
+The hope predictions bound `p` at every knot; first-level safety bounds `p` and `v` at the end
+of the first level (braking now) and `p` during it.
+
+Solve. The QP is formulated once with CasADi (symbolic cost and constraints, fixed sparsity);
+its Hessian and constraint matrix are extracted as sparse matrices and handed to OSQP once.
+Each cycle only `q`, `l`, `u` are updated and OSQP warm-starts from the previous solution
+(`eps_abs = eps_rel = 1e-5`, polishing, time limit `qp_time_limit`).
+
+Re-verification. The solution's jerks are integrated exactly from the ego state and the result
+goes through `planner.trajcheck` (feasibility, hope, and — as the variant requires — first-level
+safety and prepare at every planning instant). Only a `solved` status and passing checks serve
+the smoothed plan; anything else serves the branch, and the result says why.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.errors import SmoothingError
+from planner.reach import (
+    MARGIN,
+    ego_fallback_phases,
+    ego_stop_position,
+    min_gap_profiles,
+    other_brake_phases,
+    other_lower,
+)
+from planner.trajcheck import JerkProfile, prepare_instants, verify
+from planner.tree import Branch, World
+from planner.visibility import Visibility
+
+# Gauss–Legendre nodes and weights on [0, 1] (3 points: exact for the quartic (v - v_des)²).
+_GL_X = np.array([0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0])
+_GL_W = np.array([5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0])
+
+QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)
+C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting ego start)
+POLISH_ROUNDS = 3  # active-set corrections of the exact polish
+MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
+ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
+VIOLATION_TOL = 1e-9  # a left-out row beyond its bound by more than this joins the set
+DA_FLOOR = 2.0  # [m/s²] most the acceleration may drop below the reference at a bound instant
+
+
+class SmoothingStatus(enum.StrEnum):
+    """Outcome of the smoothing QP, in the project's own terms (not OSQP's codes)."""
+
+    SOLVED = "solved"
+    INACCURATE = "inaccurate"
+    INFEASIBLE = "infeasible"
+    UNBOUNDED = "unbounded"
+    MAX_ITER = "max_iter"
+    TIME_LIMIT = "time_limit"
+    NON_CONVEX = "non_convex"
+    FAILED = "failed"
+    DISABLED = "disabled"  # smoothing is off for this planner
+    SKIPPED = "skipped"  # nothing to smooth (no nominal branch)
+
+
+def _status_map() -> dict[int, SmoothingStatus]:
+    import osqp
+
+    s = osqp.SolverStatus
+    return {
+        int(s.OSQP_SOLVED): SmoothingStatus.SOLVED,
+        int(s.OSQP_SOLVED_INACCURATE): SmoothingStatus.INACCURATE,
+        int(s.OSQP_PRIMAL_INFEASIBLE): SmoothingStatus.INFEASIBLE,
+        int(s.OSQP_PRIMAL_INFEASIBLE_INACCURATE): SmoothingStatus.INFEASIBLE,
+        int(s.OSQP_DUAL_INFEASIBLE): SmoothingStatus.UNBOUNDED,
+        int(s.OSQP_DUAL_INFEASIBLE_INACCURATE): SmoothingStatus.UNBOUNDED,
+        int(s.OSQP_MAX_ITER_REACHED): SmoothingStatus.MAX_ITER,
+        int(s.OSQP_TIME_LIMIT_REACHED): SmoothingStatus.TIME_LIMIT,
+        int(s.OSQP_NON_CVX): SmoothingStatus.NON_CONVEX,
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothingResult:
+    """What the smoother did: the profile to serve (None: serve the branch) and why."""
+
+    profile: JerkProfile | None
+    status: SmoothingStatus
+    solve_ms: float
+    reason: str
+    iterations: int = 0
+
+    @property
+    def applied(self) -> bool:
+        return self.profile is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The PLAN document's `smoothing` field."""
+        return {"applied": self.applied, "status": str(self.status),
+                "solve_ms": round(self.solve_ms, 4), "reason": self.reason}
+
+
+@dataclass(frozen=True, slots=True)
+class _Solution:
+    status: SmoothingStatus
+    x: np.ndarray | None
+    iterations: int
+    solve_ms: float
+    y: np.ndarray | None = None
+
+
+def qp_grid(cfg: PlannerConfig) -> np.ndarray:
+    """Knot times: the `qp_dt` grid over the horizon plus every planning instant."""
+    n = math.ceil(cfg.horizon / cfg.qp_dt - 1e-9)
+    uniform = np.minimum(np.arange(n + 1) * cfg.qp_dt, cfg.horizon)
+    extra = np.concatenate([prepare_instants(cfg), [cfg.level_durations[0], cfg.horizon]])
+    t = np.unique(np.round(np.concatenate([uniform, extra]), 9))
+    keep = np.concatenate([[True], np.diff(t) > 1e-6])
+    return t[keep]
+
+
+def branch_samples(branch: Branch, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Branch `(p, v, a)` at relative times `t`, right limits where a level starts.
+
+    Times within 1e-9 s of a level's start belong to that level, so a joint time that float
+    rounding puts just past the previous level's end is not read as that level's tail.
+    """
+    p, v, a = np.empty_like(t), np.empty_like(t), np.empty_like(t)
+    ends = [*branch.starts[1:], np.inf]
+    for seg, s, e in zip(branch.segments, branch.starts, ends, strict=True):
+        m = (t >= s - 1e-9) & (t < e - 1e-9)
+        if e == np.inf:
+            m = t >= s - 1e-9
+        if not m.any():
+            continue
+        local = np.clip(t[m] - s, 0.0, None)
+        pp, vv, aa = seg.state_at(local[None, :])
+        p[m], v[m], a[m] = pp[0], vv[0], aa[0]
+    return p, v, a
+
+
+def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s` (see the module doc)."""
+    s = s - QP_MARGIN
+    ce = np.maximum(c, C_FLOOR)
+    alpha = ce / (ce + t_p)
+    # A negative slack (the reference fails the check) asks the QP to gain it back, linearly.
+    r = np.where(s >= 0, a_brake * (np.sqrt(c * c + 2.0 * alpha * np.maximum(s, 0.0) / a_brake)
+                                    - c), alpha * s / ce)
+    return (1.0 - alpha) * s, r
+
+
+def _small_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve `S x = rhs`, `S` symmetric positive definite and small.
+
+    LAPACK is used only below the size where OpenBLAS starts threads (threads that stall for
+    milliseconds on a loaded machine); larger systems get a plain Cholesky of matrix-vector
+    steps. Raises `LinAlgError` if `S` is not positive definite.
+    """
+    k = S.shape[0]
+    if k <= 64:
+        return np.linalg.solve(S, rhs)
+    L = np.zeros_like(S)
+    for i in range(k):
+        d = S[i, i] - L[i, :i] @ L[i, :i]
+        if not d > 0.0:
+            raise np.linalg.LinAlgError("not positive definite")
+        L[i, i] = math.sqrt(d)
+        L[i + 1:, i] = (S[i + 1:, i] - L[i + 1:, :i] @ L[i, :i]) / L[i, i]
+    y = np.zeros(k)
+    for i in range(k):
+        y[i] = (rhs[i] - L[i, :i] @ y[:i]) / L[i, i]
+    x = np.zeros(k)
+    for i in range(k - 1, -1, -1):
+        x[i] = (y[i] - L[i + 1:, i] @ x[i + 1:]) / L[i, i]
+    return x
+
+
+class Smoother:
+    """The smoothing QP of one configuration: set up once, updated and re-solved per cycle."""
+
+    def __init__(self, cfg: PlannerConfig, visibility: Visibility, *, prepare: bool,
+                 first_level: bool) -> None:
+        self.cfg = cfg
+        self.visibility = visibility
+        self.prepare = prepare
+        self.first_level = first_level
+        self.t = qp_grid(cfg)
+        self.h = np.diff(self.t)
+        self.n = self.h.size
+        inst = prepare_instants(cfg)
+        self.inst = np.searchsorted(self.t, inst - 1e-9)
+        if not np.allclose(self.t[self.inst], inst, atol=1e-6):
+            raise SmoothingError("planning instants are not knots of the QP grid")
+        self.k1 = int(np.searchsorted(self.t, cfg.level_durations[0] - 1e-9))
+        try:
+            self._build()
+        except Exception as exc:  # any failure to set the model up is the same error to callers
+            raise SmoothingError(f"could not set up the smoothing QP: {exc}") from exc
+        self._status_of = _status_map()
+        self._uniform = bool(np.allclose(self.h, cfg.qp_dt, atol=1e-9))
+        self._shift_maps: dict[int, np.ndarray] = {}
+        self._last: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    # Model ------------------------------------------------------------------------------------
+
+    def _build(self) -> None:
+        import casadi as ca
+        import osqp
+        import scipy.sparse as sp
+
+        cfg, n, h = self.cfg, self.n, self.h
+        tp = cfg.t_p
+        nv = 4 * n + 3
+        x = ca.SX.sym("x", nv)
+        dp, dv, da, dj = x[0:n + 1], x[n + 1:2 * n + 2], x[2 * n + 2:3 * n + 3], x[3 * n + 3:]
+        jref = ca.SX.sym("jref", n)
+        vres = ca.SX.sym("vres", 3 * n)  # v_ref - v_des at the Gauss nodes of every piece
+        trap = np.zeros(n + 1)
+        trap[:-1] += h / 2
+        trap[1:] += h / 2
+        cost = 0
+        for k in range(n):
+            hk = float(h[k])
+            cost += hk * (jref[k] + dj[k]) ** 2
+            for g in range(3):
+                s = hk * _GL_X[g]
+                dvg = dv[k] + da[k] * s + dj[k] * (s * s / 2)
+                cost += cfg.lambda_v * hk * _GL_W[g] * (vres[3 * k + g] + dvg) ** 2
+        for k in range(n + 1):
+            cost += cfg.qp_w_ref * trap[k] * (dp[k] ** 2 + dv[k] ** 2 + da[k] ** 2)
+        rows: list[Any] = []
+        tags: list[tuple[str, int]] = []  # (kind, knot or instant index) of every row
+
+        def add(kind: str, index: int, expr: Any) -> None:
+            rows.append(expr)
+            tags.append((kind, index))
+
+        for k in range(n):
+            hk = float(h[k])
+            add("dyn_p", k, dp[k + 1] - dp[k] - hk * dv[k] - hk**2 / 2 * da[k] - hk**3 / 6 * dj[k])
+            add("dyn_v", k, dv[k + 1] - dv[k] - hk * da[k] - hk**2 / 2 * dj[k])
+            add("dyn_a", k, da[k + 1] - da[k] - hk * dj[k])
+        for name, var in (("init_p", dp), ("init_v", dv), ("init_a", da)):
+            add(name, 0, var[0])
+        for k in range(1, n + 1):
+            add("v", k, dv[k])
+        for k in range(1, n + 1):
+            add("a", k, da[k])
+        for k in range(n):
+            add("j", k, dj[k])
+        for k in range(1, n + 1):
+            add("p", k, dp[k])
+        for k in range(n):  # v(s) inside piece k stays within v_k + (h/2) a_k (see bounds)
+            add("vm", k, dv[k] + float(h[k]) / 2 * da[k])
+        for i, k in enumerate(self.inst.tolist()):
+            dq = dp[k] + tp * dv[k] + tp**2 / 2 * da[k]
+            add("q", i, dq)
+            add("q_rel", i, dq - dp[k])
+            add("w", i, dv[k] + tp * da[k])
+        self._tags = tags
+        g = ca.vertcat(*rows)
+        self.m = int(g.shape[0])
+        self.sl = {"dyn": slice(0, 3 * n), "init": slice(3 * n, 3 * n + 3)}
+        o = 3 * n + 3
+        for name in ("v", "a", "j", "p", "vm"):
+            self.sl[name] = slice(o, o + n)
+            o += n
+        ni = self.inst.size
+        self.sl["q"] = slice(o, o + 3 * ni, 3)
+        self.sl["q_rel"] = slice(o + 1, o + 3 * ni, 3)
+        self.sl["w"] = slice(o + 2, o + 3 * ni, 3)
+
+        def csc(expr: Any) -> sp.csc_matrix:
+            dm = ca.Function("f", [], [expr])()["o0"]
+            colind, row = dm.sparsity().get_ccs()
+            return sp.csc_matrix((np.array(dm.nonzeros()), np.array(row), np.array(colind)),
+                                 shape=dm.shape)
+
+        hess, grad = ca.hessian(cost, x)
+        P = sp.triu(csc(hess), format="csc")
+        A = csc(ca.jacobian(g, x))
+        self._q_fun = ca.Function("q", [jref, vres],
+                                  [ca.substitute(grad, x, ca.DM.zeros(nv))])
+        self.P, self.A, self.nv = sp.csc_matrix(P), A, nv
+        # The dynamics eliminated: x = M dj (zero initial deviation), for the exact polish.
+        M = np.zeros((nv, n))
+        for i in range(n):
+            unit = JerkProfile.simulate(self.t, 0.0, 0.0, 0.0, np.eye(n)[i])
+            M[:, i] = np.concatenate([unit.p, unit.v, unit.a, unit.j])
+        full_p = (self.P + sp.triu(self.P, 1).T).toarray()
+        self._M, self._AM = M, np.asarray(A @ M)
+        self._Pc_inv = np.linalg.inv(M.T @ full_p @ M)
+        self._AM_Pinv = self._AM @ self._Pc_inv
+        self._free_rows = np.ones(self.m, dtype=bool)
+        self._free_rows[self.sl["dyn"]] = self._free_rows[self.sl["init"]] = False
+        self._solver = osqp.OSQP()
+        l0 = np.zeros(self.m)
+        u0 = np.zeros(self.m)
+        self._solver.setup(self.P, np.zeros(nv), self.A, l0, u0, verbose=False,
+                           eps_abs=1e-5, eps_rel=1e-5, polishing=True, warm_starting=True,
+                           time_limit=cfg.qp_time_limit, max_iter=4000)
+
+    # One cycle --------------------------------------------------------------------------------
+
+    def reference(self, ego: tuple[float, float, float], branch: Branch) -> JerkProfile:
+        """The branch projected onto the grid (its knot accelerations, exact dynamics)."""
+        _, _, a_b = branch_samples(branch, self.t)
+        a_knots = np.concatenate([[ego[2]], a_b[1:]])
+        j = np.diff(a_knots) / self.h
+        return JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+
+    def bounds(self, ref: JerkProfile, world: World) -> tuple[np.ndarray, np.ndarray]:
+        """Row bounds `(lo, hi)`, as deviations from the reference."""
+        cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
+        tp, gap, brake = cfg.t_p, cfg.min_gap, -lim.a_min
+        lo = np.full(self.m, -np.inf)
+        hi = np.full(self.m, np.inf)
+        lo[self.sl["dyn"]] = hi[self.sl["dyn"]] = 0.0
+        lo[self.sl["init"]] = hi[self.sl["init"]] = 0.0
+        p, v, a, j = ref.p[1:], ref.v[1:], ref.a[1:], ref.j
+        eps = QP_MARGIN
+        v_hi = np.full(self.n, lim.v_max - eps)
+        p_hi = np.full(self.n, np.inf)
+        tk = self.t[1:]
+        for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+            p_hi = np.minimum(p_hi, x + uu * tk - gap - MARGIN - eps)
+        k1 = self.k1
+        if self.first_level:
+            T0 = self.t[k1]
+            for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+                during = tk <= T0 + 1e-9
+                low = other_lower(np.float64(x), np.float64(uu),
+                                  np.maximum(tk - cfg.dt_out, 0.0), env.a_min)
+                p_hi = np.where(during, np.minimum(p_hi, low - gap - MARGIN - eps), p_hi)
+            pe, ve = ref.p[k1], ref.v[k1]
+            slack = world.h0 - gap - MARGIN - (pe + ve * ve / (2 * brake))
+            for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+                s_ = min(T0, uu / -env.a_min)
+                x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
+                u_t = max(uu + env.a_min * T0, 0.0)
+                ego_ph = ego_fallback_phases(np.float64(ve), np.float64(ref.a[k1]), 0.0,
+                                             lim.v_max, lim.a_min)
+                gmin = min_gap_profiles((np.float64(pe), np.float64(ve), ego_ph),
+                                        (np.float64(x_t), np.float64(u_t),
+                                         other_brake_phases(np.float64(u_t), env.a_min)))
+                slack = min(slack, float(gmin) - gap - MARGIN)
+            c0 = max(ve, 0.0) / brake
+            ce = max(c0, C_FLOOR)
+            alpha = ce / (ce + tp)
+            s0 = slack - eps
+            r0 = brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0) if s0 >= 0 \
+                else alpha * s0 / ce
+            p_hi[k1 - 1] = min(p_hi[k1 - 1], pe + (1.0 - alpha) * s0)
+            v_hi[k1 - 1] = min(v_hi[k1 - 1], ve + r0)
+        hi[self.sl["v"]] = v_hi - v
+        lo[self.sl["v"]] = eps - v
+        hi[self.sl["a"]] = lim.a_max - eps - a
+        lo[self.sl["a"]] = lim.a_min + eps - a
+        # The jerk bound is widened to the reference's jerk where that exceeds it (an
+        # acceleration jump of the branch spread over one piece), not clipped.
+        hi[self.sl["j"]] = np.maximum(cfg.j_max - j, 0.0)
+        lo[self.sl["j"]] = np.minimum(cfg.j_min - j, 0.0)
+        hi[self.sl["p"]] = p_hi - p
+        # Inside a piece, v has its vertex where a changes sign, and then it lies within
+        # v_k + (h/2) a_k of the knot: bounding that keeps v in [0, v_max] between knots.
+        # The first piece's row is fixed by the ego state: widened to it.
+        vm = ref.v[:-1] + 0.5 * self.h * ref.a[:-1]
+        u_vm, l_vm = lim.v_max - eps - vm, eps - vm
+        u_vm[0], l_vm[0] = max(u_vm[0], 0.0), min(l_vm[0], 0.0)
+        hi[self.sl["vm"]], lo[self.sl["vm"]] = u_vm, l_vm
+        if self.prepare:
+            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world)
+            hi[self.sl["q"]] = b1
+            hi[self.sl["q_rel"]] = b3
+            hi[self.sl["w"]] = r
+            lo[self.sl["w"]] = np.minimum(-(2.0 * np.maximum(w, 0.0) + r), r)
+            rows_a = np.arange(self.sl["a"].start, self.sl["a"].stop)[self.inst - 1]
+            lo[rows_a] = np.maximum(lo[rows_a], da_lo)
+        return lo, hi
+
+    def _prepare_budgets(self, ref: JerkProfile, world: World
+                         ) -> tuple[np.ndarray, ...]:
+        """Per planning instant: bounds of the `δq`, `δq - δp`, `δw` rows, the reference's
+        `w`, and a floor for `δa` (see the module doc)."""
+        cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
+        tp, gap, brake = cfg.t_p, cfg.min_gap, -lim.a_min
+        k = self.inst
+        p, v, a = ref.p[k], ref.v[k], ref.a[k]
+        w = v + a * tp
+        c = np.maximum(w, 0.0) / brake
+        stop = ego_stop_position(p, v, a, tp, lim.v_max, lim.a_min)
+        vis = self.visibility
+        fov = np.asarray(vis.fov_end(p), dtype=float)
+        d = 1e-3
+        sigma = np.clip((fov - np.asarray(vis.fov_end(p - d), dtype=float)) / d, 0.0, 1.0)
+        s_h0 = world.h0 - gap - MARGIN - stop
+        s_fov = fov - gap - MARGIN - stop
+        use_fov = s_fov > s_h0
+        s_hid = np.where(use_fov, s_fov, s_h0)
+        sig = np.where(use_fov, sigma, 0.0)
+        b, r = _split(s_hid, c, tp, brake)
+        inf = np.full_like(b, np.inf)
+        b1 = np.where(sig < 1.0, b, inf)
+        b3 = np.where((sig > 0.0) & (sig < 1.0), b, inf)
+        # Where the view's end moves with the ego (σ = 1) the position cancels:
+        # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
+        # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
+        s_pos = s_hid - QP_MARGIN
+        da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
+        rest = s_pos - 0.5 * tp * tp * da_floor
+        ct = tp + c
+        r_move = np.where(rest >= 0, brake * (np.sqrt(ct * ct + 2.0 * np.maximum(rest, 0.0)
+                                                      / brake) - ct), rest / ct)
+        moving = sig >= 1.0
+        r = np.where(moving, r_move, r)
+        da_lo = np.where(moving, -da_floor, -np.inf)
+        ti = self.t[k]
+        for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+            X = x + uu * ti
+            U = np.full_like(ti, uu)
+            ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
+            gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
+            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake)
+            b1 = np.minimum(b1, bs)
+            r = np.minimum(r, rs)
+        return b1, b3, r, w, da_lo
+
+    def _row_shift(self, knots: int) -> np.ndarray:
+        """For every row, the row of the same kind `knots` knots later (`-1`: none)."""
+        if knots not in self._shift_maps:
+            per_inst = self.inst[1] - self.inst[0] if self.inst.size > 1 else 0
+            index = {tag: r for r, tag in enumerate(self._tags)}
+            out = np.full(self.m, -1, dtype=np.int64)
+            for r, (kind, i) in enumerate(self._tags):
+                if kind.startswith("init"):
+                    continue
+                step = knots if kind not in ("q", "q_rel", "w") else (
+                    knots // per_inst if per_inst and knots % per_inst == 0 else -10**9)
+                out[r] = index.get((kind, i + step), -1)
+            self._shift_maps[knots] = out
+        return self._shift_maps[knots]
+
+    def _warm_start(self, t0: float | None, ego: tuple[float, float, float],
+                    ref: JerkProfile) -> np.ndarray | None:
+        """Start from the previous cycle's solution, shifted by the time elapsed since.
+
+        Returns the previous cycle's active rows, shifted likewise (None: no usable history).
+        """
+        last = self._last
+        if t0 is None or last is None or not self._uniform:
+            return None
+        knots = round((t0 - last[0]) / self.cfg.qp_dt)
+        if knots < 1 or knots >= self.n or abs(knots * self.cfg.qp_dt - (t0 - last[0])) > 1e-6:
+            return None
+        _, j_prev, y_prev, active_prev = last
+        j = np.concatenate([j_prev[knots:], np.zeros(knots)])
+        guess = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+        x = np.concatenate([guess.p - ref.p, guess.v - ref.v, guess.a - ref.a, j - ref.j])
+        rows = self._row_shift(knots)
+        has = rows >= 0
+        y = np.where(has, y_prev[np.maximum(rows, 0)], 0.0)
+        self._solver.warm_start(x=x, y=y)
+        return has & active_prev[np.maximum(rows, 0)]
+
+    def _solve_working_set(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                           t0: float | None, ego: tuple[float, float, float], ref: JerkProfile
+                           ) -> tuple[_Solution, np.ndarray]:
+        """Solve with only the rows likely to be active; add violated rows and re-solve.
+
+        Rows left out are loose to OSQP (infinite bounds), so a single penalty `rho` suits the
+        rows that matter; a solution of the reduced problem that satisfies every left-out row
+        is optimal for the full problem. The working set starts from the rows the reference
+        touches and the rows active in the previous cycle (shifted by the elapsed time).
+        """
+        working = (lo > -ACTIVE_TOL) | (hi < ACTIVE_TOL)
+        working[self.sl["dyn"]] = working[self.sl["init"]] = True
+        shift = self._warm_start(t0, ego, ref)
+        if shift is not None:
+            working |= shift
+        total_ms, total_it = 0.0, 0
+        sol = _Solution(SmoothingStatus.FAILED, None, 0, 0.0)
+        budget_ms = self.cfg.qp_time_limit * 1e3
+        for _ in range(MAX_ROUNDS):
+            left = budget_ms - total_ms
+            if left <= 0.0:
+                sol = _Solution(SmoothingStatus.TIME_LIMIT, None, 0, 0.0)
+                break
+            self._solver.update_settings(time_limit=left * 1e-3)
+            sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf))
+            total_ms += sol.solve_ms
+            total_it += sol.iterations
+            if sol.status is not SmoothingStatus.SOLVED or sol.x is None:
+                break
+            ax = self.A @ sol.x
+            violated = ~working & ((ax > hi + VIOLATION_TOL) | (ax < lo - VIOLATION_TOL))
+            if not violated.any():
+                active = working & ((ax > hi - ACTIVE_TOL) | (ax < lo + ACTIVE_TOL))
+                return (_Solution(sol.status, sol.x, total_it, total_ms, sol.y), active)
+            working |= violated
+        else:
+            sol = _Solution(SmoothingStatus.MAX_ITER, None, sol.iterations, sol.solve_ms)
+        return _Solution(sol.status, None, total_it, total_ms), working
+
+    def _polish(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
+                y: np.ndarray) -> np.ndarray | None:
+        """Exact solution on the active set guessed from `(x, y)`, in the jerks alone.
+
+        The dynamics are eliminated (`x = M dj`), the guessed active rows become equalities
+        and the small KKT system is solved directly; rows found violated join the set (a few
+        rounds). Returns `x` that satisfies every row to `VIOLATION_TOL`, or None.
+        """
+        z = self.A @ x
+        free = self._free_rows
+        lower = free & (z - lo < -y) & np.isfinite(lo)
+        upper = free & (hi - z < y) & np.isfinite(hi)
+        qc = self._M.T @ q
+        dj0 = -self._Pc_inv @ qc  # the unconstrained minimiser
+        for _ in range(POLISH_ROUNDS):
+            rows = np.flatnonzero(lower | upper)
+            b = np.where(lower[rows], lo[rows], hi[rows])
+            if rows.size:
+                # Range-space step: S λ = G dj0 - b with S = G Pc⁻¹ Gᵀ (small, dense).
+                GP = self._AM_Pinv[rows]
+                S = GP @ self._AM[rows].T + 1e-12 * np.eye(rows.size)
+                try:
+                    lam = _small_solve(S, self._AM[rows] @ dj0 - b)
+                except (np.linalg.LinAlgError, RuntimeError):
+                    return None
+                dj = dj0 - GP.T @ lam
+            else:
+                dj = dj0
+            xp = self._M @ dj
+            zp = self._AM @ dj
+            over = free & (zp > hi + VIOLATION_TOL)
+            under = free & (zp < lo - VIOLATION_TOL)
+            if not (over.any() or under.any()):
+                return xp
+            upper |= over
+            lower |= under
+        return None
+
+    def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _Solution:
+        """One OSQP solve after updating the vectors (warm start set by the caller).
+
+        When OSQP's own polishing does not succeed, the exact polish above is tried; a
+        solution that is not accurate to the bounds is reported `inaccurate`.
+        """
+        t0 = time.perf_counter()
+        self._solver.update(q=q, l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
+        x = y = None
+        if status is SmoothingStatus.SOLVED:
+            x, y = np.array(res.x), np.array(res.y)
+            if res.info.status_polish != 1:
+                x = self._polish(q, lo, hi, x, y)
+                if x is None:
+                    status = SmoothingStatus.INACCURATE
+        ms = (time.perf_counter() - t0) * 1e3
+        return _Solution(status, x, int(res.info.iter), ms, y)
+
+    def smooth(self, ego: tuple[float, float, float], branch: Branch, world: World,
+               t0: float | None = None) -> SmoothingResult:
+        """Refine `branch` from the ego state `(p, v, a)` at time `t0`.
+
+        Never returns a profile that failed its checks. With `t0`, the previous cycle's solution
+        (shifted by the elapsed time) is the warm start; else OSQP's last iterate is.
+        """
+        ref = self.reference(ego, branch)
+        vres = (ref.v[:-1, None] + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
+                + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
+        q = np.asarray(self._q_fun(ref.j, vres.ravel())).ravel()
+        lo, hi = self.bounds(ref, world)
+        try:
+            sol, working = self._solve_working_set(q, lo, hi, t0, ego, ref)
+        except Exception as exc:  # a solver error is a failed solve: serve the branch
+            self._last = None
+            return SmoothingResult(None, SmoothingStatus.FAILED, 0.0, f"solver error: {exc}")
+        if sol.status is not SmoothingStatus.SOLVED or sol.x is None or sol.y is None:
+            self._last = None
+            return SmoothingResult(None, sol.status, sol.solve_ms,
+                                   f"solver status {sol.status}", sol.iterations)
+        n = self.n
+        j = ref.j + sol.x[3 * n + 3:]
+        if t0 is not None:
+            self._last = (t0, j, sol.y, working)
+        prof = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+        why = verify(prof, world, self.cfg, self.visibility, prepare=self.prepare,
+                     first_level=self.first_level)
+        if why:
+            return SmoothingResult(None, sol.status, sol.solve_ms, f"rejected: {why}",
+                                   sol.iterations)
+        return SmoothingResult(prof, sol.status, sol.solve_ms, "", sol.iterations)
