@@ -12,6 +12,15 @@ RUN python -m venv /opt/hopeplan \
     && /opt/hopeplan/bin/pip install --no-compile . \
     && /opt/hopeplan/bin/python -c "import planner, service.app, zenoh"
 
+# The test runner of docker/compose.yaml: the service tests against the running service.
+FROM build AS test
+COPY tests ./tests
+COPY docker ./docker
+RUN /opt/hopeplan/bin/pip install --no-compile -e '.[dev]'
+ENV PATH=/opt/hopeplan/bin:$PATH
+CMD ["python", "-m", "pytest", "-q", "tests/service"]
+
+# The service image (the default target: keep it last).
 FROM python:3.11-slim AS runtime
 ENV PATH=/opt/hopeplan/bin:$PATH PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1
 RUN groupadd --system --gid 10001 hopeplan \

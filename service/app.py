@@ -17,6 +17,7 @@ from fastapi import Depends, FastAPI, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import planner
 from planner import PlannerConfig
@@ -52,6 +53,38 @@ def _json(body: bytes, status: int = 200) -> Response:
 def _error(status: int, field: str, message: str) -> JSONResponse:
     return JSONResponse({"status": status, "detail": f"{field}: {message}", "field": field,
                          "errors": [{"field": field, "message": message}]}, status_code=status)
+
+
+class BodyLimit:
+    """413 (an error document) for a body over the limit: at once for a declared
+    `content-length`, else as soon as the streamed body grows past it."""
+
+    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
+        self.app = app
+        self.limit = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        for name, value in scope.get("headers", ()):
+            if name == b"content-length" and value.isdigit() and int(value) > self.limit:
+                response = _error(413, "body", f"is larger than {self.limit} bytes")
+                response.headers["connection"] = "close"
+                await response(scope, receive, send)
+                return
+        seen = 0
+
+        async def limited() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise StarletteHTTPException(413)
+            return message
+
+        await self.app(scope, limited, send)
 
 
 def get_service(request: Request) -> PlanningService:
@@ -90,9 +123,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Occlusion-aware longitudinal motion planning: hope for the best, "
                 "prepare for the worst.",
         lifespan=lifespan,
-        max_body_size=settings.max_body_bytes,
         responses=ERRORS,
     )
+
+    app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)
 
     @app.exception_handler(ServiceError)
     async def service_error(request: Request, exc: ServiceError) -> JSONResponse:

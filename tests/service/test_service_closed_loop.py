@@ -1,0 +1,100 @@
+"""Closed loops of the paper's two scenarios over REST and Zenoh equal the in-process ones."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clients.rest import RestTransport
+from clients.scenario import Scenario, load_scenario
+from clients.simulator import simulate
+from clients.transport import InprocTransport
+from clients.zenoh_client import ZenohTransport
+
+PLANNERS = ("contingency", "safety_filter", "hope_only")
+SCENARIOS = ("crest-free", "crest-hidden")
+
+
+def scenario(name: str) -> Scenario:
+    """The built-in scenario; the smoothing QP's wall-clock limit is lifted so that its result
+    does not depend on how busy the machine is (it is the same on both sides)."""
+    sc = load_scenario(name)
+    return dataclasses.replace(sc, planner={**sc.planner, "qp_time_limit": 5.0})
+
+
+_INPROC: dict[tuple[str, str], dict[str, Any]] = {}
+
+
+def inproc(name: str, planner: str) -> dict[str, Any]:
+    if (name, planner) not in _INPROC:
+        _INPROC[name, planner] = simulate(scenario(name), planner, True, InprocTransport())
+    return _INPROC[name, planner]
+
+
+def run_over(make_transport: Any, name: str, planner: str, attempts: int = 3) -> dict[str, Any]:
+    """A closed loop over a transport. A plan that missed the service's deadline (the machine
+    was busy: the service braked and said so) makes the run incomparable; it is run again."""
+    for _ in range(attempts):
+        transport = make_transport()
+        try:
+            trace = simulate(scenario(name), planner, True, transport)
+        finally:
+            transport.close()
+        late = [c for c in trace["cycles"] if "deadline" in c.get("reason", "")]
+        if not late:
+            return trace
+    pytest.fail(f"{len(late)} plans missed the deadline in each of {attempts} runs: "
+                f"{late[0]['reason']}")
+
+
+def assert_same_run(got: dict[str, Any], want: dict[str, Any]) -> None:
+    assert [c["status"] for c in got["cycles"]] == [c["status"] for c in want["cycles"]]
+    assert [c["t"] for c in got["cycles"]] == [c["t"] for c in want["cycles"]]
+    assert [c["hidden_lower"] for c in got["cycles"]] == \
+        [c["hidden_lower"] for c in want["cycles"]]
+    for k in ("t", "p", "v", "a", "j"):
+        np.testing.assert_allclose(got["ego"][k], want["ego"][k], rtol=0, atol=1e-9)
+    for key in ("collision", "interventions", "fallbacks"):
+        assert got["summary"][key] == want["summary"][key]
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_closed_loop_over_rest_equals_in_process(service, name, planner):
+    got = run_over(lambda: RestTransport(service.url), name, planner)
+    assert_same_run(got, inproc(name, planner))
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_closed_loop_over_zenoh_equals_in_process(service, name, planner):
+    if not service.zenoh:
+        pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
+    got = run_over(lambda: ZenohTransport(service.zenoh, service.prefix), name, planner)
+    assert_same_run(got, inproc(name, planner))
+
+
+@pytest.mark.parametrize("transport", ["rest", "zenoh"])
+def test_safety_properties_hold_over_the_transports(service, transport):
+    """The paper's claims: contingency never collides and needs no braking intervention on
+    either scenario; hope-only collides behind the crest; the safety filter intervenes."""
+    if transport == "zenoh" and not service.zenoh:
+        pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
+
+    def run(name: str, planner: str) -> dict[str, Any]:
+        def make() -> Any:
+            return RestTransport(service.url) if transport == "rest" else \
+                ZenohTransport(service.zenoh, service.prefix)
+
+        return run_over(make, name, planner)["summary"]
+
+    for name in SCENARIOS:
+        summary = run(name, "contingency")
+        assert not summary["collision"], name
+        assert summary["min_gap"] is None or summary["min_gap"] > 0.0
+    assert run("crest-hidden", "hope_only")["collision"]
+    filtered = run("crest-hidden", "safety_filter")
+    assert not filtered["collision"] and filtered["interventions"] > 0

@@ -1,0 +1,135 @@
+"""Service processes of their own: the planning deadline, session limits, clean shutdown."""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from clients.rest import RestClient, RunningService, ServiceError, start_service
+from clients.zenoh_client import ZenohClient
+from planner import EgoState, Observation, Planner, VehicleObs
+
+
+@pytest.fixture(scope="module")
+def strict() -> Iterator[RunningService]:
+    """A service with a 1 ms planning deadline, 3 sessions at most, living 1.5 s unused."""
+    with start_service(["--deadline-ms", "1", "--max-sessions", "3", "--session-ttl", "1.5"]
+                       ) as svc:
+        yield svc
+
+
+def braking_reference(obs: dict[str, Any]) -> dict[str, Any]:
+    """The planner's own fallback for the same state: a stopped car right ahead of the ego."""
+    ego = obs["ego"]
+    wall = Observation(obs["t"], EgoState(**ego), (VehicleObs("wall", ego["p"] + 1.0, 0.0),),
+                       ego["p"] + 50.0)
+    plan = Planner(smoothing=False).plan(wall)
+    assert plan.status == "fallback"
+    return plan.to_dict()
+
+
+def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
+    obs = {"t": 3.0, "ego": {"p": 20.0, "v": 13.0, "a": 1.0}, "vehicles": []}
+    with RestClient(strict.url) as client:
+        got = client.plan(obs, smoothing=False)
+    assert got["status"] == "fallback"
+    assert "deadline of 1 ms" in got["reason"]
+    assert got["hidden"] == {"lower": 50.0}
+    want = braking_reference(obs)
+    for k in ("t", "p", "v", "a", "j"):
+        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0,
+                                   atol=1e-9)
+    assert got["trajectory"]["a"][0] == -5.0 and got["trajectory"]["v"][-1] == 0.0
+
+
+def test_late_session_plan_still_updates_the_tracker(strict):
+    with RestClient(strict.url) as client:
+        sid = client.create_session(smoothing=False)["id"]
+        try:
+            for k, p in enumerate((0.0, 2.8, 5.6)):
+                got = client.session_plan(sid, {"t": 0.2 * k, "ego": {"p": p, "v": 14.0}})
+                assert got["status"] == "fallback" and "deadline" in got["reason"]
+            info = client.session(sid)
+            assert info["t"] == pytest.approx(0.4)
+            assert info["hidden"]["lower"] == pytest.approx(50.0)
+            assert info["hidden"]["t"] == pytest.approx(0.4)
+        finally:
+            client.delete_session(sid)
+
+
+def test_late_zenoh_plan_is_braking_too(strict):
+    with ZenohClient(strict.zenoh) as z:
+        got = z.plan({"t": 0.0, "ego": {"p": 0.0, "v": 10.0}}, smoothing=False)
+    assert got["status"] == "fallback" and "deadline" in got["reason"]
+
+
+def test_session_limit_and_time_to_live(strict):
+    with RestClient(strict.url) as client:
+        ids = [client.create_session(smoothing=False)["id"] for _ in range(3)]
+        r = httpx.post(f"{strict.url}/v1/sessions", content=b"{}",
+                       headers={"content-type": "application/json"})
+        assert r.status_code == 503
+        assert r.json()["field"] == "sessions"
+        # use one, let the others expire
+        for _ in range(4):
+            time.sleep(0.5)
+            client.session_plan(ids[0], {"t": time.monotonic(), "ego": {"p": 0.0, "v": 1.0}})
+        for sid in ids[1:]:
+            with pytest.raises(ServiceError) as info:
+                client.session(sid)
+            assert info.value.status == 404
+        assert client.session(ids[0])["id"] == ids[0]
+        fresh = client.create_session(smoothing=False)["id"]
+        client.delete_session(fresh)
+        client.delete_session(ids[0])
+
+
+def test_sigterm_stops_everything_cleanly_even_under_load():
+    with start_service() as svc:
+        with RestClient(svc.url) as client, ZenohClient(svc.zenoh) as z:
+            sid = client.create_session()["id"]
+            z.create_session("shutdown-test")
+            got: list[Any] = []
+            z.subscribe_plans("shutdown-test", got.append)
+            client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}})
+
+            def hammer() -> None:  # plans in flight while the signal arrives
+                obs = json.dumps({"observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}},
+                                  "config": {"levels": 8, "bins": 64, "samples": 256}})
+                with httpx.Client(timeout=10.0) as http:
+                    for _ in range(20):
+                        try:
+                            http.post(f"{svc.url}/v1/plan", content=obs,
+                                      headers={"content-type": "application/json"})
+                        except httpx.HTTPError:
+                            return
+
+            threads = [threading.Thread(target=hammer) for _ in range(3)]
+            for t in threads:
+                t.start()
+            time.sleep(0.5)
+            start = time.monotonic()
+            assert svc.stop(timeout=5.0) == 0
+            took = time.monotonic() - start
+            for t in threads:
+                t.join(10.0)
+            log = svc.log()
+        assert took < 5.0
+        assert "Traceback" not in log, log
+        assert "Application shutdown complete" in log
+
+
+def test_sigint_stops_cleanly_too():
+    with start_service(zenoh=False) as svc:
+        assert httpx.get(f"{svc.url}/healthz").status_code == 200
+        svc.process.send_signal(signal.SIGINT)
+        assert svc.process.wait(5.0) == 0
+        assert "Traceback" not in svc.log()

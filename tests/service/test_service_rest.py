@@ -1,0 +1,369 @@
+"""The REST API against a running service: status codes and bodies."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+import planner
+from clients.rest import RestClient, ServiceError
+from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
+
+OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+JSON_HEADERS = {"content-type": "application/json"}
+
+
+@pytest.fixture(scope="module")
+def http(service) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=service.url, timeout=30.0) as client:
+        yield client
+
+
+def post(http: httpx.Client, path: str, body: Any) -> httpx.Response:
+    raw = body if isinstance(body, bytes) else json.dumps(body).encode()
+    return http.post(path, content=raw, headers=JSON_HEADERS)
+
+
+def observation(doc: dict[str, Any]) -> Observation:
+    return Observation(doc["t"], EgoState(**doc["ego"]),
+                       tuple(VehicleObs(**v) for v in doc.get("vehicles", [])),
+                       doc.get("fov_end"))
+
+
+def assert_error(r: httpx.Response, status: int, field: str) -> dict[str, Any]:
+    assert r.status_code == status, r.text
+    body = r.json()
+    assert body["status"] == status
+    assert body["field"] == field, body
+    assert body["detail"].startswith(f"{field}: ")
+    assert body["errors"][0]["field"] == field
+    return body
+
+
+# Service ----------------------------------------------------------------------------------
+
+
+def test_healthz_reports_ok_and_the_version(http):
+    r = http.get("/healthz")
+    assert r.status_code == 200
+    assert r.json() == {"status": "ok", "version": planner.__version__}
+
+
+def test_defaults_are_the_planner_defaults(http):
+    r = http.get("/v1/defaults")
+    assert r.status_code == 200
+    assert r.json() == PlannerConfig().to_dict()
+
+
+def test_api_is_documented(http):
+    assert http.get("/docs").status_code == 200
+    spec = http.get("/openapi.json").json()
+    for path in ("/healthz", "/v1/defaults", "/v1/plan", "/v1/sessions", "/v1/sessions/{id}",
+                 "/v1/sessions/{id}/plan"):
+        assert path in spec["paths"], path
+    assert spec["paths"]["/v1/plan"]["post"]["responses"]["422"]
+
+
+# Stateless plans --------------------------------------------------------------------------
+
+
+def test_plan_equals_the_in_process_plan(http):
+    r = post(http, "/v1/plan", {"planner": "contingency", "config": {}, "observation": OBS,
+                                "hidden_lower": None, "smoothing": False})
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "application/json"
+    got = r.json()
+    want = Planner(smoothing=False).plan(observation(OBS)).to_dict()
+    assert got["status"] == want["status"] == "nominal"
+    assert got["t0"] == 1.2
+    assert got["hidden"] == {"lower": 50.0}
+    assert [lv["candidates"] for lv in got["stats"]["levels"]] == \
+        [lv["candidates"] for lv in want["stats"]["levels"]]
+    for k in ("t", "p", "v", "a", "j"):
+        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0,
+                                   atol=1e-9)
+
+
+def test_plan_trajectory_covers_the_horizon_from_t0(http):
+    got = post(http, "/v1/plan", {"observation": OBS, "smoothing": False}).json()
+    tr = got["trajectory"]
+    assert tr["dt"] == 0.02
+    assert tr["t"][0] == pytest.approx(1.2, abs=1e-12)
+    assert tr["t"][-1] == pytest.approx(1.2 + 5.0, abs=1e-9)
+    assert min(abs(t - (1.2 + 0.2)) for t in tr["t"]) < 1e-9
+    assert tr["p"][0] == pytest.approx(16.8) and tr["v"][0] == pytest.approx(13.9)
+
+
+def test_plan_uses_the_given_hidden_lower(http):
+    got = post(http, "/v1/plan", {"observation": OBS, "hidden_lower": 44.0,
+                                  "smoothing": False}).json()
+    assert got["hidden"] == {"lower": 44.0}
+
+
+def test_plan_without_visibility_or_fov_end_uses_the_default_crest(http):
+    obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}}
+    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False}).json()
+    assert got["hidden"] == {"lower": 50.0}  # min(0 + r_max, p_crest)
+    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
+                                  "visibility": {"kind": "range", "r": 30}}).json()
+    assert got["hidden"] == {"lower": 30.0}
+
+
+def test_plan_with_no_surviving_branch_falls_back_to_braking(http):
+    obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0},
+           "vehicles": [{"id": "wall", "p": 5.0, "v": 0.0}], "fov_end": 50.0}
+    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False}).json()
+    assert got["status"] == "fallback"
+    assert got["reason"]
+    assert got["trajectory"]["a"][0] == -5.0
+
+
+# Bad input --------------------------------------------------------------------------------
+
+BASE: dict[str, Any] = {"observation": OBS}
+
+
+def with_(path: str, value: Any) -> dict[str, Any]:
+    """BASE with `path` (dotted) set to `value` (or removed for `...`)."""
+    doc = json.loads(json.dumps(BASE))
+    *head, last = path.split(".")
+    node = doc
+    for key in head:
+        node = node.setdefault(key, {}) if not key.isdigit() else node[int(key)]
+    if value is ...:
+        del node[last]
+    elif last.isdigit():
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return doc
+
+
+BAD_PLANS = [
+    # missing, unknown, wrong types
+    ("observation", ..., "observation"),
+    ("observation.ego.v", ..., "observation.ego.v"),
+    ("observation.t", ..., "observation.t"),
+    ("surprise", 1, "surprise"),
+    ("config.surprise", 1, "config.surprise"),
+    ("config.ego_limits.jerk", 1, "config.ego_limits.jerk"),
+    ("visibility", {"kind": "crest", "height": 2}, "visibility.height"),
+    ("observation.vehicles.0.colour", "red", "observation.vehicles.0.colour"),
+    ("config.samples", "128", "config.samples"),
+    ("config.levels", 2.5, "config.levels"),
+    ("config.v_des", "fast", "config.v_des"),
+    ("smoothing", "yes", "smoothing"),
+    ("planner", "magic", "planner"),
+    ("observation.vehicles", {"id": "x"}, "observation.vehicles"),
+    ("observation.vehicles.0.id", "", "observation.vehicles.0.id"),
+    ("config.ego_limits", None, "config.ego_limits"),
+    ("visibility", {"kind": "fog"}, "visibility.kind"),
+    ("visibility", {"kind": "table", "points": [[0, 1, 2]]}, "visibility.points.0"),
+    # physical ranges
+    ("observation.ego.v", -1.0, "observation.ego.v"),
+    ("observation.ego.a", 100.0, "observation.ego.a"),
+    ("observation.vehicles.0.v", 250.0, "observation.vehicles[car-7].v"),
+    ("config.v_des", 99.0, "config.v_des"),
+    ("config.t_p", 0.0, "config.t_p"),
+    ("config.ego_limits.a_min", 1.0, "config.ego_limits.a_min"),
+    ("config.env_limits.v_max", -3.0, "config.env_limits.v_max"),
+    ("visibility", {"kind": "crest", "r_max": 10, "r_crest": 20}, "visibility.r_crest"),
+    ("visibility", {"kind": "table", "points": [[0, 10], [0, 20]]}, "visibility.points.1.0"),
+    ("hidden_lower", "far", "hidden_lower"),
+    # configurations that would make a plan enormous
+    ("config.samples", 100_000, "config.samples"),
+    ("config.bins", 10_000, "config.bins"),
+    ("config.levels", 100, "config.levels"),
+    ("config", {"levels": 8, "bins": 64, "samples": 512}, "config.samples"),
+    ("config", {"horizon": 30.0, "t_p": 0.01, "dt_out": 0.001}, "config.dt_out"),
+    ("observation.vehicles", [{"id": f"v{i}", "p": 60.0 + i, "v": 1.0} for i in range(65)],
+     "observation.vehicles"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "field"), BAD_PLANS,
+                         ids=[f"{p}={v!r}"[:60] for p, v, _ in BAD_PLANS])
+def test_bad_plan_request_is_422_naming_the_field(http, path, value, field):
+    assert_error(post(http, "/v1/plan", with_(path, value)), 422, field)
+
+
+def test_duplicate_vehicle_ids_are_422(http):
+    obs = {**OBS, "vehicles": [OBS["vehicles"][0], OBS["vehicles"][0]]}
+    assert_error(post(http, "/v1/plan", {"observation": obs}), 422, "observation.vehicles")
+
+
+@pytest.mark.parametrize(("raw", "field"), [
+    (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
+    (b'{"observation": {"t": 0, "ego": {"p": Infinity, "v": 1}}}', "observation.ego.p"),
+    (b'{"observation": {"t": 0, "ego": {"p": -Infinity, "v": 1}}}', "observation.ego.p"),
+    (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
+    (b'{"config": {"v_des": NaN}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+     "config.v_des"),
+    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "hidden_lower": NaN}',
+     "hidden_lower"),
+])
+def test_non_finite_numbers_are_422_not_500(http, raw, field):
+    body = assert_error(post(http, "/v1/plan", raw), 422, field)
+    assert "finite" in body["detail"]
+    assert "NaN" not in json.dumps(body) and "Infinity" not in json.dumps(body)
+
+
+@pytest.mark.parametrize("raw", [b"this is not json", b'{"observation": ', b"[1, 2]", b"",
+                                 b"null", b"\xff\xfe"])
+def test_non_json_or_non_object_bodies_are_422(http, raw):
+    r = post(http, "/v1/plan", raw)
+    assert r.status_code == 422, r.text
+    assert r.json()["status"] == 422 and r.json()["field"]
+
+
+def test_body_over_the_size_limit_is_413(http):
+    big = {"observation": OBS, "visibility": {"kind": "table",
+                                              "points": [[i, i + 10.0] for i in range(30_000)]}}
+    raw = json.dumps(big).encode()
+    assert len(raw) > 256 * 1024
+    assert_error(post(http, "/v1/plan", raw), 413, "body")
+    assert http.get("/healthz").status_code == 200
+
+
+def test_unknown_route_is_404_with_an_error_document(http):
+    r = http.get("/v1/nothing-here")
+    assert r.status_code == 404
+    assert r.json()["status"] == 404
+
+
+# Sessions ---------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def session_id(rest: RestClient) -> Iterator[str]:
+    doc = rest.create_session(config={"levels": 4}, smoothing=False)
+    yield doc["id"]
+    with contextlib.suppress(ServiceError):
+        rest.delete_session(doc["id"])
+
+
+def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
+    return {"t": t, "ego": {"p": p, "v": 14.0, "a": 0.0}, "vehicles": []}
+
+
+def test_session_create_is_201_with_id_and_effective_config(http):
+    r = post(http, "/v1/sessions", {"planner": "safety_filter", "config": {"v_des": 12.0},
+                                    "visibility": {"kind": "range", "r": 40},
+                                    "smoothing": False})
+    assert r.status_code == 201
+    doc = r.json()
+    assert doc["config"] == PlannerConfig(v_des=12.0).to_dict()
+    assert doc["planner"] == "safety_filter"
+    assert doc["visibility"] == {"kind": "range", "r": 40.0}
+    assert doc["smoothing"] is False
+    assert isinstance(doc["id"], str) and doc["id"]
+    assert http.delete(f"/v1/sessions/{doc['id']}").status_code == 204
+
+
+def test_session_state_before_and_after_an_observation(http, session_id):
+    r = http.get(f"/v1/sessions/{session_id}")
+    assert r.status_code == 200
+    info = r.json()
+    assert info["id"] == session_id and info["t"] is None and info["hidden"] is None
+    assert info["config"]["levels"] == 4
+    r = post(http, f"/v1/sessions/{session_id}/plan", obs_at(0.0))
+    assert r.status_code == 200
+    assert r.json()["hidden"] == {"lower": 50.0}
+    info = http.get(f"/v1/sessions/{session_id}").json()
+    assert info["t"] == 0.0
+    assert info["hidden"] == {"lower": 50.0, "intervals": [[50.0, None]], "t": 0.0}
+
+
+def test_session_plans_equal_an_in_process_session(rest):
+    config = {"levels": 4, "qp_time_limit": 5.0}
+    sid = rest.create_session(config=config, smoothing=True)["id"]
+    local = PlanningSession(Planner(PlannerConfig.from_dict(config), smoothing=True))
+    try:
+        for k in range(6):
+            doc = obs_at(0.2 * k, 2.8 * k)
+            got = rest.session_plan(sid, doc)
+            want = local.step(observation(doc)).to_dict()
+            assert got["status"] == want["status"]
+            assert got["hidden"] == want["hidden"]
+            assert got["smoothing"]["applied"] == want["smoothing"]["applied"]
+            for key in ("p", "v", "a"):
+                np.testing.assert_allclose(got["trajectory"][key], want["trajectory"][key],
+                                           rtol=0, atol=1e-9)
+    finally:
+        rest.delete_session(sid)
+
+
+def test_older_observation_is_409_and_changes_nothing(http, session_id):
+    assert post(http, f"/v1/sessions/{session_id}/plan", obs_at(1.0)).status_code == 200
+    before = http.get(f"/v1/sessions/{session_id}").json()
+    for t in (1.0, 0.5):
+        assert_error(post(http, f"/v1/sessions/{session_id}/plan", obs_at(t)), 409, "t")
+    after = http.get(f"/v1/sessions/{session_id}").json()
+    assert after["t"] == before["t"] == 1.0 and after["hidden"] == before["hidden"]
+    assert post(http, f"/v1/sessions/{session_id}/plan", obs_at(1.2, 3.0)).status_code == 200
+
+
+def test_invalid_observation_is_422_and_changes_nothing(http, session_id):
+    assert post(http, f"/v1/sessions/{session_id}/plan", obs_at(1.0)).status_code == 200
+    before = http.get(f"/v1/sessions/{session_id}").json()
+    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
+                      b'{"t": 2.0, "ego": {"p": NaN, "v": 1}}'), 422, "ego.p")
+    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
+                      {"t": 2.0, "ego": {"p": 0.0, "v": -4.0}}), 422, "ego.v")
+    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
+                      {"t": 2.0, "ego": {"p": 0.0, "v": 4.0}, "extra": 1}), 422, "extra")
+    after = http.get(f"/v1/sessions/{session_id}").json()
+    assert after["t"] == before["t"] and after["hidden"] == before["hidden"]
+
+
+@pytest.mark.parametrize("method", ["GET", "DELETE", "PLAN"])
+def test_unknown_session_is_404(http, method):
+    path = "/v1/sessions/0123456789abcdef"
+    r = post(http, path + "/plan", obs_at(0.0)) if method == "PLAN" else http.request(method, path)
+    assert_error(r, 404, "id")
+
+
+def test_deleted_session_is_gone(http, rest):
+    sid = rest.create_session(smoothing=False)["id"]
+    r = http.delete(f"/v1/sessions/{sid}")
+    assert r.status_code == 204 and r.content == b""
+    assert_error(http.get(f"/v1/sessions/{sid}"), 404, "id")
+    assert_error(http.delete(f"/v1/sessions/{sid}"), 404, "id")
+
+
+@pytest.mark.parametrize(("body", "field"), [
+    ({"planner": "magic"}, "planner"),
+    ({"config": {"bins": 0}}, "config.bins"),
+    ({"config": {"horizon": 0.1}}, "config.horizon"),
+    ({"visibility": {"kind": "range", "r": -1}}, "visibility.r"),
+    ({"smoothing": 1}, "smoothing"),
+    ({"id": "mine"}, "id"),
+])
+def test_bad_session_create_is_422_and_creates_nothing(http, body, field):
+    assert_error(post(http, "/v1/sessions", body), 422, field)
+
+
+def test_client_raises_service_error_naming_the_field(rest):
+    with pytest.raises(ServiceError) as info:
+        rest.plan({"t": 0.0, "ego": {"p": 0.0, "v": -1.0}})
+    assert info.value.status == 422 and info.value.field == "observation.ego.v"
+    with pytest.raises(ValueError):
+        rest.plan({"t": float("nan"), "ego": {"p": 0.0, "v": 1.0}})
+
+
+def test_streamed_body_over_the_size_limit_is_413(http):
+    def chunks() -> Iterator[bytes]:
+        yield b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "pad": "'
+        for _ in range(300):
+            yield b"x" * 1024
+        yield b'"}'
+
+    r = http.post("/v1/plan", content=chunks(), headers=JSON_HEADERS)
+    assert_error(r, 413, "body")

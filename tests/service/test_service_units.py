@@ -1,0 +1,119 @@
+"""Pieces of the service without a server: settings, flags, schemas, fallback, workers."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import orjson
+import pytest
+
+from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from service.convert import planner_spec
+from service.errors import from_validation
+from service.fallback import braking_plan
+from service.main import settings_from_args
+from service.schemas import ConfigIn
+from service.settings import Settings
+from service.workers import PlanPool
+
+
+def test_settings_read_hopeplan_environment_variables():
+    s = Settings.from_env({"HOPEPLAN_DEADLINE_MS": "150", "HOPEPLAN_ZENOH_MULTICAST": "true",
+                           "HOPEPLAN_PORT": "9001", "HOPEPLAN_ZENOH_PREFIX": "fleet/a"})
+    assert (s.deadline_ms, s.zenoh_multicast, s.port, s.zenoh_prefix) == \
+        (150.0, True, 9001, "fleet/a")
+    assert Settings.from_env({}).zenoh_multicast is False
+
+
+@pytest.mark.parametrize(("env", "name"), [({"HOPEPLAN_PORT": "eighty"}, "HOPEPLAN_PORT"),
+                                           ({"HOPEPLAN_ZENOH_MULTICAST": "maybe"},
+                                            "HOPEPLAN_ZENOH_MULTICAST"),
+                                           ({"HOPEPLAN_DEADLINE_MS": "-1"}, "deadline_ms"),
+                                           ({"HOPEPLAN_ZENOH_PREFIX": "a/*"}, "zenoh_prefix")])
+def test_bad_settings_name_the_variable(env, name):
+    with pytest.raises(ValueError, match=name):
+        Settings.from_env(env)
+
+
+def test_serve_flags(monkeypatch):
+    monkeypatch.delenv("HOPEPLAN_PORT", raising=False)
+    s = settings_from_args(["--host", "127.0.0.1", "--port", "8123", "--zenoh-listen",
+                            "tcp/127.0.0.1:7999", "--zenoh-prefix", "x", "--workers", "1",
+                            "--deadline-ms", "50", "--zenoh-multicast"])
+    assert (s.host, s.port, s.zenoh_listen, s.zenoh_prefix, s.workers, s.deadline_ms,
+            s.zenoh_multicast) == ("127.0.0.1", 8123, "tcp/127.0.0.1:7999", "x", 1, 50.0, True)
+    assert settings_from_args([]).port == 8000
+    monkeypatch.setenv("HOPEPLAN_PORT", "8500")
+    assert settings_from_args([]).port == 8500
+    assert not settings_from_args(["--zenoh-listen", "none"]).zenoh_enabled
+
+
+def test_wire_config_has_every_planner_config_field():
+    assert set(ConfigIn.model_fields) == {f.name for f in dataclasses.fields(PlannerConfig)}
+
+
+def test_validation_errors_name_fields_without_echoing_inputs():
+    err = from_validation([
+        {"loc": ("body", "visibility", "crest", "r_max"), "msg": "Input should be a finite "
+         "number", "type": "finite_number", "input": float("nan")},
+        {"loc": ("body", "visibility"), "msg": "bad", "type": "visibility_kind"},
+        {"loc": ("body", 17), "msg": "Invalid JSON", "type": "json_invalid"},
+    ])
+    doc = err.to_dict()
+    assert [e["field"] for e in doc["errors"]] == ["visibility.r_max", "visibility.kind", "17"]
+    assert doc["field"] == "visibility.r_max" and doc["status"] == 422
+    orjson.dumps(doc)  # encodable: nothing of the input is in it
+
+
+def test_braking_fallback_is_the_planners_own():
+    cfg = PlannerConfig(horizon=6.0, dt_out=0.01)
+    obs = Observation(2.0, EgoState(10.0, 12.0, 0.5), (VehicleObs("wall", 11.0, 0.0),), 60.0)
+    want = Planner(cfg, smoothing=False).plan(obs).to_dict()
+    assert want["status"] == "fallback"
+    got = braking_plan(cfg, obs, 60.0, "late", 1.0)
+    assert got["status"] == "fallback" and got["reason"] == "late"
+    for k in ("t", "p", "v", "a", "j"):
+        np.testing.assert_array_equal(got["trajectory"][k], want["trajectory"][k])
+    assert got["hidden"] == {"lower": 60.0}
+    assert braking_plan(cfg, obs, float("inf"), "x", 1.0)["hidden"] == {"lower": None}
+
+
+def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile():
+    spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"},
+                        False)
+    obs = Observation(0.0, EgoState(0.0, 10.0))
+    pool = PlanPool(1)
+    pool.start(warm_up=(spec, obs))
+    try:
+        ok = orjson.loads(pool.plan(spec, obs, None, 30.0, lambda r: b"{}").result())
+        assert ok["status"] == "nominal"
+        pool._workers[0].process.kill()
+        pool._workers[0].process.join(5.0)
+        body = pool.plan(spec, obs, None, 30.0, lambda r: orjson.dumps({"why": r})).result()
+        assert orjson.loads(body) == {"why": "the planning worker failed"} or \
+            orjson.loads(body)["status"] == "nominal"
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end:
+            doc = orjson.loads(pool.plan(spec, obs, None, 30.0,
+                                         lambda r: orjson.dumps({"why": r})).result())
+            if doc.get("status") == "nominal":
+                break
+        assert doc.get("status") == "nominal"
+    finally:
+        pool.close()
+
+
+def test_pool_deadline_gives_the_fallback_in_time():
+    spec = planner_spec("contingency", {}, {"kind": "crest"}, False)
+    obs = Observation(0.0, EgoState(0.0, 10.0))
+    pool = PlanPool(1)
+    pool.start()
+    try:
+        start = time.monotonic()
+        body = pool.plan(spec, obs, None, 0.005, lambda r: r.encode()).result(timeout=5.0)
+        assert time.monotonic() - start < 1.0
+        assert body == b"planning missed its deadline of 5 ms"
+    finally:
+        pool.close()

@@ -1,0 +1,157 @@
+"""The Zenoh API against a running service: queryables, subscriber, publisher, errors."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+import uuid
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from clients.rest import RestClient, ServiceError
+from clients.zenoh_client import ZenohClient
+
+OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+
+
+def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
+    return {"t": t, "ego": {"p": p, "v": 14.0, "a": 0.0}, "vehicles": []}
+
+
+def raw_query(z: ZenohClient, key: str, payload: bytes | None) -> zenoh.Reply:
+    replies = list(z.zenoh.get(f"{z.prefix}/{key}", payload=payload, timeout=10.0))
+    assert len(replies) == 1
+    return replies[0]
+
+
+def assert_error_reply(reply: zenoh.Reply, status: int, field: str) -> dict[str, Any]:
+    assert reply.ok is None and reply.err is not None
+    assert str(reply.err.encoding).startswith("application/json")
+    body = json.loads(reply.err.payload.to_bytes())
+    assert body["status"] == status, body
+    assert body["field"] == field, body
+    assert body["detail"].startswith(f"{field}: ")
+    return body
+
+
+def test_liveliness_token_is_declared(zclient):
+    assert zclient.alive(timeout=2.0)
+
+
+def test_stateless_plan_query_equals_rest(zclient, rest: RestClient):
+    z = zclient.plan(OBS, smoothing=False)
+    r = rest.plan(OBS, smoothing=False)
+    assert z["status"] == r["status"] == "nominal"
+    assert z["hidden"] == r["hidden"] == {"lower": 50.0}
+    for k in ("t", "p", "v", "a", "j"):
+        np.testing.assert_allclose(z["trajectory"][k], r["trajectory"][k], rtol=0, atol=1e-9)
+
+
+def test_plan_reply_is_json_encoded(zclient):
+    reply = raw_query(zclient, "v1/plan", json.dumps({"observation": OBS,
+                                                      "smoothing": False}).encode())
+    assert reply.ok is not None
+    assert str(reply.ok.encoding).startswith("application/json")
+    assert json.loads(reply.ok.payload.to_bytes())["status"] == "nominal"
+
+
+@pytest.mark.parametrize(("payload", "field"), [
+    (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
+    (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
+    (b"not json at all", "body"),
+    (None, "body"),
+    (b"[]", "body"),
+    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "extra": 1}', "extra"),
+    (b'{"observation": {"t": 0, "ego": {"p": 0}}}', "observation.ego.v"),
+    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": -2}}}', "observation.ego.v"),
+    (b'{"config": {"samples": 100000}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+     "config.samples"),
+    (b'{"config": {"samples": "many"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+     "config.samples"),
+    (b'{"visibility": {"kind": "fog"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+     "visibility.kind"),
+])
+def test_malformed_plan_payload_gets_an_error_reply(zclient, payload, field):
+    assert_error_reply(raw_query(zclient, "v1/plan", payload), 422, field)
+
+
+def test_oversized_payload_gets_a_413_error_reply(zclient):
+    payload = b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "pad": "' \
+        + b"x" * (300 * 1024) + b'"}'
+    assert_error_reply(raw_query(zclient, "v1/plan", payload), 413, "body")
+
+
+def test_session_with_a_client_chosen_id(zclient, rest):
+    sid = f"sim-{uuid.uuid4().hex[:8]}"
+    doc = zclient.create_session(sid, config={"v_des": 12.0}, smoothing=False)
+    assert doc["id"] == sid
+    assert doc["config"]["v_des"] == 12.0
+    with pytest.raises(ServiceError) as info:
+        zclient.create_session(sid, smoothing=False)
+    assert info.value.status == 409 and info.value.field == "id"
+    plan = zclient.session_plan(sid, obs_at(0.0))
+    assert plan["status"] == "nominal" and plan["hidden"] == {"lower": 50.0}
+    # one service: the session is visible over REST too
+    assert rest.session(sid)["t"] == 0.0
+    assert zclient.session(sid)["t"] == 0.0
+    with pytest.raises(ServiceError) as info:
+        zclient.session_plan(sid, obs_at(0.0))
+    assert info.value.status == 409 and info.value.field == "t"
+    zclient.delete_session(sid)
+    with pytest.raises(ServiceError) as info:
+        zclient.session(sid)
+    assert info.value.status == 404
+
+
+@pytest.mark.parametrize(("key", "payload", "status", "field"), [
+    ("v1/sessions/no-such-session/plan", json.dumps(obs_at(0.0)).encode(), 404, "id"),
+    ("v1/sessions/no-such-session", None, 404, "id"),
+    ("v1/sessions/bad-config", b'{"config": {"bins": 0}}', 422, "config.bins"),
+    ("v1/sessions/bad-json", b"{", 422, "body"),
+    ("v1/sessions/bad-planner", b'{"planner": "magic"}', 422, "planner"),
+])
+def test_session_errors_get_error_replies(zclient, key, payload, status, field):
+    assert_error_reply(raw_query(zclient, key, payload), status, field)
+    assert zclient.alive()
+
+
+def test_bad_session_create_creates_nothing(zclient):
+    raw_query(zclient, "v1/sessions/bad-config2", b'{"config": {"bins": 0}}')
+    assert_error_reply(raw_query(zclient, "v1/sessions/bad-config2", None), 404, "id")
+
+
+def test_published_observation_gets_a_published_plan(zclient):
+    sid = f"pub-{uuid.uuid4().hex[:8]}"
+    zclient.create_session(sid, smoothing=False)
+    plans: queue.Queue[dict[str, Any]] = queue.Queue()
+    errors: queue.Queue[dict[str, Any]] = queue.Queue()
+    sub = zclient.subscribe_plans(sid, plans.put)
+    err_sub = zclient.zenoh.declare_subscriber(
+        f"{zclient.prefix}/v1/sessions/{sid}/error",
+        lambda s: errors.put(json.loads(s.payload.to_bytes())))
+    try:
+        time.sleep(0.3)  # let the subscriptions reach the service
+        for k in range(3):
+            zclient.publish_observation(sid, obs_at(0.2 * k, 2.8 * k))
+            plan = plans.get(timeout=10.0)
+            assert plan["status"] == "nominal"
+            assert plan["t0"] == pytest.approx(0.2 * k)
+        # an invalid observation: an error document on the error key, no plan
+        zclient.zenoh.put(f"{zclient.prefix}/v1/sessions/{sid}/observation",
+                          b'{"t": NaN, "ego": {"p": 0, "v": 1}}')
+        err = errors.get(timeout=10.0)
+        assert err["status"] == 422 and err["field"] == "t"
+        zclient.publish_observation(sid, obs_at(0.0))
+        err = errors.get(timeout=10.0)
+        assert err["status"] == 409 and err["field"] == "t"
+        assert plans.empty()
+        assert zclient.session(sid)["t"] == pytest.approx(0.4)
+    finally:
+        sub.undeclare()
+        err_sub.undeclare()
+        zclient.delete_session(sid)
