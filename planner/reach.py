@@ -44,13 +44,24 @@ def _profile_state(
     return pos, np.maximum(vel, 0.0), acc
 
 
+def hold_time(v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float) -> np.ndarray:
+    """How long the held acceleration `a` lasts before the speed reaches 0 or `v_max` (at most
+    `t_hold`); afterwards the speed stays at that bound. Free of floating-point warnings, also
+    for tiny accelerations."""
+    room = np.where(a < 0, v, v_max - v)
+    rate = np.abs(a)
+    # Below this rate the bound lies more than 1e9 s away: never within a hold.
+    moving = rate * 1e9 > np.maximum(room, 0.0)
+    t = np.divide(room, rate, out=np.full(np.broadcast(room, rate).shape, np.inf),
+                  where=moving)
+    return np.clip(t, 0.0, t_hold)
+
+
 def ego_fallback_phases(
     v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float, a_min: float
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Phases of the ego fallback: hold `a` for `t_hold` (clipped at 0 and `v_max`), brake."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        to_bound = np.where(a < 0, v / -a, np.where(a > 0, (v_max - v) / a, INF))
-    t_a = np.minimum(np.maximum(to_bound, 0.0), t_hold)
+    t_a = hold_time(v, a, t_hold, v_max)
     v_h = np.clip(v + a * t_a, 0.0, v_max)
     zero = np.zeros_like(v)
     return [
@@ -69,9 +80,7 @@ def ego_stop_position(p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float
     """Where the ego fallback comes to rest (closed form)."""
     if t_hold == 0.0:
         return p + v * v / (-2.0 * a_min)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        to_bound = np.where(a < 0, v, v - v_max) / -a  # inf/nan where a == 0: no bound
-    t_a = np.where(np.isnan(to_bound), t_hold, np.clip(to_bound, 0.0, t_hold))
+    t_a = hold_time(v, a, t_hold, v_max)
     v_h = np.clip(v + a * t_a, 0.0, v_max)
     return p + t_a * (v + 0.5 * a * t_a) + v_h * (t_hold - t_a + v_h / (-2.0 * a_min))
 
@@ -108,8 +117,7 @@ def min_gap_profiles(
     d1 = (vo_t - ve_t)[..., :-1]
     d2 = (ao_t - ae_t)[..., :-1]
     length = np.diff(bt, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_star = np.where(d2 > 0, -d1 / d2, -1.0)
+    s_star = np.divide(-d1, d2, out=np.full(d2.shape, -1.0), where=d2 > 1e-12)
     inside = (s_star > 0) & (s_star < length)
     s_star = np.where(inside, s_star, 0.0)
     vertex = d0[..., :-1] + d1 * s_star + 0.5 * d2 * s_star * s_star
@@ -129,9 +137,7 @@ def fallback_gap_min(
     non-increasing where it rests and the ego still moves, so its minimum lies at a breakpoint:
     start, end of the hold, standstill of either. Those are evaluated in closed form.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        to_bound = np.where(a < 0, v, v - v_max) / -a
-    t_a = np.where(np.isnan(to_bound), t_hold, np.clip(to_bound, 0.0, t_hold))
+    t_a = hold_time(v, a, t_hold, v_max)
     p_a = p + t_a * (v + 0.5 * a * t_a)
     v_h = np.clip(v + a * t_a, 0.0, v_max)
     p_h = p_a + v_h * (t_hold - t_a)

@@ -175,7 +175,8 @@ def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v
     dv = v_f - v0c
     a_ref = np.where(dv >= 0, a_max, -a_min)
     base = np.abs(dv) / a_ref + np.abs(a0c) / a_ref
-    firm = np.clip(1.4 * base, t_min, t_max)
+    # From rest acceleration a quartic peaks at 1.5 |Δv| / t_f: firm ones use ~90 % of the limit.
+    firm = np.clip(1.65 * base, t_min, t_max)
     gentle = np.clip(3.5 * base + 1.0, t_min, t_max)
     vel_v = np.concatenate([v_f, v_f], axis=1)[:, :n_vel]
     vel_t = np.concatenate([firm, gentle], axis=1)[:, :n_vel]

@@ -125,15 +125,22 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
 
 
 def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) -> np.ndarray:
-    """No contact with the seen participants at constant velocity (sampled every t_p / 2)."""
+    """No contact with the seen participants at constant velocity.
+
+    The gap `x + u t - p(t)` is sampled every `t_p / 2`; between samples it can dip below the
+    straight line through them by at most `max|a_ego| Δt² / 8` (its second derivative is the
+    ego's acceleration, within the limits once feasible), so every sample must clear that too.
+    """
     ok = np.ones(len(seg), dtype=bool)
     if world.x.size == 0:
         return ok
     m = max(2, math.ceil(seg.T / (cfg.t_p / 2)) + 1)
     tl = np.linspace(0.0, seg.T, m)
+    lim = cfg.ego_limits
+    dip = max(-lim.a_min, lim.a_max) * (tl[1] - tl[0]) ** 2 / 8.0
     p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
     for x, u in zip(world.x, world.u, strict=True):
-        ok &= np.all(p <= x + u * (start + tl) - cfg.min_gap, axis=1)
+        ok &= np.all(p <= x + u * (start + tl) - cfg.min_gap - dip, axis=1)
     return ok
 
 

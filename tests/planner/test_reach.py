@@ -214,8 +214,6 @@ def test_fallback_clear_of_seen_agrees_with_the_exact_reference(case, gap) -> No
     assert bool(got[0]) == (exact >= gap + MARGIN)
 
 
-@pytest.mark.xfail(strict=True, reason="a tiny non-zero acceleration overflows `v / -a` in "
-                                       "reach.py; np.errstate ignores divide and invalid only")
 def test_tiny_acceleration_raises_no_floating_point_warning() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")

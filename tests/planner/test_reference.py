@@ -37,8 +37,7 @@ from planner.visibility import CrestVisibility, RangeVisibility
 CREST = CrestVisibility()
 # The paper's others brake harder than the ego (closed-form breakpoint gaps in planner.reach);
 # gentler ones take the general piecewise-quadratic path and allow mid-trace contacts.
-# Tiny non-zero accelerations overflow a division in planner.reach (test_reach records it).
-ACCELS = st.floats(-5.0, 3.0).filter(lambda a: a == 0.0 or abs(a) > 1e-9)
+ACCELS = st.floats(-5.0, 3.0)  # tiny non-zero ones included: no floating-point warnings
 ENVS = st.sampled_from([ENV_DEFAULT, Limits(20.0, -5.0, 3.0), Limits(20.0, -3.0, 3.0)])
 
 
@@ -202,8 +201,6 @@ def test_hope_dip_case_is_a_real_contact() -> None:
     assert gap[:: 10000].min() > 1e-3  # every t_p / 2 sample is clear
 
 
-@pytest.mark.xfail(strict=True, reason="check_hope samples the gap every t_p / 2 and misses a "
-                                       "contact between samples (see the report)")
 def test_hope_check_rejects_contact_between_samples() -> None:
     seg, start, world, cfg = _dip_case()
     assert not check_hope(seg, start, world, cfg)[0]

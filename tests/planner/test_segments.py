@@ -248,9 +248,6 @@ def test_jump_cost_is_the_jerk_integral_of_the_served_samples() -> None:
 # Sampling ------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason="firm durations are 1.4 |Δv| / a_ref, but a quartic from "
-                                       "rest acceleration peaks at 1.5 |Δv| / t_f: 7 % over the "
-                                       "limit, so no unclipped firm sample is feasible")
 @pytest.mark.parametrize("v0", [0.0, 5.0, 10.0, 14.0])
 def test_firm_speed_change_samples_from_rest_acceleration_are_feasible(v0: float) -> None:
     """The sampler's firm half must contain feasible firm changes of speed (PLANNER.md §4)."""
