@@ -30,7 +30,7 @@ class Settings:
     zenoh_multicast: bool = False
     workers: int = _default_workers()
     deadline_ms: float = 200.0
-    max_sessions: int = 1000
+    max_sessions: int = 256
     session_ttl_s: float = 600.0
     max_body_bytes: int = 256 * 1024
     log_level: str = "info"

@@ -20,6 +20,7 @@ import heapq
 import itertools
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -40,6 +41,7 @@ from service.errors import InvalidInput, ServiceError, Unavailable
 log = logging.getLogger("hopeplan.workers")
 
 PLANNER_CACHE = 16
+WORKER_NICENESS = 5
 
 
 def encode(doc: dict[str, Any]) -> bytes:
@@ -99,8 +101,13 @@ def _plan_json(planner: Planner, obs: Observation, hidden_lower: float | None) -
 
 
 def _worker_main(conn: Connection) -> None:
-    """A child process: handle messages until told to stop (None) or orphaned."""
+    """A child process: handle messages until told to stop (None) or orphaned.
+
+    It runs at a lower priority than the service's process, so that on a busy machine the
+    transports are scheduled before planning."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(OSError):
+        os.nice(WORKER_NICENESS)
     state = _WorkerState()
     while True:
         try:

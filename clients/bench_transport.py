@@ -1,0 +1,202 @@
+"""Transport benchmarks of `hopeplan serve` (printed figures, not timed tests).
+
+- REST round trip minus plan time (p50/p99; target p50 ≤ 2 ms);
+- Zenoh query round trip minus plan time (p50/p99; target p50 ≤ 1 ms);
+- what planning does to the transports: `/healthz` latency while plans run, with planning
+  workers (the design) and with plans in the service's own process (`--workers 0`);
+- concurrent sessions served at 5 Hz over Zenoh with p99 latency ≤ 100 ms, at the default
+  configuration and at a light one (which shows what the transport itself sustains).
+
+All on loopback, each against a service started for it. `python -m clients.bench_transport
+[--quick]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import httpx
+import numpy as np
+
+from clients.rest import RestClient, start_service
+from clients.zenoh_client import ZenohClient
+
+OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+LIGHT = {"levels": 3, "bins": 8, "samples": 16}
+RATE_HZ = 5.0
+P99_LIMIT_MS = 100.0
+
+
+def _pct(xs: list[float], q: float) -> float:
+    return float(np.percentile(xs, q)) if xs else float("nan")
+
+
+def round_trips(call: Callable[[], dict[str, Any]], n: int) -> dict[str, float]:
+    """Round trip minus the plan time the service reports, in ms."""
+    for _ in range(5):
+        call()
+    over, plan = [], []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        doc = call()
+        rt = (time.perf_counter() - t0) * 1e3
+        over.append(rt - doc["stats"]["plan_ms"])
+        plan.append(doc["stats"]["plan_ms"])
+    return {"p50": _pct(over, 50), "p99": _pct(over, 99), "plan_p50": _pct(plan, 50), "n": n}
+
+
+def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
+    """`/healthz` latency while `loaders` clients keep the planner busy."""
+    stop = threading.Event()
+    body = json.dumps({"observation": OBS}).encode()
+
+    def load() -> None:
+        with httpx.Client(base_url=url, timeout=30.0) as http:
+            while not stop.is_set():
+                http.post("/v1/plan", content=body, headers={"content-type": "application/json"})
+
+    threads = [threading.Thread(target=load, daemon=True) for _ in range(loaders)]
+    for t in threads:
+        t.start()
+    time.sleep(0.5)
+    lat = []
+    try:
+        with httpx.Client(base_url=url, timeout=30.0) as http:
+            for _ in range(n):
+                t0 = time.perf_counter()
+                http.get("/healthz")
+                lat.append((time.perf_counter() - t0) * 1e3)
+                time.sleep(0.01)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(30.0)
+    return {"p50": _pct(lat, 50), "p99": _pct(lat, 99)}
+
+
+def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], seconds: float,
+                     smoothing: bool) -> dict[str, Any]:
+    """`n` sessions each publishing an OBS every 1/RATE_HZ s for `seconds`; the latency from
+    publication to the PLAN received."""
+    tag = f"b{os.getpid()}x{n}"
+    ids = [f"{tag}-{i}" for i in range(n)]
+    for sid in ids:
+        client.create_session(sid, config=config, smoothing=smoothing)
+    sent: dict[tuple[str, int], float] = {}
+    got: dict[tuple[str, int], float] = {}
+    late = [0]
+    lock = threading.Lock()
+    head = f"{client.prefix}/v1/sessions/"
+
+    def on_plan(sample: Any) -> None:
+        now = time.perf_counter()
+        key = str(sample.key_expr)
+        if not key.startswith(f"{head}{tag}-"):
+            return
+        doc = json.loads(sample.payload.to_bytes())
+        k = round(doc["t0"] * RATE_HZ)
+        with lock:
+            got[(key[len(head):-len("/plan")], k)] = now
+            if "deadline" in doc.get("reason", ""):
+                late[0] += 1
+
+    sub = client.zenoh.declare_subscriber(f"{head}*/plan", on_plan)
+    try:
+        time.sleep(0.3)
+        cycles = max(1, round(seconds * RATE_HZ))
+        period = 1.0 / RATE_HZ
+        start = time.perf_counter() + 0.05
+        for k in range(cycles):
+            for i, sid in enumerate(ids):
+                due = start + k * period + i * period / n
+                delay = due - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                obs = {"t": k * period, "ego": {"p": 2.8 * k, "v": 14.0, "a": 0.0},
+                       "vehicles": []}
+                with lock:
+                    sent[(sid, k)] = time.perf_counter()
+                client.publish_observation(sid, obs)
+        end = time.perf_counter() + 2.0
+        while time.perf_counter() < end and len(got) < len(sent):
+            time.sleep(0.02)
+    finally:
+        sub.undeclare()
+        for sid in ids:
+            client.delete_session(sid)
+    with lock:
+        lat = [(got[k] - t) * 1e3 if k in got else float("inf") for k, t in sent.items()]
+        missing = sum(k not in got for k in sent)
+    return {"n": n, "p50": _pct(lat, 50), "p99": _pct(lat, 99), "missing": missing,
+            "late": late[0], "ok": missing == 0 and late[0] == 0
+            and _pct(lat, 99) <= P99_LIMIT_MS}
+
+
+def max_sessions(client: ZenohClient, config: dict[str, Any], smoothing: bool,
+                 ladder: list[int], seconds: float,
+                 report: Callable[[str], None]) -> tuple[int, list[dict[str, Any]]]:
+    best, rows = 0, []
+    for n in ladder:
+        row = sessions_at_rate(client, n, config, seconds, smoothing)
+        rows.append(row)
+        report(f"    {n:4d} sessions: p50 {row['p50']:7.1f} ms  p99 {row['p99']:7.1f} ms  "
+               f"late {row['late']}  missing {row['missing']}  {'ok' if row['ok'] else 'over'}")
+        if not row["ok"]:
+            break
+        best = n
+    return best, rows
+
+
+def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str, Any]:
+    """Measure and print the transport figures; returns them."""
+    n = 40 if quick else 300
+    seconds = 2.0 if quick else 5.0
+    out: dict[str, Any] = {"cores": len(os.sched_getaffinity(0))}
+    report(f"hopeplan transports ({out['cores']} cores, loopback)")
+    with start_service() as svc, RestClient(svc.url) as rest, ZenohClient(svc.zenoh) as z:
+        out["rest"] = round_trips(lambda: rest.plan(OBS), n)
+        out["zenoh"] = round_trips(lambda: z.plan(OBS), n)
+        out["healthz_under_load_workers"] = healthz_under_load(svc.url, n // 2)
+        report("  round trip minus plan time   p50 ms   p99 ms   (plan p50 ms)  target p50")
+        for key, target in (("rest", 2.0), ("zenoh", 1.0)):
+            r = out[key]
+            report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})"
+                   f"        ≤ {target:g}")
+        report(f"  sessions at {RATE_HZ:g} Hz (Zenoh pub/sub), p99 ≤ {P99_LIMIT_MS:g} ms:")
+        report("    default configuration:")
+        ladder = [1, 2, 4, 6, 8, 12, 16, 24, 32] if not quick else [1, 2, 4, 8]
+        out["sessions_default"], out["sessions_default_rows"] = max_sessions(
+            z, {}, True, ladder, seconds, report)
+        report(f"    light configuration {LIGHT}, no smoothing:")
+        ladder = [8, 16, 32, 50, 64, 96, 128] if not quick else [8, 16, 32, 50]
+        out["sessions_light"], out["sessions_light_rows"] = max_sessions(
+            z, LIGHT, False, ladder, seconds, report)
+    with start_service(["--workers", "0"]) as svc:
+        out["healthz_under_load_inline"] = healthz_under_load(svc.url, n // 2)
+    report("  /healthz while plans run      p50 ms   p99 ms")
+    for key, label in (("healthz_under_load_workers", "planning workers"),
+                       ("healthz_under_load_inline", "in the service process")):
+        r = out[key]
+        report(f"    {label:<26} {r['p50']:7.2f}  {r['p99']:7.2f}")
+    report(f"  concurrent sessions at {RATE_HZ:g} Hz with p99 ≤ {P99_LIMIT_MS:g} ms: "
+           f"{out['sessions_default']} (default configuration), "
+           f"{out['sessions_light']} (light configuration)")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer samples, shorter runs")
+    run(quick=ap.parse_args(argv).quick)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
