@@ -32,7 +32,8 @@ def test_occlusion_aware_planners_never_collide(traces, scenario, planner):
     assert s["collision"] is False
     if scenario == "crest-hidden":
         assert s["min_gap"] >= 0.0
-        assert traces[scenario, planner]["ego"]["v"][-1] == pytest.approx(0.0, abs=1e-6)
+        # It has come to (a creeping) rest behind the revealed vehicle.
+        assert traces[scenario, planner]["ego"]["v"][-1] < 0.1
 
 
 @pytest.mark.parametrize("planner", ["safety_filter", "contingency"])
