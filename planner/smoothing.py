@@ -73,7 +73,8 @@ _GL_W = np.array([5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0])
 
 QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)
 C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting ego start)
-POLISH_ROUNDS = 3  # active-set corrections of the exact polish
+OSQP_EPS = (1e-3, 1e-4, 1e-5)  # ADMM tolerances tried in turn (see Smoother._solve)
+POLISH_ROUNDS = 4  # active-set corrections of the exact polish
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
 VIOLATION_TOL = 1e-9  # a left-out row beyond its bound by more than this joins the set
@@ -183,29 +184,44 @@ def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
     return (1.0 - alpha) * s, r
 
 
-def _small_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve `S x = rhs`, `S` symmetric positive definite and small.
+def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """A solution of `S x = rhs` for a small symmetric positive semi-definite `S`.
 
-    LAPACK is used only below the size where OpenBLAS starts threads (threads that stall for
-    milliseconds on a loaded machine); larger systems get a plain Cholesky of matrix-vector
-    steps. Raises `LinAlgError` if `S` is not positive definite.
+    LAPACK's Cholesky where `S` is definite and small (below the size at which OpenBLAS starts
+    threads, which stall for milliseconds on a loaded machine); otherwise a Cholesky of plain
+    matrix-vector steps in which rows whose pivot vanishes (active rows that depend on earlier
+    ones) get `x = 0`. Raises `LinAlgError` if such rows are inconsistent.
     """
     k = S.shape[0]
     if k <= 64:
-        return np.linalg.solve(S, rhs)
+        try:
+            c = np.linalg.cholesky(S)
+            return np.linalg.solve(c.T, np.linalg.solve(c, rhs))
+        except np.linalg.LinAlgError:
+            pass
     L = np.zeros_like(S)
+    keep = np.zeros(k, dtype=bool)
+    tiny = 1e-11 * max(float(np.max(np.abs(np.diag(S)))), 1e-300)
     for i in range(k):
-        d = S[i, i] - L[i, :i] @ L[i, :i]
-        if not d > 0.0:
-            raise np.linalg.LinAlgError("not positive definite")
+        li = L[i, :i]
+        d = S[i, i] - li @ li
+        if d <= tiny:
+            continue
+        keep[i] = True
         L[i, i] = math.sqrt(d)
-        L[i + 1:, i] = (S[i + 1:, i] - L[i + 1:, :i] @ L[i, :i]) / L[i, i]
-    y = np.zeros(k)
-    for i in range(k):
-        y[i] = (rhs[i] - L[i, :i] @ y[:i]) / L[i, i]
+        L[i + 1:, i] = (S[i + 1:, i] - L[i + 1:, :i] @ li) / L[i, i]
+    idx = np.flatnonzero(keep)
+    Lk = L[np.ix_(idx, idx)]
+    z = np.zeros(idx.size)
+    for n, i in enumerate(idx):
+        z[n] = (rhs[i] - Lk[n, :n] @ z[:n]) / Lk[n, n]
+    xk = np.zeros(idx.size)
+    for n in range(idx.size - 1, -1, -1):
+        xk[n] = (z[n] - Lk[n + 1:, n] @ xk[n + 1:]) / Lk[n, n]
     x = np.zeros(k)
-    for i in range(k - 1, -1, -1):
-        x[i] = (y[i] - L[i + 1:, i] @ x[i + 1:]) / L[i, i]
+    x[idx] = xk
+    if not np.allclose(S @ x, rhs, rtol=1e-7, atol=1e-9 * max(1.0, float(np.abs(rhs).max()))):
+        raise np.linalg.LinAlgError("dependent active rows with inconsistent bounds")
     return x
 
 
@@ -331,8 +347,9 @@ class Smoother:
         l0 = np.zeros(self.m)
         u0 = np.zeros(self.m)
         self._solver.setup(self.P, np.zeros(nv), self.A, l0, u0, verbose=False,
-                           eps_abs=1e-5, eps_rel=1e-5, polishing=True, warm_starting=True,
-                           time_limit=cfg.qp_time_limit, max_iter=4000)
+                           eps_abs=OSQP_EPS[-1], eps_rel=OSQP_EPS[-1], polishing=False,
+                           warm_starting=True, time_limit=cfg.qp_time_limit, max_iter=4000)
+        self._deadline = 0.0
 
     # One cycle --------------------------------------------------------------------------------
 
@@ -513,13 +530,8 @@ class Smoother:
             working |= shift
         total_ms, total_it = 0.0, 0
         sol = _Solution(SmoothingStatus.FAILED, None, 0, 0.0)
-        budget_ms = self.cfg.qp_time_limit * 1e3
+        self._deadline = time.perf_counter() + self.cfg.qp_time_limit
         for _ in range(MAX_ROUNDS):
-            left = budget_ms - total_ms
-            if left <= 0.0:
-                sol = _Solution(SmoothingStatus.TIME_LIMIT, None, 0, 0.0)
-                break
-            self._solver.update_settings(time_limit=left * 1e-3)
             sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf))
             total_ms += sol.solve_ms
             total_it += sol.iterations
@@ -555,43 +567,61 @@ class Smoother:
             if rows.size:
                 # Range-space step: S λ = G dj0 - b with S = G Pc⁻¹ Gᵀ (small, dense).
                 GP = self._AM_Pinv[rows]
-                S = GP @ self._AM[rows].T + 1e-12 * np.eye(rows.size)
+                S = GP @ self._AM[rows].T
                 try:
-                    lam = _small_solve(S, self._AM[rows] @ dj0 - b)
-                except (np.linalg.LinAlgError, RuntimeError):
+                    lam = _psd_solve(S, self._AM[rows] @ dj0 - b)
+                except np.linalg.LinAlgError:
                     return None
                 dj = dj0 - GP.T @ lam
             else:
                 dj = dj0
-            xp = self._M @ dj
             zp = self._AM @ dj
             over = free & (zp > hi + VIOLATION_TOL)
             under = free & (zp < lo - VIOLATION_TOL)
             if not (over.any() or under.any()):
-                return xp
+                return self._M @ dj
             upper |= over
             lower |= under
+            if rows.size:
+                # Rows pulling the wrong way (Pc dj + qc + Gᵀ λ = 0: an upper bound has λ ≥ 0)
+                # were guessed active wrongly: they leave the set.
+                wrong = np.where(upper[rows], lam < -1e-9, lam > 1e-9) & (lo[rows] < hi[rows])
+                upper[rows[wrong]] = False
+                lower[rows[wrong]] = False
         return None
 
     def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _Solution:
-        """One OSQP solve after updating the vectors (warm start set by the caller).
+        """OSQP with tightening tolerances, each iterate followed by the exact polish.
 
-        When OSQP's own polishing does not succeed, the exact polish above is tried; a
-        solution that is not accurate to the bounds is reported `inaccurate`.
+        ADMM finds the active set long before it is accurate; the polish then gives the exact
+        solution. So OSQP first stops at a loose tolerance, and only if the polish fails on
+        that iterate does it continue (warm, from where it stopped) to a tighter one. The
+        solution returned satisfies every row given to `VIOLATION_TOL`.
         """
         t0 = time.perf_counter()
         self._solver.update(q=q, l=lo, u=hi)
-        res = self._solver.solve(raise_error=False)
-        status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
-        x = y = None
-        if status is SmoothingStatus.SOLVED:
-            x, y = np.array(res.x), np.array(res.y)
-            if res.info.status_polish != 1:
-                x = self._polish(q, lo, hi, x, y)
-                if x is None:
-                    status = SmoothingStatus.INACCURATE
+        its = 0
+        status = SmoothingStatus.FAILED
+        y = None
+        for eps in OSQP_EPS:
+            left = self._deadline - time.perf_counter()
+            if left <= 0.0:
+                status = SmoothingStatus.TIME_LIMIT
+                break
+            self._solver.update_settings(eps_abs=eps, eps_rel=eps, time_limit=left)
+            res = self._solver.solve(raise_error=False)
+            its += int(res.info.iter)
+            status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
+            if status is not SmoothingStatus.SOLVED:
+                break
+            y = np.array(res.y)
+            x = self._polish(q, lo, hi, np.array(res.x), y)
+            if x is not None:
+                ms = (time.perf_counter() - t0) * 1e3
+                return _Solution(SmoothingStatus.SOLVED, x, its, ms, y)
+            status = SmoothingStatus.INACCURATE
         ms = (time.perf_counter() - t0) * 1e3
-        return _Solution(status, x, int(res.info.iter), ms, y)
+        return _Solution(status, None, its, ms, y)
 
     def smooth(self, ego: tuple[float, float, float], branch: Branch, world: World,
                t0: float | None = None) -> SmoothingResult:
