@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -305,13 +305,19 @@ def brake_segment(p0: float, v0: float, a_min: float, T: float) -> RefSegment:
 
 
 class Recorder:
-    """Compares numbers with thresholds and notes the ones that are too close to call."""
+    """Compares numbers with thresholds and notes the ones that are too close to call.
 
-    def __init__(self) -> None:
+    `bands` widens the band of chosen decisions (by their `what`) beyond `AMBIGUITY`: where
+    a faster implementation decides conservatively within a known margin of the threshold.
+    """
+
+    def __init__(self, bands: Mapping[str, float] | None = None) -> None:
         self.ambiguities: list[str] = []
+        self.bands = dict(bands or {})
 
     def at_least(self, value: float, bound: float, what: str) -> bool:
-        if abs(value - bound) < AMBIGUITY:
+        band = max(AMBIGUITY, self.bands.get(what, 0.0))
+        if -AMBIGUITY < value - bound < band:
             self.ambiguities.append(f"{what}: {value!r} vs {bound!r}")
         return value >= bound
 
@@ -488,10 +494,15 @@ def _distinct(a: Node, b: Node) -> bool:
 
 
 def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig,
-                   vis: Visibility, checks: Checks) -> ReferenceResult:
-    """The tree of `planner.tree.build_tree`, one candidate at a time, in scalar math."""
+                   vis: Visibility, checks: Checks,
+                   bands: Mapping[str, float] | None = None) -> ReferenceResult:
+    """The tree of `planner.tree.build_tree`, one candidate at a time, in scalar math.
+
+    `bands` (see `Recorder`) marks decisions within a margin above their threshold as
+    ambiguous, e.g. `{"hope gap": margin}` for a hope check that is conservative by `margin`.
+    """
     lim = cfg.ego_limits
-    rec = Recorder()
+    rec = Recorder(bands)
     parents = [Node(None, None, 0.0, world.h0, (float(p0), float(v0), float(a0)))]
     stats: list[LevelStats] = []
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):

@@ -4,9 +4,13 @@ Both build the same tree from the same sampled targets; the reference decides ev
 exactly, one candidate at a time. Where the reference reports a decision as numerically
 ambiguous (a value within rounding of its threshold, an end velocity on a bin edge, a cost tie
 between distinct motions) and the two disagree, the example is discarded: both answers are
-right. Seen participants start at least 1 m ahead of the ego: closer than that, the fast
-first-level check's sound but conservative grid (`p(t_{i+1}) ≤ x_low(t_i)` on `dt_out`) may
-reject what the exact check accepts; `test_fast_first_level_check_is_sound` covers that part.
+right. Two parts of the fast tree are conservative by design, and the comparison allows for
+exactly that much:
+- hope samples the gap every `t_p / 2` and demands `max|a| Δt² / 8` more (what the gap can dip
+  between samples): exact hope gaps within that margin count as ambiguous;
+- first-level safety checks the first segment on a `dt_out` grid (`p(t_{i+1}) ≤ x_low(t_i)`),
+  conservative by up to what the ego covers in one `dt_out`: seen participants start at least
+  1 m ahead, and `test_fast_first_level_check_is_sound` covers the rest.
 """
 
 from __future__ import annotations
@@ -63,9 +67,16 @@ def disagreement(fast, slow) -> str:
     return ""
 
 
+def hope_margin(cfg: PlannerConfig) -> float:
+    """How much more than `min_gap` the fast hope check asks of its samples (at most)."""
+    lim = cfg.ego_limits
+    return max(-lim.a_min, lim.a_max) * (cfg.t_p / 2) ** 2 / 8 + 1e-9
+
+
 def compare(p0, v0, a0, world, cfg, vis, checks) -> None:
     fast = build_tree(p0, v0, a0, world, cfg, vis, checks)
-    slow = ref.reference_tree(p0, v0, a0, world, cfg, vis, checks)
+    slow = ref.reference_tree(p0, v0, a0, world, cfg, vis, checks,
+                              bands={"hope gap": hope_margin(cfg)})
     diff = disagreement(fast, slow)
     if diff and slow.ambiguities:
         event("discarded: the reference reports a numerically ambiguous decision")
@@ -204,6 +215,30 @@ def test_hope_dip_case_is_a_real_contact() -> None:
 def test_hope_check_rejects_contact_between_samples() -> None:
     seg, start, world, cfg = _dip_case()
     assert not check_hope(seg, start, world, cfg)[0]
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.floats(0.0, 15.0), ACCELS, st.floats(0.0, 15.0), st.floats(0.2, 5.0),
+    st.integers(0, 4), st.floats(-2.0, 40.0), st.floats(0.0, 20.0),
+)
+def test_fast_hope_check_is_sound_and_at_most_its_margin_conservative(v0, a0, v_f, t_f, level,
+                                                                      gap, u) -> None:
+    """Accepted by the fast hope check: clear of the prediction exactly. Rejected: the exact
+    gap falls short of `min_gap` plus the check's margin."""
+    cfg = PlannerConfig(min_gap=0.5)
+    start, T = cfg.level_starts[level], cfg.level_durations[level]
+    r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
+    assume(ref.feasible(r, cfg, ref.Recorder()))
+    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    world = World(np.array([gap]), np.array([u]), math.inf)
+    exact = ref.min_gap([ref.Piece(0.0, math.inf, (gap + u * start, u))], r.trace(), 0.0, T)
+    fast = bool(check_hope(seg, start, world, cfg)[0])
+    if fast:
+        assert exact >= cfg.min_gap - 1e-9
+    else:
+        assert exact < cfg.min_gap + hope_margin(cfg)
 
 
 # The fast first-level check against the exact one -------------------------------------------
