@@ -14,6 +14,7 @@ All on loopback, each against a service started for it. `python -m clients.bench
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import threading
@@ -31,6 +32,7 @@ OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
 LIGHT = {"levels": 3, "bins": 8, "samples": 16}
 RATE_HZ = 5.0
+_RUNS = itertools.count()
 P99_LIMIT_MS = 100.0
 
 
@@ -85,7 +87,7 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
                      smoothing: bool) -> dict[str, Any]:
     """`n` sessions each publishing an OBS every 1/RATE_HZ s for `seconds`; the latency from
     publication to the PLAN received."""
-    tag = f"b{os.getpid()}x{n}"
+    tag = f"b{os.getpid()}x{n}r{next(_RUNS)}"
     ids = [f"{tag}-{i}" for i in range(n)]
     for sid in ids:
         client.create_session(sid, config=config, smoothing=smoothing)
@@ -178,8 +180,15 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         ladder = [8, 16, 32, 50, 64, 96, 128] if not quick else [8, 16, 32, 50]
         out["sessions_light"], out["sessions_light_rows"] = max_sessions(
             z, LIGHT, False, ladder, seconds, report)
-    with start_service(["--workers", "0"]) as svc:
+    with start_service(["--workers", "0"]) as svc, RestClient(svc.url) as rest, \
+            ZenohClient(svc.zenoh) as z:
+        out["rest_inline"] = round_trips(lambda: rest.plan(OBS), n)
+        out["zenoh_inline"] = round_trips(lambda: z.plan(OBS), n)
         out["healthz_under_load_inline"] = healthz_under_load(svc.url, n // 2)
+    report("  the same with plans in the service process (--workers 0):")
+    for key in ("rest_inline", "zenoh_inline"):
+        r = out[key]
+        report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})")
     report("  /healthz while plans run      p50 ms   p99 ms")
     for key, label in (("healthz_under_load_workers", "planning workers"),
                        ("healthz_under_load_inline", "in the service process")):

@@ -72,6 +72,8 @@ def planner_spec(planner: str, config: dict[str, Any], visibility: dict[str, Any
 
 def observation(obs: ObservationIn, prefix: str = "") -> Observation:
     """The planner's Observation; raises InvalidInput naming the field (under `prefix`)."""
+    if obs.fov_end is not None and obs.fov_end < obs.ego.p:
+        raise InvalidInput(f"{prefix}fov_end", "must not lie behind the ego (ego.p)")
     try:
         return Observation(
             t=obs.t,

@@ -30,7 +30,7 @@ class PlanningService:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         self.deadline_s = settings.deadline_ms / 1e3
-        self.pool = PlanPool(settings.workers)
+        self.pool = PlanPool(settings.workers, settings.worker_niceness)
         self.sessions = SessionStore(settings.max_sessions, settings.session_ttl_s,
                                      lambda s: self.pool.close_session(s.id, s.worker))
 

@@ -12,6 +12,7 @@ import logging
 import signal
 import sys
 from dataclasses import replace
+from typing import Any
 
 import uvicorn
 
@@ -36,6 +37,8 @@ def parser(defaults: Settings) -> argparse.ArgumentParser:
     ap.add_argument("--workers", type=int, default=defaults.workers,
                     help="planning worker processes; 0 plans in this process "
                          "(default %(default)s)")
+    ap.add_argument("--worker-niceness", type=int, default=defaults.worker_niceness,
+                    help="how much lower the workers' CPU priority is (default %(default)s)")
     ap.add_argument("--deadline-ms", type=float, default=defaults.deadline_ms,
                     help="a plan later than this is replaced by braking (default %(default)s)")
     ap.add_argument("--max-sessions", type=int, default=defaults.max_sessions)
@@ -56,6 +59,7 @@ def settings_from_args(argv: list[str] | None = None) -> Settings:
         return replace(base, host=ns.host, port=ns.port, zenoh_listen=ns.zenoh_listen,
                        zenoh_connect=ns.zenoh_connect, zenoh_prefix=ns.zenoh_prefix,
                        zenoh_multicast=ns.zenoh_multicast, workers=ns.workers,
+                       worker_niceness=ns.worker_niceness,
                        deadline_ms=ns.deadline_ms, max_sessions=ns.max_sessions,
                        session_ttl_s=ns.session_ttl, max_body_bytes=ns.max_body_bytes,
                        log_level=ns.log_level, access_log=ns.access_log)
@@ -63,8 +67,13 @@ def settings_from_args(argv: list[str] | None = None) -> Settings:
         raise SystemExit(f"hopeplan serve: {exc}") from None
 
 
-def serve(settings: Settings) -> int:
-    """Run until SIGTERM/SIGINT; returns 0 after a clean shutdown."""
+def serve(settings: Settings | None = None, **overrides: Any) -> int:
+    """Run until SIGTERM/SIGINT; returns 0 after a clean shutdown.
+
+    `serve(host="127.0.0.1", port=8123, zenoh_listen="tcp/127.0.0.1:7448")`: `overrides` are
+    Settings fields, applied over `settings` (default: from the environment).
+    """
+    settings = replace(settings or Settings.from_env(), **overrides)
     logging.basicConfig(level=settings.log_level.upper(),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,

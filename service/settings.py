@@ -29,6 +29,7 @@ class Settings:
     zenoh_prefix: str = "hopeplan"
     zenoh_multicast: bool = False
     workers: int = _default_workers()
+    worker_niceness: int = 5
     deadline_ms: float = 200.0
     max_sessions: int = 256
     session_ttl_s: float = 600.0
@@ -41,6 +42,8 @@ class Settings:
             raise ValueError(f"port: must be in [0, 65535], got {self.port}")
         if not 0 <= self.workers <= 64:
             raise ValueError(f"workers: must be in [0, 64], got {self.workers}")
+        if not 0 <= self.worker_niceness <= 19:
+            raise ValueError(f"worker_niceness: must be in [0, 19], got {self.worker_niceness}")
         if not 0.0 < self.deadline_ms <= 600_000:
             raise ValueError(f"deadline_ms: must be in (0, 600000], got {self.deadline_ms}")
         if self.max_sessions < 1:

@@ -41,7 +41,6 @@ from service.errors import InvalidInput, ServiceError, Unavailable
 log = logging.getLogger("hopeplan.workers")
 
 PLANNER_CACHE = 16
-WORKER_NICENESS = 5
 
 
 def encode(doc: dict[str, Any]) -> bytes:
@@ -100,14 +99,14 @@ def _plan_json(planner: Planner, obs: Observation, hidden_lower: float | None) -
     return encode(plan.to_dict())
 
 
-def _worker_main(conn: Connection) -> None:
+def _worker_main(conn: Connection, niceness: int) -> None:
     """A child process: handle messages until told to stop (None) or orphaned.
 
     It runs at a lower priority than the service's process, so that on a busy machine the
     transports are scheduled before planning."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     with contextlib.suppress(OSError):
-        os.nice(WORKER_NICENESS)
+        os.nice(niceness)
     state = _WorkerState()
     while True:
         try:
@@ -134,9 +133,9 @@ class _Job:
 
 
 class _Worker:
-    def __init__(self, ctx: Any) -> None:
+    def __init__(self, ctx: Any, niceness: int) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True,
+        self.process = ctx.Process(target=_worker_main, args=(child, niceness), daemon=True,
                                    name="hopeplan-planner")
         self.process.start()
         child.close()
@@ -152,10 +151,11 @@ class _Worker:
 class PlanPool:
     """Planning workers with session affinity and per-job deadlines."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, niceness: int = 5) -> None:
         if workers < 0:
             raise ValueError("workers must be ≥ 0")
         self.n_workers = workers
+        self.niceness = niceness
         self._ctx = multiprocessing.get_context("spawn")
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
@@ -178,7 +178,7 @@ class PlanPool:
             self._inline = ThreadPoolExecutor(1, thread_name_prefix="hopeplan-plan")
         else:
             self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
-            self._workers = [_Worker(self._ctx) for _ in range(self.n_workers)]
+            self._workers = [_Worker(self._ctx, self.niceness) for _ in range(self.n_workers)]
             self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
                                                   name="hopeplan-pool-reader"))
         self._threads.append(threading.Thread(target=self._deadline_loop, daemon=True,
@@ -192,8 +192,9 @@ class PlanPool:
             for f in futures:
                 f.result()
 
-    def close(self, timeout: float = 3.0) -> None:
-        """Fail what is queued or running (fallbacks), stop the workers, join the threads."""
+    def close(self, timeout: float = 1.0) -> None:
+        """Fail what is queued or running (fallbacks), stop the workers (terminating those
+        still busy after `timeout` s: what they compute is stale), join the threads."""
         with self._cond:
             if self._closed:
                 return
@@ -386,7 +387,7 @@ class PlanPool:
             if self._closed:
                 return
             job, dead.busy = dead.busy, None
-            fresh = _Worker(self._ctx)
+            fresh = _Worker(self._ctx, self.niceness)
             fresh.queue, fresh.pinned = dead.queue, dead.pinned
             self._workers[self._workers.index(dead)] = fresh
             self._pump(fresh)

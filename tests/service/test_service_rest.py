@@ -169,6 +169,7 @@ BAD_PLANS = [
     # physical ranges
     ("observation.ego.v", -1.0, "observation.ego.v"),
     ("observation.ego.a", 100.0, "observation.ego.a"),
+    ("observation.fov_end", 10.0, "observation.fov_end"),
     ("observation.vehicles.0.v", 250.0, "observation.vehicles[car-7].v"),
     ("config.v_des", 99.0, "config.v_des"),
     ("config.t_p", 0.0, "config.t_p"),
