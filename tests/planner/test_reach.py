@@ -108,7 +108,6 @@ def test_the_fastest_always_safe_speed_behind_a_15_m_sight_distance() -> None:
 @given(st.floats(-50.0, 50.0), st.floats(0.0, EGO_V_MAX), st.floats(EGO_A_MIN, EGO_A_MAX),
        st.sampled_from([0.0, 0.1, T_P, 1.0]))
 def test_ego_stop_position_equals_a_stepped_fallback(p, v, a, t_hold) -> None:
-    assume(a == 0.0 or abs(a) > 1e-6)
     got = float(ego_stop_position(*arr(p, v, a), t_hold, EGO_V_MAX, EGO_A_MIN)[0])
     q, w = step(p, v, a, t_hold, EGO_V_MAX)
     q, w = step(q, w, EGO_A_MIN, w / -EGO_A_MIN + 1.0, EGO_V_MAX)
@@ -165,7 +164,6 @@ profile_cases = st.tuples(
 @given(profile_cases)
 def test_min_gap_profiles_is_never_above_the_densely_sampled_minimum(case) -> None:
     v, a, t_hold, x, u, a_env = case
-    assume(a == 0.0 or abs(a) > 1e-6)
     ve, ae, xe, ue = arr(v, a, x, u)
     pe = np.zeros(1)
     exact = float(min_gap_profiles((pe, ve, ego_fallback_phases(ve, ae, t_hold, EGO_V_MAX,
@@ -204,7 +202,6 @@ def run_ego(v: float, a: float, t_hold: float, dt: float, n: int) -> np.ndarray:
 def test_fallback_clear_of_seen_agrees_with_the_exact_reference(case, gap) -> None:
     """Both the paper's regime (others brake harder: closed-form breakpoints) and others."""
     v, a, t_hold, x, u, a_env = case
-    assume(a == 0.0 or abs(a) > 1e-6)
     lead = ref.brake_trace(0.0, x, u, a_env)
     ego = ref.fallback_trace(0.0, v, a, t_hold, EGO_V_MAX, EGO_A_MIN)
     exact = ref.min_gap(lead, ego, 0.0, math.inf)

@@ -94,10 +94,8 @@ def tree_cases(draw):
     )
     lim = cfg.ego_limits
     p0 = draw(st.floats(0.0, 60.0))
-    # Tiny non-zero accelerations overflow a division in planner.reach (test_reach documents
-    # it); tiny speeds give a brake of no duration, which both treat alike but is a knife-edge.
-    v0 = draw(st.floats(0.0, lim.v_max).filter(lambda v: v == 0.0 or v > 1e-9))
-    a0 = draw(st.floats(lim.a_min, lim.a_max).filter(lambda a: a == 0.0 or abs(a) > 1e-9))
+    v0 = draw(st.floats(0.0, lim.v_max))
+    a0 = draw(st.floats(lim.a_min, lim.a_max))
     n_seen = draw(st.integers(0, 2))
     x = [p0 + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
     u = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_seen)]
