@@ -73,15 +73,16 @@ def hope_margin(cfg: PlannerConfig) -> float:
     return max(-lim.a_min, lim.a_max) * (cfg.t_p / 2) ** 2 / 8 + 1e-9
 
 
-def compare(p0, v0, a0, world, cfg, vis, checks) -> None:
+def compare(p0, v0, a0, world, cfg, vis, checks, discard_ambiguous: bool = True) -> None:
+    """Assert agreement; inside hypothesis, discard disagreements the reference calls ambiguous."""
     fast = build_tree(p0, v0, a0, world, cfg, vis, checks)
     slow = ref.reference_tree(p0, v0, a0, world, cfg, vis, checks,
                               bands={"hope gap": hope_margin(cfg)})
     diff = disagreement(fast, slow)
-    if diff and slow.ambiguities:
+    if diff and slow.ambiguities and discard_ambiguous:
         event("discarded: the reference reports a numerically ambiguous decision")
         assume(False)
-    assert not diff, diff
+    assert not diff, f"{diff}\n ambiguities: {slow.ambiguities[:5]}"
 
 
 @st.composite
@@ -105,7 +106,7 @@ def tree_cases(draw):
     return p0, v0, a0, World(np.array(x), np.array(u), h0), cfg, vis, checks
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=60, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(tree_cases())
 def test_fast_tree_equals_scalar_reference(case) -> None:
@@ -117,14 +118,14 @@ def test_fast_tree_equals_scalar_reference(case) -> None:
 def test_fast_tree_equals_reference_approaching_the_crest(p0: float, checks) -> None:
     cfg = PlannerConfig(samples=16, bins=8, levels=3)
     world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
-    compare(p0, 14.0, 0.0, world, cfg, CREST, checks)
+    compare(p0, 14.0, 0.0, world, cfg, CREST, checks, discard_ambiguous=False)
 
 
 @pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
 def test_fast_tree_equals_reference_behind_a_revealed_stationary_vehicle(checks) -> None:
     cfg = PlannerConfig(samples=16, bins=8, levels=3)
     world = World(np.array([62.0]), np.array([0.0]), 62.0)
-    compare(38.0, 11.0, -1.0, world, cfg, CREST, checks)
+    compare(38.0, 11.0, -1.0, world, cfg, CREST, checks, discard_ambiguous=False)
 
 
 def test_contingency_reference_prunes_more_than_hope_only_near_the_crest() -> None:
