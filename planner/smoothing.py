@@ -249,7 +249,7 @@ class Smoother:
         self._status_of = _status_map()
         self._uniform = bool(np.allclose(self.h, cfg.qp_dt, atol=1e-9))
         self._shift_maps: dict[int, np.ndarray] = {}
-        self._last: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last: tuple[float | None, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # Model ------------------------------------------------------------------------------------
 
@@ -496,9 +496,15 @@ class Smoother:
         """Start from the previous cycle's solution, shifted by the time elapsed since.
 
         Returns the previous cycle's active rows, shifted likewise (None: no usable history).
+        Without times (`t0` None, now and then) the previous solve is taken as the same time
+        base: OSQP keeps its last iterate and the previous active rows are returned as they are.
         """
         last = self._last
-        if t0 is None or last is None or not self._uniform:
+        if last is None:
+            return None
+        if t0 is None or last[0] is None:
+            return last[3] if t0 is None and last[0] is None else None
+        if not self._uniform:
             return None
         knots = round((t0 - last[0]) / self.cfg.qp_dt)
         if knots < 1 or knots >= self.n or abs(knots * self.cfg.qp_dt - (t0 - last[0])) > 1e-6:
@@ -646,8 +652,7 @@ class Smoother:
                                    f"solver status {sol.status}", sol.iterations)
         n = self.n
         j = ref.j + sol.x[3 * n + 3:]
-        if t0 is not None:
-            self._last = (t0, j, sol.y, working)
+        self._last = (t0, j, sol.y, working)
         prof = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         why = verify(prof, world, self.cfg, self.visibility, prepare=self.prepare,
                      first_level=self.first_level)

@@ -1,0 +1,279 @@
+"""The smoothing QP (planner.smoothing) and the exact checks of its plans (planner.trajcheck)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner.planners import output_times
+from planner.segments import Segments
+from planner.smoothing import Smoother, SmoothingStatus, _Solution, branch_samples, qp_grid
+from planner.trajcheck import (
+    JerkProfile,
+    feasible,
+    first_level_failure,
+    hope_clear,
+    prepare_failure,
+    prepare_instants,
+)
+from planner.tree import World, check_first_level, check_prepare
+from planner.visibility import DEFAULT_VISIBILITY
+
+CFG = PlannerConfig()
+LIM = CFG.ego_limits
+V_STAR = math.sqrt(151.0) - 1.0  # 0.2 v + v²/10 = 15
+
+
+def scalar_profile(t: np.ndarray, p0: float, v0: float, a0: float, j: np.ndarray,
+                   times: np.ndarray, steps: int = 2000) -> np.ndarray:
+    """Slow reference: integrate each piece in `steps` exact sub-steps, then read `p, v, a`."""
+    out = []
+    for tt in times:
+        p, v, a = p0, v0, a0
+        for k in range(len(j)):
+            h = min(t[k + 1], tt) - t[k]
+            if h <= 0:
+                break
+            dt = h / steps
+            for _ in range(steps):
+                p += v * dt + a * dt * dt / 2 + j[k] * dt**3 / 6
+                v += a * dt + j[k] * dt * dt / 2
+                a += j[k] * dt
+        out.append((p, v, a))
+    return np.array(out)
+
+
+# Exact dynamics --------------------------------------------------------------------------------
+
+def test_profile_matches_the_constant_jerk_closed_form_across_knots():
+    t = np.linspace(0.0, 1.0, 11)
+    prof = JerkProfile.simulate(t, 3.0, 10.0, -1.0, np.full(10, 2.5))
+    for tt in (0.0, 0.05, 0.3, 0.77, 1.0):
+        p, v, a = (float(z[0]) for z in prof.state_at(np.array([tt])))
+        assert p == pytest.approx(3.0 + 10.0 * tt - 0.5 * tt**2 + 2.5 * tt**3 / 6, abs=1e-12)
+        assert v == pytest.approx(10.0 - tt + 1.25 * tt**2, abs=1e-12)
+        assert a == pytest.approx(-1.0 + 2.5 * tt, abs=1e-12)
+
+
+def test_profile_matches_fine_integration_between_knots():
+    rng = np.random.default_rng(3)
+    t = np.array([0.0, 0.1, 0.2, 0.35, 0.5])
+    j = rng.uniform(-10, 10, size=4)
+    times = np.array([0.03, 0.1, 0.17, 0.29, 0.5])
+    want = scalar_profile(t, 1.0, 8.0, 0.5, j, times, steps=400)
+    got = np.stack(JerkProfile.simulate(t, 1.0, 8.0, 0.5, j).state_at(times), axis=1)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_qp_dynamics_rows_hold_exactly_for_integrated_jerks():
+    """Every knot state the QP sees is the exact integration of its jerks: the dynamics rows
+    of the constraint matrix vanish on profiles integrated by JerkProfile.simulate."""
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    rng = np.random.default_rng(7)
+    j = rng.uniform(-10, 10, size=sm.n)
+    prof = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, j)
+    x = np.concatenate([prof.p, prof.v, prof.a, prof.j])
+    residual = (sm.A @ x)[sm.sl["dyn"]]
+    assert np.abs(residual).max() < 1e-12
+    # A wrong integration (Euler) would not satisfy them.
+    euler_v = np.concatenate([[0.0], np.cumsum(prof.a[:-1] * sm.h)])
+    x_bad = np.concatenate([prof.p, euler_v, prof.a, prof.j])
+    assert np.abs((sm.A @ x_bad)[sm.sl["dyn"]]).max() > 1e-4
+
+
+def test_grid_has_the_planning_instants_as_knots():
+    t = qp_grid(CFG)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(CFG.horizon)
+    assert np.allclose(np.diff(t), CFG.qp_dt)
+    for ti in prepare_instants(CFG):
+        assert np.min(np.abs(t - ti)) < 1e-9
+
+
+def test_served_samples_are_exact_at_dt_out_and_at_t_p():
+    planner = Planner(CFG)
+    plan = planner.plan(Observation(0.0, EgoState(20.0, 12.0, -0.5)))
+    assert plan.smoothing["applied"] is True
+    times = output_times(CFG)
+    k = round(CFG.t_p / CFG.dt_out)
+    assert plan.trajectory.t[k] == pytest.approx(CFG.t_p)
+    assert plan.trajectory.t[1] - plan.trajectory.t[0] == pytest.approx(CFG.dt_out)
+    assert times.size == plan.trajectory.t.size
+
+
+# Exact checks of piecewise-constant-jerk profiles ---------------------------------------------
+
+def test_feasibility_sees_a_speed_dip_between_knots():
+    """Knots at v ≥ 0, but the vertex inside the piece goes below zero."""
+    t = np.array([0.0, 0.2])
+    dense = np.linspace(0.0, 0.2, 2001)
+    # v(s) = v0 - 2 s + 10 s²: its vertex at s = 0.1 is v0 - 0.1.
+    dip = JerkProfile.simulate(t, 0.0, 0.08, -2.0, np.array([20.0]))
+    assert dip.v.min() >= 0.0
+    assert dip.state_at(dense)[1].min() < 0.0  # the dense reference sees the dip
+    assert not feasible(dip, LIM)
+    fine = JerkProfile.simulate(t, 0.0, 0.12, -2.0, np.array([20.0]))
+    assert fine.state_at(dense)[1].min() > 0.0
+    assert feasible(fine, LIM)
+
+
+def test_hope_is_checked_between_knots_not_only_at_them():
+    t = np.array([0.0, 0.5, 1.0])
+    # Faster than the other, then braking very hard: ahead of its prediction between knots.
+    prof = JerkProfile.simulate(t, 0.0, 10.0, 0.0, np.array([-150.0, 150.0]))
+    x, u = 1.0, 2.0
+    dense_t = np.linspace(0.0, 1.0, 5001)
+    dense_p = prof.state_at(dense_t)[0]
+    assert np.all(prof.p <= x + u * prof.t)  # the knots pass
+    assert (dense_p > x + u * dense_t).any()  # the trajectory does not
+    assert not hope_clear(prof, x, u, 0.0)
+    assert hope_clear(prof, x + 1.0, u, 0.0)
+    assert bool(np.all(dense_p <= x + 1.0 + u * dense_t))
+
+
+@pytest.mark.parametrize("v", [V_STAR - 0.05, V_STAR - 1e-4, V_STAR + 1e-4, V_STAR + 0.05])
+def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
+    """A constant-speed plan is both a quartic segment chain and a zero-jerk profile: the
+    tree's checks and these must give the same verdict, close to the boundary v*."""
+    p0 = 60.0  # past the crest: fov_end = p + 15
+    world = World(np.zeros(0), np.zeros(0), float(DEFAULT_VISIBILITY.fov_end(p0)))
+    prof = JerkProfile.simulate(qp_grid(CFG), p0, v, 0.0, np.zeros(qp_grid(CFG).size - 1))
+    h = np.array([world.h0])
+    tree_ok = True
+    for start, dur in zip(CFG.level_starts, CFG.level_durations, strict=True):
+        seg = Segments(np.array([p0 + v * start]), np.array([v]), np.zeros(1), np.zeros(1),
+                       np.zeros(1), np.array([dur]), dur)
+        ok, h = check_prepare(seg, start, h, world, CFG, DEFAULT_VISIBILITY)
+        tree_ok &= bool(ok[0])
+        if start == 0.0:
+            first = bool(check_first_level(seg, world, CFG)[0])
+    assert (prepare_failure(prof, world, CFG, DEFAULT_VISIBILITY) == "") == tree_ok
+    assert (first_level_failure(prof, world, CFG) == "") == first
+    assert tree_ok == (v < V_STAR)
+
+
+# The smoother in the planner ------------------------------------------------------------------
+
+def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
+    planner = Planner(CFG)
+    plan = planner.plan(Observation(0.0, EgoState(0.0, 14.0, 0.0)))
+    assert plan.smoothing["applied"] is True
+    assert plan.smoothing["status"] == "solved"
+    times = output_times(CFG)
+    from planner import Trajectory
+
+    p, v, a = branch_samples(plan.branch, times)
+    branch = Trajectory.from_samples(CFG.dt_out, times, p, v, a)
+    assert plan.trajectory.jerk_cost() < 0.7 * branch.jerk_cost()
+
+
+def test_smoother_is_set_up_once_per_planner(monkeypatch):
+    built = []
+    original = Smoother._build
+    monkeypatch.setattr(Smoother, "_build", lambda self: built.append(1) or original(self))
+    planner = Planner(CFG)
+    for k in range(3):
+        planner.plan(Observation(0.2 * k, EgoState(2.8 * k, 14.0, 0.0)))
+    assert built == [1]
+    assert Planner(CFG, smoothing=False).plan(
+        Observation(0.0, EgoState(0.0, 14.0))).smoothing["status"] == "disabled"
+
+
+def _hair_solution(smoother: Smoother, ego: tuple[float, float, float], ref: JerkProfile,
+                   excess: float) -> _Solution:
+    """A 'solution' that accelerates over two pieces to `v_max + excess` and holds it."""
+    h = smoother.h[0]
+    jump = (LIM.v_max + excess - ego[1]) / (h * h)
+    j = np.zeros(smoother.n)
+    j[0], j[1] = jump, -jump
+    prof = JerkProfile.simulate(smoother.t, *ego, j)
+    x = np.concatenate([prof.p - ref.p, prof.v - ref.v, prof.a - ref.a, j - ref.j])
+    return _Solution(SmoothingStatus.SOLVED, x, 1, 0.1, np.zeros(smoother.m))
+
+
+@pytest.mark.parametrize(("excess", "served"), [(1e-7, False), (-1e-7, True)])
+def test_a_solution_a_hair_beyond_a_bound_is_refused_and_the_branch_served(
+        monkeypatch, excess, served):
+    planner = Planner(CFG, variant="hope_only")
+    obs = Observation(0.0, EgoState(0.0, 14.9, 0.0))
+
+    def fake(self, q, lo, hi, t0, ego, ref):
+        return _hair_solution(self, ego, ref, excess), np.zeros(self.m, dtype=bool)
+
+    monkeypatch.setattr(Smoother, "_solve_working_set", fake)
+    plan = planner.plan(obs)
+    assert plan.smoothing["applied"] is served
+    times = output_times(CFG)
+    if served:
+        assert plan.trajectory.v.max() == pytest.approx(LIM.v_max - 1e-7, abs=1e-12)
+    else:
+        assert "feasibility" in plan.smoothing["reason"]
+        np.testing.assert_array_equal(plan.trajectory.v, plan.branch.sample(times)[1])
+
+
+def test_an_infeasible_qp_serves_the_branch(monkeypatch):
+    planner = Planner(CFG)
+    obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
+    original = Smoother.bounds
+
+    def impossible(self, ref, world):
+        lo, hi = original(self, ref, world)
+        hi[self.sl["p"].stop - 1] = -1000.0  # end 1 km behind the branch in 5 s: impossible
+        return lo, hi
+
+    monkeypatch.setattr(Smoother, "bounds", impossible)
+    plan = planner.plan(obs)
+    assert plan.status == "nominal"
+    assert plan.smoothing["applied"] is False
+    assert plan.smoothing["status"] in {"infeasible", "time_limit", "max_iter", "inaccurate"}
+    np.testing.assert_array_equal(plan.trajectory.p,
+                                  plan.branch.sample(output_times(CFG))[0])
+
+
+def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
+    obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
+    planner = Planner(CFG)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(planner._smoother._solver, "solve", boom)
+    plan = planner.plan(obs)
+    assert plan.smoothing == {"applied": False, "status": "failed", "solve_ms": 0.0,
+                              "reason": "solver error: solver exploded"}
+    np.testing.assert_array_equal(plan.trajectory.p,
+                                  plan.branch.sample(output_times(CFG))[0])
+    slow = Planner(CFG.replace(qp_time_limit=1e-7)).plan(obs)
+    assert slow.smoothing["applied"] is False
+    assert slow.smoothing["status"] == "time_limit"
+
+
+def test_warm_start_cuts_the_iterations_of_a_similar_solve():
+    planner = Planner(CFG, smoothing=False)
+    world = World(np.zeros(0), np.zeros(0), 50.0)
+    first = Observation(0.0, EgoState(10.0, 13.0, -0.8))
+    second = Observation(0.0, EgoState(10.0, 13.02, -0.8))
+    b1 = planner.plan(first, 50.0).branch
+    b2 = planner.plan(second, 50.0).branch
+    warm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    cold = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    r1 = warm.smooth((10.0, 13.0, -0.8), b1, world)
+    r2 = warm.smooth((10.0, 13.02, -0.8), b2, world)
+    r2_cold = cold.smooth((10.0, 13.02, -0.8), b2, world)
+    assert r1.status == r2.status == r2_cold.status == SmoothingStatus.SOLVED
+    assert r2.iterations < r2_cold.iterations
+    again = warm.smooth((10.0, 13.02, -0.8), b2, world)  # the very same problem
+    assert again.iterations <= r2_cold.iterations / 2
+
+
+def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle():
+    obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
+    for variant in ("hope_only", "safety_filter", "contingency"):
+        plan = Planner(CFG, variant=variant).plan(obs, 55.0)
+        if not plan.smoothing["applied"]:
+            continue
+        assert plan.trajectory.p.max() <= 70.0
+        assert plan.trajectory.v.min() >= 0.0
+        assert plan.trajectory.a.min() >= LIM.a_min - 1e-9
