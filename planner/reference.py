@@ -283,7 +283,12 @@ class RefSegment:
         return p + v * (t - s), v, a
 
     def end(self) -> tuple[float, float, float]:
-        return self.state(self.T)
+        """The state handed to the next level. A phase ending within `MOVING_T` of `T` counts
+        as lasting to `T`: its acceleration is handed on (and so is the jump out of it)."""
+        p, v, a = self.state(self.T)
+        if self.tau1 >= self.T - MOVING_T:
+            a = poly_eval(self.acc_poly, self.tau1)
+        return p, v, a
 
     def trace(self, t0: float = 0.0) -> list[Piece]:
         p1, v1, _ = self.state(self.tau1)

@@ -36,7 +36,7 @@ from planner.tree import (
     check_prepare,
     planning_instants,
 )
-from planner.visibility import CrestVisibility, RangeVisibility
+from planner.visibility import CrestVisibility, RangeVisibility, TableVisibility
 
 CREST = CrestVisibility()
 # The paper's others brake harder than the ego (closed-form breakpoint gaps in planner.reach);
@@ -85,22 +85,31 @@ def compare(p0, v0, a0, world, cfg, vis, checks, discard_ambiguous: bool = True)
     assert not diff, f"{diff}\n ambiguities: {slow.ambiguities[:5]}"
 
 
+TABLE = TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 60.0), (70.0, 80.0)))
+
+
 @st.composite
 def tree_cases(draw):
+    t_p, dt_out = draw(st.sampled_from([(0.2, 0.02), (0.1, 0.02), (0.3, 0.05)]))
     cfg = PlannerConfig(
         samples=draw(st.integers(8, 16)),
         bins=draw(st.integers(4, 8)),
         levels=draw(st.integers(2, 3)),
         env_limits=draw(ENVS),
+        horizon=draw(st.sampled_from([5.0, 3.0])),
+        t_p=t_p, dt_out=dt_out, qp_dt=t_p,
+        min_gap=draw(st.sampled_from([0.0, 0.5])),
+        v_des=draw(st.sampled_from([15.0, 8.0])),
+        lambda_v=draw(st.sampled_from([1.0, 0.2])),
     )
     lim = cfg.ego_limits
     p0 = draw(st.floats(0.0, 60.0))
     v0 = draw(st.floats(0.0, lim.v_max))
     a0 = draw(st.floats(lim.a_min, lim.a_max))
     n_seen = draw(st.integers(0, 2))
-    x = [p0 + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
+    x = [p0 + cfg.min_gap + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
     u = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_seen)]
-    vis = draw(st.sampled_from([CREST, RangeVisibility(30.0)]))
+    vis = draw(st.sampled_from([CREST, RangeVisibility(30.0), TABLE]))
     h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0))
     checks = draw(st.sampled_from([CONTINGENCY, HOPE_ONLY]))
     return p0, v0, a0, World(np.array(x), np.array(u), h0), cfg, vis, checks
@@ -335,3 +344,12 @@ def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -
     ok, _ = ref.prepare(r, start, world.h0, world, cfg, CREST, ref.Recorder())
     assert not ok
     assert not check_prepare(seg, start, np.array([world.h0]), world, cfg, CREST)[0][0]
+
+
+@pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
+def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(checks) -> None:
+    """15 m/s braking at -5 stops at t = 3 s, the end of a single 3 s level (to rounding)."""
+    cfg = PlannerConfig(samples=12, bins=6, levels=1, horizon=3.0, t_p=0.1, dt_out=0.02,
+                        qp_dt=0.1, v_des=5.0)
+    world = World(np.array([]), np.array([]), float(CREST.fov_end(0.0)))
+    compare(0.0, 14.999999999999998, 1.0, world, cfg, CREST, checks, discard_ambiguous=False)
