@@ -127,9 +127,11 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
 def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) -> np.ndarray:
     """No contact with the seen participants at constant velocity.
 
-    The gap `x + u t - p(t)` is sampled every `t_p / 2`; between samples it can dip below the
-    straight line through them by at most `max|a_ego| Δt² / 8` (its second derivative is the
-    ego's acceleration, within the limits once feasible), so every sample must clear that too.
+    The gap `d(t) = x + u t - p(t)` is sampled every `t_p / 2`. Between two samples either of
+    two sound conditions suffices: the gap's dip below the line through the samples is at most
+    `max|a_ego| Δt² / 8` (its second derivative is the ego's acceleration, within the limits
+    once feasible); or, the ego never reversing, `p(t_{i+1}) ≤ x + u t_i` (exact for a
+    standing participant, so a stopped ego close behind one still hopes).
     """
     ok = np.ones(len(seg), dtype=bool)
     if world.x.size == 0:
@@ -140,7 +142,11 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     dip = max(-lim.a_min, lim.a_max) * (tl[1] - tl[0]) ** 2 / 8.0
     p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
     for x, u in zip(world.x, world.u, strict=True):
-        ok &= np.all(p <= x + u * (start + tl) - cfg.min_gap - dip, axis=1)
+        ahead = x + u * (start + tl) - cfg.min_gap
+        d = ahead - p
+        chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
+        bracket = p[:, 1:] <= ahead[:-1]
+        ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
     return ok
 
 
