@@ -4,7 +4,9 @@ The states are the planning cycles of closed-loop runs of both paper scenarios w
 planner variant (smoothing on). Each run's observations are replayed in order through a fresh
 planner, so the QP sees the same sequence (and warm starts) as in the closed loop. Figures:
 
-- QP solve time (`smoothing.solve_ms`: OSQP updates and solves, all working-set rounds) p50/p99;
+- QP solve time (`smoothing.solve_ms`, wall clock: OSQP updates and solves and the exact
+  polish, all working-set rounds) p50/p99, and the CPU time smoothing adds to a plan (the same
+  state planned without smoothing subtracted; not inflated by other processes on the machine);
 - share of nominal cycles whose smoothed plan was served;
 - `∫ j²` of the served trajectory (`Trajectory.jerk_cost`, jumps included) against the branch's,
   median over the states of the relative reduction. The branch is measured twice: as the
@@ -54,17 +56,24 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         for variant in planners:
             sc, cycles = _states(name, variant)
             cfg = PlannerConfig.from_dict(sc.planner)
-            planner = Planner(cfg, visibility_from_dict(sc.visibility), variant, smoothing=True)
+            vis = visibility_from_dict(sc.visibility)
+            planner = Planner(cfg, vis, variant, smoothing=True)
+            plain = Planner(cfg, vis, variant, smoothing=False)
             times = output_times(cfg)
             for cyc in cycles:
                 obs = observation_from_dict(cyc["observation"])
-                lower = cyc["hidden_lower"]
+                lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
+                c0 = time.process_time()
+                plain.plan(obs, lower)
+                c1 = time.process_time()
                 t0 = time.perf_counter()
-                plan = planner.plan(obs, np.inf if lower is None else float(lower))
+                plan = planner.plan(obs, lower)
                 plan_ms = (time.perf_counter() - t0) * 1e3
+                added_cpu_ms = (time.process_time() - c1 - (c1 - c0)) * 1e3
                 sm = plan.smoothing
                 row: dict[str, Any] = {"scenario": name, "planner": variant,
                                        "status": str(plan.status), "plan_ms": plan_ms,
+                                       "added_cpu_ms": added_cpu_ms,
                                        "applied": sm["applied"], "qp_status": sm["status"],
                                        "solve_ms": sm["solve_ms"], "reason": sm["reason"]}
                 if plan.branch is not None:
@@ -94,6 +103,8 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         "solve_ms_p99": float(np.percentile(solved, 99)) if solved else None,
         "solve_ms_max": float(np.max(solved)) if solved else None,
         "plan_ms_p50": float(np.percentile([r["plan_ms"] for r in rows], 50)),
+        "added_cpu_ms_p50": float(np.percentile([r["added_cpu_ms"] for r in nominal], 50)),
+        "added_cpu_ms_p99": float(np.percentile([r["added_cpu_ms"] for r in nominal], 99)),
         "served_share": share,
         "jerk_reduction_median": float(np.median(red)) if red else None,
         "jerk_reduction_median_robust_branch": float(np.median(red_rob)) if red_rob else None,
@@ -105,7 +116,9 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
            f"{', '.join(SCENARIOS)} x {', '.join(planners)}")
     report(f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
            f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms")
-    report(f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms")
+    report(f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms;   CPU time smoothing adds to a "
+           f"plan (reference, bounds, QP, checks) p50 {out['added_cpu_ms_p50']:.2f} ms   p99 "
+           f"{out['added_cpu_ms_p99']:.2f} ms")
     report(f"  smoothed plan served in {100 * share:.1f} % of nominal cycles")
     if red:
         med = out["jerk_reduction_median"]

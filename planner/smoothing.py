@@ -8,11 +8,13 @@ action starts or ends). It is refined on a time grid `0 = τ_0 < … < τ_N = ho
 Reference and variables. The variables are deviations from a *reference*: the branch projected
 onto the grid — the constant-jerk profile from the ego state that has the branch's acceleration
 at every knot (right limits where a level starts). The reference satisfies the dynamics exactly,
-so every dynamics row has right-hand side zero, and every bound below is widened so that the
-reference (zero deviation) is feasible: the QP is never infeasible by construction. Where the
-branch's own jerk leaves `[j_min, j_max]` (an acceleration jump spread over one interval) the
-jerk bound of that interval is *widened* to the reference's jerk (not clipped), so that the
-reference stays a feasible point.
+so every dynamics row has right-hand side zero. It meets the bounds below wherever the branch
+does, up to the projection's error (millimetres, or an acceleration jump spread over one piece),
+so it is a feasible point of the QP in all but rare cases; there the QP may be infeasible and
+the branch is served. Bounds are the true limits with two exceptions: where the branch's jerk
+leaves `[j_min, j_max]` (an acceleration jump) that piece's jerk bound is *widened* to the
+reference's jerk — not clipped — and the vertex row of the first piece is widened to the ego
+state that fixes it.
 
 Cost: `∫ j² + λ (v - v_des)² dt` exactly (Gauss–Legendre on each piece) plus a light pull
 `qp_w_ref ∫ (δp² + δv² + δa²)` towards the reference.
@@ -23,19 +25,26 @@ holding its acceleration for one cycle) and `w = v + a t_p` (its speed then). Fo
 constraint family — hidden participants at `max(h0, fov_end(p))` (the better of the two pieces;
 `fov_end` linearised with slope `σ` at the reference, a lower bound where it is convex), and
 each seen participant at its predicted state (the exact closed-form gap, with the rest position
-as the moving part) — the exact checks leave a slack `s ≥ 0` at the reference. The matrix is
-fixed, so the slack is split between three rows with constant coefficients:
-`δq ≤ (1-α) s` (or `δq - δp ≤ (1-α) s` where `fov_end` moves with the ego, `σ = 1`; both
-where `0 < σ < 1`) and `δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`. Because
-`S` is exactly quadratic in `w`, any point satisfying these rows satisfies the linearised-and-
-curvature-bounded condition `δS ≤ s`, i.e. the fallback check itself (in the unclipped regime).
+as the moving part) — the exact checks leave a slack `s` at the reference (the hint of the
+issue: the branch's position plus that slack bounds the position). The matrix is fixed, so the
+slack is split between rows with constant coefficients: `δq ≤ (1-α) s` (both `δq` and
+`δq - δp` where `0 < σ < 1`) and `δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`.
+Where `fov_end` moves with the ego (`σ = 1`) the position cancels, and one row `δw ≤ r` with a
+floor on `δa` carries it (no second, nearly parallel row). Because `S` is exactly quadratic in
+`w`, a point meeting these rows meets `δS ≤ s`, the fallback check itself (unclipped regime).
 The hope predictions bound `p` at every knot; first-level safety bounds `p` and `v` at the end
-of the first level (braking now) and `p` during it.
+of the first level (braking now) and `p` during it; rows `v_k + (h/2) a_k ∈ [0, v_max]` keep
+the speed within its limits between knots.
 
 Solve. The QP is formulated once with CasADi (symbolic cost and constraints, fixed sparsity);
 its Hessian and constraint matrix are extracted as sparse matrices and handed to OSQP once.
-Each cycle only `q`, `l`, `u` are updated and OSQP warm-starts from the previous solution
-(`eps_abs = eps_rel = 1e-5`, polishing, time limit `qp_time_limit`).
+Each cycle only `q`, `l`, `u` are updated, and OSQP warm-starts from the previous cycle's
+solution shifted by the elapsed time. Two devices make it fast and exact: a *working set* —
+rows the reference touches and rows active last cycle; the others are loose to OSQP and join
+only if violated — and an *exact polish*: OSQP stops at a loose tolerance (1e-3, then 1e-4,
+1e-5 only if needed), and its iterate's active set is solved exactly in the jerks alone (the
+dynamics eliminated), giving a solution that meets every bound to 1e-9. The whole solve is
+limited to `qp_time_limit`; OSQP's statuses map to `SmoothingStatus`.
 
 Re-verification. The solution's jerks are integrated exactly from the ego state and the result
 goes through `planner.trajcheck` (feasibility, hope, and — as the variant requires — first-level
