@@ -118,7 +118,9 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
     first = math.floor(start / t_p + 1e-9) + 1
     last = math.floor((start + duration) / t_p + 1e-9)
     ks = np.arange(first, last + 1)
-    local = ks * t_p - start
+    # Clipped: `k t_p - start` may exceed the duration by a rounding error, and a state just
+    # past the end of a braking segment would read as standing still with zero acceleration.
+    local = np.minimum(ks * t_p - start, duration)
     if local.size == 0 or local[-1] < duration - 1e-9:
         local = np.append(local, duration)  # the segment's end is always checked
     return local

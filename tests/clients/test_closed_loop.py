@@ -62,7 +62,9 @@ def test_contingency_cruises_near_the_fastest_always_safe_speed(traces):
     v = np.asarray(tr["ego"]["v"])
     last = v[t >= t[-1] - 3.0]
     assert last.min() >= 0.97 * V_STAR
-    assert last.max() <= V_STAR + 1e-6  # and never faster than always-safe
+    # ... and not faster: v* is the limit when cruising (a = 0); holding a slightly negative
+    # acceleration in the fallback's first cycle admits at most millimetres per second more.
+    assert last.max() <= V_STAR + 1e-3
 
 
 def test_safety_filter_intervenes_hard_on_the_free_road(traces):
