@@ -8,10 +8,12 @@ planner, so the QP sees the same sequence (and warm starts) as in the closed loo
   polish, all working-set rounds) p50/p99, and the CPU time smoothing adds to a plan (the same
   state planned without smoothing subtracted; not inflated by other processes on the machine);
 - share of nominal cycles whose smoothed plan was served;
-- `∫ j²` of the served trajectory (`Trajectory.jerk_cost`, jumps included) against the branch's,
-  median over the states of the relative reduction. The branch is measured twice: as the
-  planner samples it, and sampled with the right limits at level joints (robust to the float
-  rounding of the joint times, which can put a spurious `a = 0` sample at a joint).
+- `∫ j²` of the served trajectory (`Trajectory.jerk_cost`, jumps included) against the
+  branch's: the median over the states of the relative reduction — over all states with any
+  jerk, and over those whose branch's `∫ j²` is not negligible (cruising branches with `∫ j²`
+  of 1e-6 make the ratio meaningless) — and the reduction of the summed `∫ j²`. The branch is
+  measured twice: as the planner samples it, and sampled with right limits at level joints
+  (robust to a float rounding of joint times that once read a spurious `a = 0` sample there).
 
 Benchmarks print figures; they are not timed tests.
 """
@@ -32,6 +34,7 @@ from planner.planners import output_times
 from planner.smoothing import branch_samples
 
 SCENARIOS = ("crest-free", "crest-hidden")
+SIGNIFICANT_JERK = 1e-2  # [m²/s⁵] ∫j² over the horizon below which a branch counts as jerk-free
 PLANNERS = ("hope_only", "safety_filter", "contingency")
 
 
@@ -91,6 +94,11 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
     red_rob = [_reduction(r["j_served"], r["j_branch_robust"]) for r in nominal]
     red = [x for x in red if x is not None]
     red_rob = [x for x in red_rob if x is not None]
+    # States whose branch is practically jerk-free (cruising) make the ratio meaningless.
+    sig = [r for r in nominal if r["j_branch"] >= SIGNIFICANT_JERK]
+    red_sig = [1.0 - r["j_served"] / r["j_branch"] for r in sig]
+    total = sum(r["j_branch"] for r in nominal)
+    total_red = 1.0 - sum(r["j_served"] for r in nominal) / total if total > 0 else None
     reasons: dict[str, int] = {}
     for r in nominal:
         if not r["applied"]:
@@ -108,6 +116,9 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         "served_share": share,
         "jerk_reduction_median": float(np.median(red)) if red else None,
         "jerk_reduction_median_robust_branch": float(np.median(red_rob)) if red_rob else None,
+        "jerk_reduction_median_significant": float(np.median(red_sig)) if red_sig else None,
+        "jerk_states_significant": len(red_sig),
+        "jerk_reduction_total": total_red,
         "jerk_states": len(red),
         "jerk_states_robust": len(red_rob),
         "not_served": reasons,
@@ -126,6 +137,11 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
                f" (against the branch as sampled), "
                f"{100 * out['jerk_reduction_median_robust_branch']:.1f} % over {len(red_rob)}"
                " states (against the branch sampled with right limits at joints)")
+    if red_sig:
+        report(f"  ∫j² reduction, median over the {len(red_sig)} states whose branch has "
+               f"∫j² ≥ {SIGNIFICANT_JERK:g} m²/s⁵: "
+               f"{100 * out['jerk_reduction_median_significant']:.1f} %;   of the summed ∫j² "
+               f"over all nominal states: {100 * (total_red or 0.0):.1f} %")
     for why, count in sorted(reasons.items(), key=lambda kv: -kv[1]):
         report(f"  not served ({count}): {why}")
     return out
