@@ -11,11 +11,12 @@ import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, FastAPI, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -85,6 +86,41 @@ class BodyLimit:
             return message
 
         await self.app(scope, limited, send)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+async def parse_body(request: Request, model: type[M]) -> M:
+    """The body as `model`, parsed and validated in one pass by pydantic's JSON parser (FastAPI's
+    own body handling cost milliseconds per plan); errors never echo the input."""
+    try:
+        return model.model_validate_json(await request.body() or b"null")
+    except ValidationError as exc:
+        raise from_validation(list(exc.errors(include_input=False))) from None
+
+
+def json_body(model: type[BaseModel]) -> dict[str, Any]:
+    """OpenAPI of a body that `parse_body` reads (its schema is added by `_document_bodies`)."""
+    return {"requestBody": {"required": True, "content": {"application/json": {
+        "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}}
+
+
+def _document_bodies(app: FastAPI, models: tuple[type[BaseModel], ...]) -> None:
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = FastAPI.openapi(app)
+        components = schema.setdefault("components", {}).setdefault("schemas", {})
+        for model in models:
+            doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for name, sub in doc.pop("$defs", {}).items():
+                components.setdefault(name, sub)
+            components[model.__name__] = doc
+        app.openapi_schema = schema
+        return schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def get_service(request: Request) -> PlanningService:
@@ -157,19 +193,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return PlannerConfig().to_dict()
 
     @app.post("/v1/plan", response_model=PlanOut, tags=["planning"],
-              summary="Plan once (stateless)")
-    async def plan(req: PlanRequest, service: Service) -> Response:
+              summary="Plan once (stateless)", openapi_extra=json_body(PlanRequest))
+    async def plan(request: Request, service: Service) -> Response:
+        req = await parse_body(request, PlanRequest)
         return _json(await asyncio.wrap_future(service.plan(req)))
 
     @app.post("/v1/sessions", status_code=201, response_model=SessionOut, tags=["sessions"],
-              summary="Open a session that tracks hidden participants between observations")
-    async def create_session(req: SessionCreate, service: Service) -> JSONResponse:
+              summary="Open a session that tracks hidden participants between observations",
+              openapi_extra=json_body(SessionCreate))
+    async def create_session(request: Request, service: Service) -> JSONResponse:
+        req = await parse_body(request, SessionCreate)
         return JSONResponse(await asyncio.wrap_future(service.create_session(req)),
                             status_code=201)
 
     @app.post("/v1/sessions/{id}/plan", response_model=PlanOut, tags=["sessions"],
-              summary="Plan from the session's next observation (t must increase)")
-    async def session_plan(sid: SessionId, obs: ObservationIn, service: Service) -> Response:
+              summary="Plan from the session's next observation (t must increase)",
+              openapi_extra=json_body(ObservationIn))
+    async def session_plan(sid: SessionId, request: Request, service: Service) -> Response:
+        obs = await parse_body(request, ObservationIn)
         return _json(await asyncio.wrap_future(service.session_plan(sid, obs)))
 
     @app.get("/v1/sessions/{id}", response_model=SessionInfo, tags=["sessions"],
@@ -182,4 +223,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         service.delete_session(sid)
         return Response(status_code=204)
 
+    _document_bodies(app, (PlanRequest, SessionCreate, ObservationIn))
     return app

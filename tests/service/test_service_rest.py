@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 from collections.abc import Iterator
 from typing import Any
 
@@ -69,6 +70,16 @@ def test_api_is_documented(http):
                  "/v1/sessions/{id}/plan"):
         assert path in spec["paths"], path
     assert spec["paths"]["/v1/plan"]["post"]["responses"]["422"]
+    body = spec["paths"]["/v1/plan"]["post"]["requestBody"]["content"]["application/json"]
+    assert body["schema"] == {"$ref": "#/components/schemas/PlanRequest"}
+    schemas = spec["components"]["schemas"]
+    for name in ("PlanRequest", "SessionCreate", "ObservationIn", "ConfigIn", "CrestIn",
+                 "PlanOut", "ErrorOut"):
+        assert name in schemas, name
+    assert "observation" in schemas["PlanRequest"]["required"]
+    refs = json.dumps(spec)
+    for ref in set(re.findall(r'"#/components/schemas/([^"]+)"', refs)):
+        assert ref in schemas, ref
 
 
 # Stateless plans --------------------------------------------------------------------------
