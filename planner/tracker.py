@@ -45,7 +45,8 @@ def _merge(intervals: Iterable[tuple[float, float]]) -> list[tuple[float, float]
 def _subtract(
     intervals: Sequence[tuple[float, float]], lo: float, hi: float
 ) -> list[tuple[float, float]]:
-    """Remove the open visible interval (lo, hi) from closed intervals (boundaries stay)."""
+    """Remove the visible region from closed intervals; its upper end `hi` stays (the hidden
+    set stays closed there), its lower end only where a hidden interval continues below it."""
     out = []
     for a, b in intervals:
         if b <= lo or a >= hi:

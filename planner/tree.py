@@ -178,9 +178,12 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
 def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
     """First segment, then braking now, against every evolution from the current observation.
 
-    During the segment the ego position is monotone, and so is each participant's lower bound,
-    so `p(t_{i+1}) ≤ x_low(t_i)` on a grid of `dt_out` is a sound (conservative) check; after
-    the segment the braking trace is checked exactly.
+    During the segment the gap `x_low(t) - p(t)` is sampled every `dt_out`; an interval is
+    clear by either of two sound conditions: the ego position and the participant's lower
+    bound are both monotone, so `p(t_{i+1}) ≤ x_low(t_i)`; or the samples clear the gap's
+    largest possible dip below their chord, `-a_min Δt² / 8` (its second derivative, the
+    other's acceleration minus the ego's, is at most `-a_min`). After the segment the braking
+    trace is checked exactly.
     """
     lim, env = cfg.ego_limits, cfg.env_limits
     pe, ve, ae = seg.end_state()
@@ -191,9 +194,13 @@ def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.nda
     m = max(2, round(seg.T / cfg.dt_out) + 1)
     tl = np.linspace(0.0, seg.T, m)
     p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
+    dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
     for x, u in zip(world.x, world.u, strict=True):
-        low = other_lower(np.float64(x), np.float64(u), tl, env.a_min)
-        ok &= np.all(p[:, 1:] <= low[:-1] - cfg.min_gap - MARGIN, axis=1)
+        low = other_lower(np.float64(x), np.float64(u), tl, env.a_min) - cfg.min_gap - MARGIN
+        d = low - p
+        chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
+        bracket = p[:, 1:] <= low[:-1]
+        ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
         s = min(seg.T, u / -env.a_min)
         x_t = x + u * s + 0.5 * env.a_min * s * s
         u_t = max(u + env.a_min * seg.T, 0.0)
@@ -243,6 +250,9 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         a_prev = par_a[parent]
         cum = par_cost[parent] + cost(seg, cfg.v_des, cfg.lambda_v, a_prev, cfg.dt_out)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max)
+        if start == 0.0 and not (lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9
+                                 and -1e-9 <= v0 <= lim.v_max + 1e-9):
+            ok[: n_par * q] = False  # quartics would start outside the limits: only braking
         n_feas = int(ok.sum())
         rows = np.flatnonzero(ok)
         ok[rows] = check_hope(seg.take(rows), start, world, cfg)

@@ -1,0 +1,54 @@
+"""Tree behaviours at the edges of the state space."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+
+
+def test_root_acceleration_outside_the_limits_leaves_only_braking():
+    cfg = PlannerConfig()
+    plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, -6.0)))
+    assert plan.status == "nominal"
+    assert plan.levels[0]["kept"] == 1  # the brake action alone
+    assert plan.trajectory.a[1] == pytest.approx(cfg.ego_limits.a_min)
+
+
+def test_first_level_accepts_a_close_but_faster_lead():
+    """A lead 3.5 cm ahead driving away faster than the ego: braking now is safe, so the
+    first-level check must not be blinded by its own sampling grid."""
+    obs = Observation(0.0, EgoState(0.0, 8.1, 0.0), (VehicleObs("lead", 0.035, 11.9),))
+    plan = Planner(smoothing=False).plan(obs, hidden_lower=math.inf)
+    assert plan.status == "nominal"
+    assert plan.levels[0]["prepared"] > 1
+
+
+def test_every_kept_node_includes_a_brake_action_candidate():
+    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 14.0, 0.0)))
+    cfg = PlannerConfig()
+    assert plan.levels[0]["candidates"] == cfg.samples + 1
+    for prev, lvl in zip(plan.levels, plan.levels[1:], strict=False):
+        assert lvl["candidates"] == prev["kept"] * (cfg.samples + 1)
+
+
+def test_plan_trajectory_has_a_sample_at_the_next_planning_instant():
+    cfg = PlannerConfig()
+    plan = Planner(cfg, smoothing=False).plan(Observation(3.0, EgoState(10.0, 12.0, 0.5)))
+    t = plan.trajectory.t
+    assert np.any(np.isclose(t, 3.0 + cfg.t_p, atol=1e-12))
+    assert t[0] == 3.0 and t[-1] == pytest.approx(3.0 + cfg.horizon)
+    assert plan.trajectory.p[0] == 10.0 and plan.trajectory.v[0] == 12.0
+    assert plan.trajectory.a[0] == 0.5
+
+
+def test_no_branch_means_fallback_braking_from_the_current_state():
+    # 5 m of sight at 14 m/s: nothing but braking is safe, and even braking is not.
+    obs = Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)
+    plan = Planner(smoothing=False).plan(obs)
+    assert plan.status == "fallback"
+    assert plan.reason
+    assert np.allclose(plan.trajectory.a[: 10], -5.0)
