@@ -82,7 +82,9 @@ _GL_W = np.array([5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0])
 
 QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)
 C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting ego start)
-OSQP_EPS = (1e-3, 1e-4, 1e-5)  # ADMM tolerances tried in turn (see Smoother._solve)
+# OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
+OSQP_STAGES = ((1e-3, 100), (1e-3, 400), (1e-4, 1500), (1e-5, 4000))
+DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
 POLISH_ROUNDS = 4  # active-set corrections of the exact polish
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
@@ -356,7 +358,8 @@ class Smoother:
         l0 = np.zeros(self.m)
         u0 = np.zeros(self.m)
         self._solver.setup(self.P, np.zeros(nv), self.A, l0, u0, verbose=False,
-                           eps_abs=OSQP_EPS[-1], eps_rel=OSQP_EPS[-1], polishing=False,
+                           eps_abs=OSQP_STAGES[-1][0], eps_rel=OSQP_STAGES[-1][0],
+                           polishing=False,
                            warm_starting=True, time_limit=cfg.qp_time_limit, max_iter=4000)
         self._deadline = 0.0
 
@@ -563,78 +566,85 @@ class Smoother:
         return _Solution(sol.status, None, total_it, total_ms), working
 
     def _polish(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-                y: np.ndarray) -> np.ndarray | None:
+                y: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """Exact solution on the active set guessed from `(x, y)`, in the jerks alone.
 
         The dynamics are eliminated (`x = M dj`), the guessed active rows become equalities
-        and the small KKT system is solved directly; rows found violated join the set (a few
-        rounds). Returns `x` that satisfies every row to `VIOLATION_TOL`, or None.
+        and the small KKT system is solved in the range space (`S λ = G dj0 - b`,
+        `S = G Pc⁻¹ Gᵀ`; dependent rows skipped). Rows found violated join the set and rows
+        pulling the wrong way (`Pc dj + qc + Gᵀ λ = 0`: an upper bound has `λ ≥ 0`) leave it,
+        for a few rounds. Returns `(x, certified)`: `x` satisfies every row given to
+        `VIOLATION_TOL` (else None), and `certified` says that every multiplier has the right
+        sign too — the KKT conditions hold, so `x` is the exact optimum.
         """
         z = self.A @ x
         free = self._free_rows
         lower = free & (z - lo < -y) & np.isfinite(lo)
-        upper = free & (hi - z < y) & np.isfinite(hi)
-        qc = self._M.T @ q
-        dj0 = -self._Pc_inv @ qc  # the unconstrained minimiser
+        upper = free & (hi - z < y) & np.isfinite(hi) & ~lower
+        dj0 = self._dj0(q)
         for _ in range(POLISH_ROUNDS):
             rows = np.flatnonzero(lower | upper)
-            b = np.where(lower[rows], lo[rows], hi[rows])
+            lam = np.zeros(0)
+            dj = dj0
             if rows.size:
-                # Range-space step: S λ = G dj0 - b with S = G Pc⁻¹ Gᵀ (small, dense).
                 GP = self._AM_Pinv[rows]
-                S = GP @ self._AM[rows].T
+                G = self._AM[rows]
+                b = np.where(lower[rows], lo[rows], hi[rows])
                 try:
-                    lam = _psd_solve(S, self._AM[rows] @ dj0 - b)
+                    lam = _psd_solve(GP @ G.T, G @ dj0 - b)
                 except np.linalg.LinAlgError:
-                    return None
+                    return None, False
                 dj = dj0 - GP.T @ lam
-            else:
-                dj = dj0
             zp = self._AM @ dj
             over = free & (zp > hi + VIOLATION_TOL)
             under = free & (zp < lo - VIOLATION_TOL)
+            wrong = np.where(upper[rows], lam < -DUAL_TOL, lam > DUAL_TOL) & (lo[rows] < hi[rows])
             if not (over.any() or under.any()):
-                return self._M @ dj
+                return self._M @ dj, not wrong.any()
             upper |= over
             lower |= under
-            if rows.size:
-                # Rows pulling the wrong way (Pc dj + qc + Gᵀ λ = 0: an upper bound has λ ≥ 0)
-                # were guessed active wrongly: they leave the set.
-                wrong = np.where(upper[rows], lam < -1e-9, lam > 1e-9) & (lo[rows] < hi[rows])
-                upper[rows[wrong]] = False
-                lower[rows[wrong]] = False
-        return None
+            upper[rows[wrong]] = False
+            lower[rows[wrong]] = False
+        return None, False
+
+    def _dj0(self, q: np.ndarray) -> np.ndarray:
+        """The unconstrained minimiser in the jerks (dynamics eliminated)."""
+        return -self._Pc_inv @ (self._M.T @ q)
 
     def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _Solution:
-        """OSQP with tightening tolerances, each iterate followed by the exact polish.
+        """OSQP in stages of growing effort, each iterate followed by the exact polish.
 
-        ADMM finds the active set long before it is accurate; the polish then gives the exact
-        solution. So OSQP first stops at a loose tolerance, and only if the polish fails on
-        that iterate does it continue (warm, from where it stopped) to a tighter one. The
-        solution returned satisfies every row given to `VIOLATION_TOL`.
+        ADMM finds the active set long before it is accurate. So OSQP first runs a few
+        iterations at a loose tolerance; its iterate seeds the polish, and a polished point
+        that meets the KKT conditions is the exact optimum (`solved`). Otherwise OSQP
+        continues, warm, from where it stopped, with more iterations and tighter tolerances;
+        once it reports `solved` itself, a polished point meeting every bound is accepted too.
         """
         t0 = time.perf_counter()
         self._solver.update(q=q, l=lo, u=hi)
         its = 0
         status = SmoothingStatus.FAILED
         y = None
-        for eps in OSQP_EPS:
+        for eps, max_iter in OSQP_STAGES:
             left = self._deadline - time.perf_counter()
             if left <= 0.0:
                 status = SmoothingStatus.TIME_LIMIT
                 break
-            self._solver.update_settings(eps_abs=eps, eps_rel=eps, time_limit=left)
+            self._solver.update_settings(eps_abs=eps, eps_rel=eps, time_limit=left,
+                                         max_iter=max_iter)
             res = self._solver.solve(raise_error=False)
             its += int(res.info.iter)
             status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
-            if status is not SmoothingStatus.SOLVED:
+            if status not in (SmoothingStatus.SOLVED, SmoothingStatus.MAX_ITER,
+                              SmoothingStatus.INACCURATE):
                 break
             y = np.array(res.y)
-            x = self._polish(q, lo, hi, np.array(res.x), y)
-            if x is not None:
+            x, certified = self._polish(q, lo, hi, np.array(res.x), y)
+            if x is not None and (certified or status is SmoothingStatus.SOLVED):
                 ms = (time.perf_counter() - t0) * 1e3
                 return _Solution(SmoothingStatus.SOLVED, x, its, ms, y)
-            status = SmoothingStatus.INACCURATE
+            if status is SmoothingStatus.SOLVED:
+                status = SmoothingStatus.INACCURATE
         ms = (time.perf_counter() - t0) * 1e3
         return _Solution(status, None, its, ms, y)
 
