@@ -83,10 +83,11 @@ _GL_W = np.array([5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0])
 QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)
 C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting ego start)
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
-OSQP_STAGES = ((1e-3, 100), (1e-3, 400), (1e-4, 1500), (1e-5, 4000))
+OSQP_STAGES = ((1e-3, 100), (1e-3, 400))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
 POLISH_ROUNDS = 4  # active-set corrections of the exact polish
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
+NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
 VIOLATION_TOL = 1e-9  # a left-out row beyond its bound by more than this joins the set
 DA_FLOOR = 2.0  # [m/s²] most the acceleration may drop below the reference at a bound instant
@@ -541,8 +542,10 @@ class Smoother:
         is optimal for the full problem. The working set starts from the rows the reference
         touches and the rows active in the previous cycle (shifted by the elapsed time).
         """
-        working = (lo > -ACTIVE_TOL) | (hi < ACTIVE_TOL)
+        working = (lo > -ACTIVE_TOL) | (hi < ACTIVE_TOL) | (np.minimum(-lo, hi) < NEAR_BOUND)
         working[self.sl["dyn"]] = working[self.sl["init"]] = True
+        if self.prepare:  # the fallback's speed rows are the ones the speed reward presses on
+            working[self.sl["w"]] = True
         shift = self._warm_start(t0, ego, ref)
         if shift is not None:
             working |= shift
