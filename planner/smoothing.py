@@ -40,11 +40,13 @@ Solve. The QP is formulated once with CasADi (symbolic cost and constraints, fix
 its Hessian and constraint matrix are extracted as sparse matrices and handed to OSQP once.
 Each cycle only `q`, `l`, `u` are updated, and OSQP warm-starts from the previous cycle's
 solution shifted by the elapsed time. Two devices make it fast and exact: a *working set* —
-rows the reference touches and rows active last cycle; the others are loose to OSQP and join
-only if violated — and an *exact polish*: OSQP stops at a loose tolerance (1e-3, then 1e-4,
-1e-5 only if needed), and its iterate's active set is solved exactly in the jerks alone (the
-dynamics eliminated), giving a solution that meets every bound to 1e-9. The whole solve is
-limited to `qp_time_limit`; OSQP's statuses map to `SmoothingStatus`.
+rows the reference touches or nearly touches, the fallback speed rows, rows active last cycle;
+the others are loose to OSQP and join only if violated — and an *exact polish*: OSQP runs a
+few iterations at a loose tolerance (1e-3; 100, then at most 400 more), and its iterate's
+active set is solved exactly in the jerks alone (the dynamics eliminated), with violated rows
+added and wrongly signed ones dropped. `solved` means the polished point meets every bound to
+1e-9 and either satisfies the KKT conditions (the exact optimum) or OSQP itself converged. The
+whole solve is limited to `qp_time_limit`; OSQP's statuses map to `SmoothingStatus`.
 
 Re-verification. The solution's jerks are integrated exactly from the ego state and the result
 goes through `planner.trajcheck` (feasibility, hope, and — as the variant requires — first-level
@@ -540,7 +542,8 @@ class Smoother:
         Rows left out are loose to OSQP (infinite bounds), so a single penalty `rho` suits the
         rows that matter; a solution of the reduced problem that satisfies every left-out row
         is optimal for the full problem. The working set starts from the rows the reference
-        touches and the rows active in the previous cycle (shifted by the elapsed time).
+        touches or nearly touches, the fallback speed rows, and the rows active in the previous
+        cycle (shifted by the elapsed time).
         """
         working = (lo > -ACTIVE_TOL) | (hi < ACTIVE_TOL) | (np.minimum(-lo, hi) < NEAR_BOUND)
         working[self.sl["dyn"]] = working[self.sl["init"]] = True
