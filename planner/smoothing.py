@@ -282,57 +282,42 @@ class Smoother:
         trap = np.zeros(n + 1)
         trap[:-1] += h / 2
         trap[1:] += h / 2
-        cost = 0
-        for k in range(n):
-            hk = float(h[k])
-            cost += hk * (jref[k] + dj[k]) ** 2
-            for g in range(3):
-                s = hk * _GL_X[g]
-                dvg = dv[k] + da[k] * s + dj[k] * (s * s / 2)
-                cost += cfg.lambda_v * hk * _GL_W[g] * (vres[3 * k + g] + dvg) ** 2
-        for k in range(n + 1):
-            cost += cfg.qp_w_ref * trap[k] * (dp[k] ** 2 + dv[k] ** 2 + da[k] ** 2)
-        rows: list[Any] = []
-        tags: list[tuple[str, int]] = []  # (kind, knot or instant index) of every row
-
-        def add(kind: str, index: int, expr: Any) -> None:
-            rows.append(expr)
-            tags.append((kind, index))
-
-        for k in range(n):
-            hk = float(h[k])
-            add("dyn_p", k, dp[k + 1] - dp[k] - hk * dv[k] - hk**2 / 2 * da[k] - hk**3 / 6 * dj[k])
-            add("dyn_v", k, dv[k + 1] - dv[k] - hk * da[k] - hk**2 / 2 * dj[k])
-            add("dyn_a", k, da[k + 1] - da[k] - hk * dj[k])
-        for name, var in (("init_p", dp), ("init_v", dv), ("init_a", da)):
-            add(name, 0, var[0])
-        for k in range(1, n + 1):
-            add("v", k, dv[k])
-        for k in range(1, n + 1):
-            add("a", k, da[k])
-        for k in range(n):
-            add("j", k, dj[k])
-        for k in range(1, n + 1):
-            add("p", k, dp[k])
-        for k in range(n):  # v(s) inside piece k stays within v_k + (h/2) a_k (see bounds)
-            add("vm", k, dv[k] + float(h[k]) / 2 * da[k])
-        for i, k in enumerate(self.inst.tolist()):
-            dq = dp[k] + tp * dv[k] + tp**2 / 2 * da[k]
-            add("q", i, dq)
-            add("q_rel", i, dq - dp[k])
-            add("w", i, dv[k] + tp * da[k])
-        self._tags = tags
-        g = ca.vertcat(*rows)
+        H = ca.DM(h)
+        cost = ca.dot(H, (jref + dj) ** 2)
+        for g in range(3):
+            s = ca.DM(h * _GL_X[g])
+            dvg = dv[:-1] + da[:-1] * s + dj * (s * s / 2)
+            cost += cfg.lambda_v * ca.dot(ca.DM(h * _GL_W[g]), (vres[g::3] + dvg) ** 2)
+        cost += cfg.qp_w_ref * ca.dot(ca.DM(trap), dp**2 + dv**2 + da**2)
+        inst = self.inst.tolist()
+        ni = len(inst)
+        dq = dp[inst] + tp * dv[inst] + tp**2 / 2 * da[inst]
+        blocks: list[tuple[str, Any, range]] = [
+            ("dyn_p", dp[1:] - dp[:-1] - H * dv[:-1] - H**2 / 2 * da[:-1] - H**3 / 6 * dj,
+             range(n)),
+            ("dyn_v", dv[1:] - dv[:-1] - H * da[:-1] - H**2 / 2 * dj, range(n)),
+            ("dyn_a", da[1:] - da[:-1] - H * dj, range(n)),
+            ("init_p", dp[0], range(1)), ("init_v", dv[0], range(1)), ("init_a", da[0], range(1)),
+            ("v", dv[1:], range(1, n + 1)),
+            ("a", da[1:], range(1, n + 1)),
+            ("j", dj, range(n)),
+            ("p", dp[1:], range(1, n + 1)),
+            # v(s) inside piece k stays within v_k + (h/2) a_k of the knot (see bounds)
+            ("vm", dv[:-1] + H / 2 * da[:-1], range(n)),
+            ("q", dq, range(ni)),
+            ("q_rel", dq - dp[inst], range(ni)),
+            ("w", dv[inst] + tp * da[inst], range(ni)),
+        ]
+        self._tags = [(kind, i) for kind, _, idx in blocks for i in idx]
+        g = ca.vertcat(*(expr for _, expr, _ in blocks))
         self.m = int(g.shape[0])
-        self.sl = {"dyn": slice(0, 3 * n), "init": slice(3 * n, 3 * n + 3)}
-        o = 3 * n + 3
-        for name in ("v", "a", "j", "p", "vm"):
-            self.sl[name] = slice(o, o + n)
-            o += n
-        ni = self.inst.size
-        self.sl["q"] = slice(o, o + 3 * ni, 3)
-        self.sl["q_rel"] = slice(o + 1, o + 3 * ni, 3)
-        self.sl["w"] = slice(o + 2, o + 3 * ni, 3)
+        self.sl = {}
+        o = 0
+        for kind, _, idx in blocks:
+            self.sl[kind] = slice(o, o + len(idx))
+            o += len(idx)
+        self.sl["dyn"] = slice(0, 3 * n)
+        self.sl["init"] = slice(3 * n, 3 * n + 3)
 
         def csc(expr: Any) -> sp.csc_matrix:
             dm = ca.Function("f", [], [expr])()["o0"]
@@ -343,8 +328,10 @@ class Smoother:
         hess, grad = ca.hessian(cost, x)
         P = sp.triu(csc(hess), format="csc")
         A = csc(ca.jacobian(g, x))
-        self._q_fun = ca.Function("q", [jref, vres],
-                                  [ca.substitute(grad, x, ca.DM.zeros(nv))])
+        # q = ∂cost/∂x at x = 0 is linear in the parameters: extract its two matrices.
+        q0 = ca.substitute(grad, x, ca.DM.zeros(nv))
+        self._q_jref = csc(ca.jacobian(q0, jref)).toarray()
+        self._q_vres = csc(ca.jacobian(q0, vres)).toarray()
         self.P, self.A, self.nv = sp.csc_matrix(P), A, nv
         # The dynamics eliminated: x = M dj (zero initial deviation), for the exact polish.
         M = np.zeros((nv, n))
@@ -664,7 +651,7 @@ class Smoother:
         ref = self.reference(ego, branch)
         vres = (ref.v[:-1, None] + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
                 + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
-        q = np.asarray(self._q_fun(ref.j, vres.ravel())).ravel()
+        q = self._q_jref @ ref.j + self._q_vres @ vres.ravel()
         lo, hi = self.bounds(ref, world)
         try:
             sol, working = self._solve_working_set(q, lo, hi, t0, ego, ref)
