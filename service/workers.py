@@ -246,11 +246,11 @@ class PlanPool:
         return self._submit(("open", sid, spec), timeout, None, worker)
 
     def close_session(self, sid: str, worker: int) -> None:
-        if self._inline is not None:
-            self._inline.submit(self._inline_state.handle, ("close", sid))
-            return
         with self._lock:
             if self._closed:
+                return
+            if self._inline is not None:
+                self._inline.submit(self._inline_state.handle, ("close", sid))
                 return
             w = self._workers[worker]
             w.pinned = max(0, w.pinned - 1)
