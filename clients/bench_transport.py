@@ -31,6 +31,7 @@ from clients.zenoh_client import ZenohClient
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
 LIGHT = {"levels": 3, "bins": 8, "samples": 16}
+TINY = {"levels": 1, "bins": 1, "samples": 2}  # a plan of ~0.2 ms: no idle time between calls
 RATE_HZ = 5.0
 _RUNS = itertools.count()
 P99_LIMIT_MS = 100.0
@@ -165,12 +166,18 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
     with start_service() as svc, RestClient(svc.url) as rest, ZenohClient(svc.zenoh) as z:
         out["rest"] = round_trips(lambda: rest.plan(OBS), n)
         out["zenoh"] = round_trips(lambda: z.plan(OBS), n)
+        out["rest_tiny"] = round_trips(lambda: rest.plan(OBS, config=TINY, smoothing=False), n)
+        out["zenoh_tiny"] = round_trips(lambda: z.plan(OBS, config=TINY, smoothing=False), n)
         out["healthz_under_load_workers"] = healthz_under_load(svc.url, n // 2)
         report("  round trip minus plan time   p50 ms   p99 ms   (plan p50 ms)  target p50")
         for key, target in (("rest", 2.0), ("zenoh", 1.0)):
             r = out[key]
             report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})"
                    f"        ≤ {target:g}")
+        report("    back to back (a ~0.2 ms plan, so no idle wake-up in between):")
+        for key in ("rest_tiny", "zenoh_tiny"):
+            r = out[key]
+            report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})")
         report(f"  sessions at {RATE_HZ:g} Hz (Zenoh pub/sub), p99 ≤ {P99_LIMIT_MS:g} ms:")
         report("    default configuration:")
         ladder = [1, 2, 4, 6, 8, 12, 16, 24, 32] if not quick else [1, 2, 4, 8]
