@@ -16,7 +16,8 @@ leaves `[j_min, j_max]` (an acceleration jump) that piece's jerk bound is *widen
 reference's jerk — not clipped — and the vertex row of the first piece is widened to the ego
 state that fixes it.
 
-Cost: `∫ j² + λ (v - v_des)² dt` exactly (Gauss–Legendre on each piece) plus a light pull
+Cost: `w_j ∫ j² + λ (v - v_des)² dt` (`w_j = qp_w_jerk`; 1 is the tree's cost) exactly
+(Gauss–Legendre on each piece) plus a light pull
 `qp_w_ref ∫ (δp² + δv² + δa²)` towards the reference.
 
 Bounds derived from the tree's reachability. At each planning instant the fallback's rest
@@ -283,7 +284,7 @@ class Smoother:
         trap[:-1] += h / 2
         trap[1:] += h / 2
         H = ca.DM(h)
-        cost = ca.dot(H, (jref + dj) ** 2)
+        cost = cfg.qp_w_jerk * ca.dot(H, (jref + dj) ** 2)
         for g in range(3):
             s = ca.DM(h * _GL_X[g])
             dvg = dv[:-1] + da[:-1] * s + dj * (s * s / 2)
