@@ -379,3 +379,39 @@ def test_streamed_body_over_the_size_limit_is_413(http):
 
     r = http.post("/v1/plan", content=chunks(), headers=JSON_HEADERS)
     assert_error(r, 413, "body")
+
+
+def test_concurrent_plans_are_all_answered(service):
+    """More plans at once than there are workers: each gets a plan (or, if the queue made it
+    late, the braking fallback that says so), never an error."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(k: int) -> tuple[int, dict[str, Any]]:
+        with httpx.Client(base_url=service.url, timeout=30.0) as client:
+            r = post(client, "/v1/plan", {"observation": {**OBS, "t": float(k)}})
+            return r.status_code, r.json()
+
+    with ThreadPoolExecutor(12) as pool:
+        results = list(pool.map(one, range(24)))
+    assert all(code == 200 for code, _ in results)
+    for k, (_, doc) in enumerate(results):
+        assert doc["t0"] == float(k)
+        assert doc["status"] == "nominal" or "deadline" in doc["reason"]
+
+
+def test_concurrent_observations_of_one_session_keep_it_consistent(service, rest):
+    from concurrent.futures import ThreadPoolExecutor
+
+    sid = rest.create_session(smoothing=False)["id"]
+
+    def one(k: int) -> int:
+        with httpx.Client(base_url=service.url, timeout=30.0) as client:
+            return post(client, f"/v1/sessions/{sid}/plan", obs_at(0.2 * k, 2.8 * k)).status_code
+
+    try:
+        with ThreadPoolExecutor(8) as pool:
+            codes = list(pool.map(one, range(16)))
+        assert set(codes) <= {200, 409} and 200 in codes
+        assert rest.session(sid)["t"] == pytest.approx(0.2 * 15)  # the newest always wins
+    finally:
+        rest.delete_session(sid)
