@@ -92,6 +92,7 @@ class SessionStore:
         self._on_close = on_close
         self._sessions: dict[str, ServiceSession] = {}
         self._lock = threading.Lock()
+        self._last_purge = time.monotonic()
 
     def __len__(self) -> int:
         return len(self._sessions)
@@ -113,14 +114,17 @@ class SessionStore:
         return session
 
     def get(self, sid: str) -> ServiceSession:
-        expired = None
         with self._lock:
+            # expired sessions (this one included) go at most once a second, so that their
+            # planners are freed even when no session is created
+            now = time.monotonic()
+            expired = self._purge() if now - self._last_purge > min(1.0, self.ttl) else []
             session = self._sessions.get(sid)
-            if session is not None and time.monotonic() - session.last_used > self.ttl:
-                expired = self._sessions.pop(sid)
+            if session is not None and now - session.last_used > self.ttl:
+                expired.append(self._sessions.pop(sid))
                 session = None
-        if expired is not None:
-            self._on_close(expired)
+        for s in expired:
+            self._on_close(s)
         if session is None:
             raise NotFound("id", f"no session {sid!r}")
         return session
@@ -134,6 +138,6 @@ class SessionStore:
 
     def _purge(self) -> list[ServiceSession]:
         """Remove the expired sessions (lock held); the caller reports them closed."""
-        now = time.monotonic()
+        now = self._last_purge = time.monotonic()
         gone = [k for k, s in self._sessions.items() if now - s.last_used > self.ttl]
         return [self._sessions.pop(k) for k in gone]

@@ -117,3 +117,21 @@ def test_pool_deadline_gives_the_fallback_in_time():
         assert body == b"planning missed its deadline of 5 ms"
     finally:
         pool.close()
+
+
+def test_expired_sessions_are_closed_even_without_new_sessions():
+    from service.errors import NotFound
+    from service.sessions import SessionStore
+
+    closed: list[str] = []
+    store = SessionStore(10, 0.05, lambda s: closed.append(s.id))
+    spec = planner_spec("contingency", {}, {"kind": "crest"}, False)
+    store.create(spec, lambda: 0, "a")
+    store.create(spec, lambda: 0, "b")
+    keep = store.create(spec, lambda: 0, "c")
+    time.sleep(0.1)
+    keep.advance(Observation(0.0, EgoState(0.0, 1.0)))
+    assert store.get("c") is keep
+    assert sorted(closed) == ["a", "b"] and len(store) == 1
+    with pytest.raises(NotFound):
+        store.get("a")
