@@ -33,7 +33,7 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
                              squeeze=False)
     for col, name in enumerate(scenarios):
         ax_v, ax_a = axes[0][col], axes[1][col]
-        reveal = None
+        revealed = False
         for planner, tr in traces[name].items():
             t = tr["ego"]["t"]
             label = planner + (" (collision)" if tr["summary"]["collision"] else "")
@@ -42,15 +42,18 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
             if tr["summary"]["collision"]:
                 ax_v.plot(t[-1], tr["ego"]["v"][-1], "x", color=COLORS.get(planner), ms=10,
                           mew=2.5)
-            reveal = reveal if reveal is not None else reveal_time(tr)
+            reveal = reveal_time(tr)
+            if reveal is not None:  # each planner sees the hidden vehicle at its own time
+                revealed = True
+                for ax in (ax_v, ax_a):
+                    ax.axvline(reveal, color=COLORS.get(planner), ls="--", lw=0.9)
         ax_v.axhline(V_STAR, color="grey", ls=":", lw=1)
         ax_v.text(0.1, V_STAR + 0.2, "v* ≈ 11.29 m/s", color="grey", fontsize=8)
         for ax in (ax_v, ax_a):
-            if reveal is not None:
-                ax.axvline(reveal, color="k", ls="--", lw=1)
             ax.grid(alpha=0.3)
-        if reveal is not None:
-            ax_v.text(reveal + 0.1, 1.0, "hidden vehicle revealed", fontsize=8)
+        if revealed:
+            ax_v.text(0.98, 0.97, "dashed: hidden vehicle revealed", fontsize=8,
+                      transform=ax_v.transAxes, ha="right", va="top")
         ax_v.set_title(name)
         ax_v.set_ylabel("velocity [m/s]")
         ax_a.set_ylabel("acceleration [m/s²]")
