@@ -2,7 +2,16 @@
 
 from planner.config import ENV_DEFAULT, Limits, PlannerConfig
 from planner.errors import ConfigError, HopeplanError, SmoothingError
-from planner.planners import Plan, Planner, PlanningSession, Status, Trajectory, Variant
+from planner.planners import (
+    Plan,
+    Planner,
+    PlanningSession,
+    SessionTracker,
+    Status,
+    Trajectory,
+    Variant,
+    braking_plan,
+)
 from planner.state import EgoState, Observation, VehicleObs
 from planner.tracker import HiddenTracker
 from planner.visibility import (
@@ -29,6 +38,7 @@ __all__ = [
     "PlannerConfig",
     "PlanningSession",
     "RangeVisibility",
+    "SessionTracker",
     "SmoothingError",
     "Status",
     "TableVisibility",
@@ -37,5 +47,6 @@ __all__ = [
     "VehicleObs",
     "Visibility",
     "__version__",
+    "braking_plan",
     "visibility_from_dict",
 ]

@@ -93,8 +93,27 @@ class Plan:
 
 
 def output_times(cfg: PlannerConfig) -> np.ndarray:
+    """Times of the served samples relative to the plan's start: `0, dt_out, …, horizon`."""
     n = round(cfg.horizon / cfg.dt_out)
     return np.arange(n + 1) * cfg.dt_out
+
+
+def observed_fov_end(obs: Observation, visibility: Visibility) -> float:
+    """Where the view ends for `obs` [m]: its own `fov_end`, else the visibility model's."""
+    return float(obs.fov_end if obs.fov_end is not None else visibility.fov_end(obs.ego.p))
+
+
+def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float, status: Status,
+                 reason: str, t_start: float | None = None) -> Plan:
+    """Braking at the ego's `a_min` from the observed state over the horizon: the fallback."""
+    times = output_times(config)
+    ego = obs.ego
+    seg = brake_actions(np.array([ego.p]), np.array([ego.v]), config.ego_limits.a_min,
+                        config.horizon)
+    p, v, a = (x[0] for x in seg.state_at(times[None, :]))
+    traj = Trajectory.from_samples(config.dt_out, obs.t + times, p, v, a)
+    plan_ms = 0.0 if t_start is None else (time.perf_counter() - t_start) * 1e3
+    return Plan(status, obs.t, traj, float(hidden_lower), plan_ms, [], reason)
 
 
 class Planner:
@@ -118,8 +137,7 @@ class Planner:
             first_level=self.variant is not Variant.HOPE_ONLY) if smoothing else None
 
     def fov_end(self, obs: Observation) -> float:
-        return float(obs.fov_end if obs.fov_end is not None
-                     else self.visibility.fov_end(obs.ego.p))
+        return observed_fov_end(obs, self.visibility)
 
     def world(self, obs: Observation, hidden_lower: float) -> World:
         x = np.array([v.p for v in obs.vehicles], dtype=float)
@@ -152,10 +170,11 @@ class Planner:
             smoothing = {"applied": False, "status": "skipped", "solve_ms": 0.0,
                          "reason": f"nothing to smooth: {status}"}
         if branch is None:
-            seg = brake_actions(np.array([ego.p]), np.array([ego.v]), cfg.ego_limits.a_min,
-                                cfg.horizon)
-            p, v, a = (x[0] for x in seg.state_at(self._times[None, :]))
-        elif profile is not None:  # checked within 1e-9 of the limits; served within them
+            plan = braking_plan(cfg, obs, h0, status, reason, t_start)
+            plan.levels = [s.to_dict() for s in result.levels]
+            plan.smoothing = smoothing
+            return plan
+        if profile is not None:  # checked within 1e-9 of the limits; served within them
             p, v, a = profile.state_at(self._times)
             v = np.clip(v, 0.0, cfg.ego_limits.v_max)
         else:
@@ -166,22 +185,40 @@ class Planner:
                     reason, smoothing=smoothing, branch=branch)
 
 
-class PlanningSession:
-    """A planner plus the hidden-participant tracker it keeps between observations."""
+class SessionTracker:
+    """What a session keeps between observations: their time order and the hidden set.
 
-    def __init__(self, planner: Planner, entries: tuple[float, ...] = ()) -> None:
-        self.planner = planner
+    `observe` advances the tracker to an observation and returns the hidden set's lower bound
+    to plan with; an observation that is not later than the previous one is refused
+    (`ConfigError` on field `t`) and changes nothing.
+    """
+
+    def __init__(self, visibility: Visibility, env_v_max: float,
+                 entries: tuple[float, ...] = ()) -> None:
+        self.visibility = visibility
+        self.env_v_max = env_v_max
         self.entries = entries
         self.tracker: HiddenTracker | None = None
         self.last_t: float | None = None
 
-    def step(self, obs: Observation) -> Plan:
+    def observe(self, obs: Observation) -> float:
         if self.last_t is not None and not obs.t > self.last_t:
             raise ConfigError("t", f"must increase: {obs.t} after {self.last_t}")
-        fov = self.planner.fov_end(obs)
+        fov = observed_fov_end(obs, self.visibility)
         if self.tracker is None:
-            env_v = self.planner.config.env_limits.v_max
-            self.tracker = HiddenTracker(env_v, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
+            self.tracker = HiddenTracker(self.env_v_max, [(obs.ego.p, np.inf)], self.entries,
+                                         t=obs.t)
         self.tracker.update(obs.t, (obs.ego.p, fov), [v.p for v in obs.vehicles])
         self.last_t = obs.t
-        return self.planner.plan(obs, hidden_lower=self.tracker.lower)
+        return self.tracker.lower
+
+
+class PlanningSession(SessionTracker):
+    """A planner plus the hidden-participant tracker it keeps between observations."""
+
+    def __init__(self, planner: Planner, entries: tuple[float, ...] = ()) -> None:
+        super().__init__(planner.visibility, planner.config.env_limits.v_max, entries)
+        self.planner = planner
+
+    def step(self, obs: Observation) -> Plan:
+        return self.planner.plan(obs, hidden_lower=self.observe(obs))

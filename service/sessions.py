@@ -1,8 +1,8 @@
 """Planning sessions: the hidden-participant tracker lives here, in the service's process.
 
-Each session wraps a `planner.PlanningSession` whose planner only records what to plan: the
-session advances its tracker (and checks that `t` increases) exactly as in-process, and the plan
-itself is computed by a worker from `(spec, observation, hidden_lower)`.
+Each session keeps a `planner.SessionTracker`: it advances the tracker (and checks that `t`
+increases) exactly as `planner.PlanningSession` does in-process, and the plan itself is computed
+by a worker from `(spec, observation, hidden_lower)`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from planner import ConfigError, Observation, PlanningSession
+from planner import ConfigError, Observation, SessionTracker
 from service.convert import PlannerSpec
 from service.errors import Conflict, NotFound, Unavailable
 
@@ -28,26 +28,12 @@ class PlanJob:
     hidden_lower: float
 
 
-class _RecordingPlanner:
-    """Stands in for the session's planner (which lives in its worker): `plan` returns the job
-    instead of computing it. Building a real planner here would cost its smoothing QP's set-up
-    in this process."""
-
-    def __init__(self, spec: PlannerSpec) -> None:
-        self.config = spec.config
-        self.visibility = spec.visibility
-        self.fov_end = spec.fov_end
-
-    def plan(self, obs: Observation, hidden_lower: float | None = None) -> PlanJob:
-        return PlanJob(obs, self.fov_end(obs) if hidden_lower is None else float(hidden_lower))
-
-
 class ServiceSession:
     def __init__(self, sid: str, spec: PlannerSpec, worker: int) -> None:
         self.id = sid
         self.spec = spec
         self.worker = worker
-        self._session = PlanningSession(_RecordingPlanner(spec))  # type: ignore[arg-type]
+        self._session = SessionTracker(spec.visibility, spec.config.env_limits.v_max)
         self._lock = threading.Lock()
         self.last_used = time.monotonic()
 
@@ -55,11 +41,11 @@ class ServiceSession:
         """Update the tracker with `obs`; 409 (nothing changes) unless `t` increases."""
         with self._lock:
             try:
-                job = self._session.step(obs)
+                job = PlanJob(obs, self._session.observe(obs))
             except ConfigError as exc:
                 raise Conflict(exc.field, exc.reason) from None
             self.last_used = time.monotonic()
-        return job  # type: ignore[return-value]
+        return job
 
     def info(self, ttl: float) -> dict[str, Any]:
         with self._lock:
