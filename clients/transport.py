@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 from planner import (
+    ConfigError,
     EgoState,
     Observation,
     Planner,
@@ -34,11 +35,21 @@ class Transport(Protocol):
 
 
 def observation_from_dict(obs: dict[str, Any]) -> Observation:
-    ego = obs["ego"]
+    """An OBS document as a planner observation; a missing field is a ConfigError naming it."""
+
+    def need(doc: Any, key: str, where: str) -> Any:
+        if not isinstance(doc, dict) or key not in doc:
+            raise ConfigError(where + key, "is required")
+        return doc[key]
+
+    ego = need(obs, "ego", "")
+    vehicles = obs.get("vehicles", []) if isinstance(obs, dict) else []
     return Observation(
-        t=obs["t"],
-        ego=EgoState(ego["p"], ego["v"], ego.get("a", 0.0)),
-        vehicles=tuple(VehicleObs(v["id"], v["p"], v["v"]) for v in obs.get("vehicles", [])),
+        t=need(obs, "t", ""),
+        ego=EgoState(need(ego, "p", "ego."), need(ego, "v", "ego."), ego.get("a", 0.0)),
+        vehicles=tuple(VehicleObs(need(v, "id", f"vehicles[{i}]."), need(v, "p", f"vehicles[{i}]."),
+                                  need(v, "v", f"vehicles[{i}]."))
+                       for i, v in enumerate(vehicles)),
         fov_end=obs.get("fov_end"),
     )
 

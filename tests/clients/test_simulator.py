@@ -6,6 +6,8 @@ import pytest
 
 from clients.scenario import scenario_from_dict
 from clients.simulator import advance, simulate
+from clients.transport import observation_from_dict
+from planner import ConfigError
 
 
 def test_advance_stops_exactly_at_zero_speed_within_a_step():
@@ -55,3 +57,14 @@ def test_vehicle_commands_are_clipped_to_the_environment_limits():
     v = tr["vehicles"]["lead"]["v"]
     # clipped to -8 m/s²: 10 m/s takes 1.25 s to stop, not 0.2 s
     assert v[50] == pytest.approx(10.0 - 8.0 * 1.0)
+
+
+@pytest.mark.parametrize(
+    ("doc", "field"),
+    [({"ego": {"p": 0, "v": 1}}, "t"), ({"t": 0, "ego": {"p": 0}}, "ego.v"),
+     ({"t": 0, "ego": {"p": 0, "v": 1}, "vehicles": [{"id": "a", "p": 3}]}, "vehicles[0].v")],
+)
+def test_in_process_observation_missing_a_field_names_it(doc, field):
+    with pytest.raises(ConfigError) as err:
+        observation_from_dict(doc)
+    assert err.value.field == field
