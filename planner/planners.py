@@ -147,7 +147,13 @@ class Planner:
     def plan(self, obs: Observation, hidden_lower: float | None = None) -> Plan:
         """Plan from an observation; without `hidden_lower` the hidden set starts at fov_end."""
         t_start = time.perf_counter()
-        h0 = self.fov_end(obs) if hidden_lower is None else float(hidden_lower)
+        if hidden_lower is None:  # a view ending behind the ego leaves nothing seen ahead
+            h0 = max(self.fov_end(obs), obs.ego.p)
+        else:
+            h0 = float(hidden_lower)
+            if h0 < obs.ego.p:
+                raise ConfigError("hidden_lower", f"must not lie behind the ego front "
+                                                  f"({h0} < ego.p = {obs.ego.p})")
         world = self.world(obs, h0)
         cfg, ego = self.config, obs.ego
         checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
@@ -208,7 +214,8 @@ class SessionTracker:
         if self.tracker is None:
             self.tracker = HiddenTracker(self.env_v_max, [(obs.ego.p, np.inf)], self.entries,
                                          t=obs.t)
-        self.tracker.update(obs.t, (obs.ego.p, fov), [v.p for v in obs.vehicles])
+        self.tracker.update(obs.t, (obs.ego.p, fov), [v.p for v in obs.vehicles],
+                            ahead_of=obs.ego.p)
         self.last_t = obs.t
         return self.tracker.lower
 

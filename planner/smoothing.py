@@ -669,6 +669,12 @@ class Smoother:
         prof = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         why = verify(prof, world, self.cfg, self.visibility, prepare=self.prepare,
                      first_level=self.first_level)
+        # Jerk within its limits, or within the branch's own where the branch jumps.
+        j_lo = np.minimum(self.cfg.j_min, ref.j) - 1e-9
+        j_hi = np.maximum(self.cfg.j_max, ref.j) + 1e-9
+        if not why and not np.all((j >= j_lo) & (j <= j_hi)):
+            k = int(np.argmax(np.maximum(j_lo - j, j - j_hi)))
+            why = f"jerk {j[k]:.3f} m/s³ outside its limits at t = {self.t[k]:.2f} s"
         if why:
             return SmoothingResult(None, sol.status, sol.solve_ms, f"rejected: {why}",
                                    sol.iterations)

@@ -61,6 +61,13 @@ class Observation:
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
         if self.fov_end is not None:
             object.__setattr__(self, "fov_end", _num("fov_end", self.fov_end))
+            if self.fov_end < self.ego.p:
+                raise ConfigError("fov_end", f"must not lie behind the ego front "
+                                  f"({self.fov_end} < ego.p = {self.ego.p})")
+        for i, v in enumerate(self.vehicles):
+            if v.p < self.ego.p:
+                raise ConfigError(f"vehicles[{i}].p", f"must not lie behind the ego front "
+                                  f"({v.p} < ego.p = {self.ego.p}): participants are ahead")
         ids = [v.id for v in self.vehicles]
         if len(set(ids)) != len(ids):
             raise ConfigError("vehicles", "ids must be unique")

@@ -100,11 +100,14 @@ class HiddenTracker:
         t: float,
         visible: tuple[float, float],
         seen_positions: Iterable[float] = (),
+        ahead_of: float | None = None,
     ) -> float:
         """Advance to time `t`, then cut out the visible region `(lo, hi)`.
 
         `seen_positions` are the participants seen at `t`; should they disappear later, their
-        reachable positions join the hidden set. Returns the new lower bound.
+        reachable positions join the hidden set. With `ahead_of` (the ego's front), the set
+        is cut below it: every participant is ahead of the ego, and in one lane none can get
+        ahead again without passing through it. Returns the new lower bound.
         """
         dt = 0.0 if self.t is None else t - self.t
         if dt < 0:
@@ -115,7 +118,10 @@ class HiddenTracker:
         if dt > 0:
             pieces += [(e, e + grow) for e in self.entries]
         lo, hi = visible
-        self._intervals = _merge(_subtract(_merge(pieces), lo, hi))
+        kept = _subtract(_merge(pieces), lo, hi)
+        if ahead_of is not None:
+            kept = [(max(a, ahead_of), b) for a, b in kept if b > ahead_of]
+        self._intervals = _merge(kept)
         self._seen = tuple(float(x) for x in seen_positions)
         self.t = t
         return self.lower

@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner import (
+    ConfigError,
+    EgoState,
+    Observation,
+    Planner,
+    PlannerConfig,
+    PlanningSession,
+    VehicleObs,
+)
 
 
 def test_root_acceleration_outside_the_limits_leaves_only_braking():
@@ -52,3 +60,25 @@ def test_no_branch_means_fallback_braking_from_the_current_state():
     assert plan.status == "fallback"
     assert plan.reason
     assert np.allclose(plan.trajectory.a[: 10], -5.0)
+
+
+def test_a_vehicle_behind_the_ego_is_refused_naming_it():
+    with pytest.raises(ConfigError) as err:
+        Observation(0.0, EgoState(10.0, 5.0),
+                    (VehicleObs("a", 20.0, 1.0), VehicleObs("b", 5.0, 1.0)))
+    assert err.value.field == "vehicles[1].p"
+
+
+def test_a_hidden_bound_behind_the_ego_is_refused():
+    with pytest.raises(ConfigError) as err:
+        Planner(smoothing=False).plan(Observation(0.0, EgoState(10.0, 5.0)), hidden_lower=5.0)
+    assert err.value.field == "hidden_lower"
+
+
+def test_session_hidden_set_never_reaches_behind_the_ego():
+    """The hidden set is cut at the ego front: one odd view cannot poison later plans."""
+    session = PlanningSession(Planner(smoothing=False))
+    session.step(Observation(0.0, EgoState(10.0, 5.0), fov_end=10.0))  # nothing seen ahead
+    plan = session.step(Observation(0.2, EgoState(11.0, 5.0), fov_end=60.0))
+    assert session.tracker.lower == pytest.approx(60.0)
+    assert plan.status == "nominal"
