@@ -25,7 +25,6 @@ from planner import PlannerConfig
 from service.core import PlanningService
 from service.errors import ServiceError, from_validation
 from service.schemas import (
-    SESSION_ID_PATTERN,
     ErrorOut,
     Health,
     ObservationIn,
@@ -128,7 +127,8 @@ def get_service(request: Request) -> PlanningService:
 
 
 Service = Annotated[PlanningService, Depends(get_service)]
-SessionId = Annotated[str, Path(alias="id", pattern=SESSION_ID_PATTERN)]
+# Any id is looked up: one that cannot exist is simply unknown (404), as the contract says.
+SessionId = Annotated[str, Path(alias="id", max_length=256)]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

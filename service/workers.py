@@ -314,6 +314,7 @@ class PlanPool:
             self._finish(job, payload, "")
         else:
             field, reason = payload
+            log.error("planning failed (%s): %s", field or "-", reason)
             self._finish(job, None, f"planning failed: {reason}", InvalidInput(
                 f"config.{field}" if field and not field.startswith("visibility") else
                 field or "config", reason))

@@ -415,3 +415,8 @@ def test_concurrent_observations_of_one_session_keep_it_consistent(service, rest
         assert rest.session(sid)["t"] == pytest.approx(0.2 * 15)  # the newest always wins
     finally:
         rest.delete_session(sid)
+
+
+def test_a_session_id_that_cannot_exist_is_unknown_404(http):
+    r = http.post("/v1/sessions/not%20an%20id!/plan", json={"t": 0.0, "ego": {"p": 0, "v": 1}})
+    assert_error(r, 404, "id")
