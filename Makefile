@@ -25,7 +25,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check . || true
+	$(VENV)/bin/hadolint docker/Dockerfile
 
 bench: $(STAMP)
 	$(VENV)/bin/hopeplan bench

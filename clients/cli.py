@@ -90,6 +90,11 @@ def _write_json(path: Path, data: Any) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from clients.simulator import simulate
 
+    if args.url and args.transport != "rest":
+        raise ScenarioError("--url: only with --transport rest")
+    if args.zenoh_connect and args.transport != "zenoh":
+        raise ScenarioError("--zenoh-connect: only with --transport zenoh")
+
     scenario = load_scenario(args.scenario)
     with _transport(args) as transport:
         trace = simulate(scenario, args.planner, smoothing=not args.no_smoothing,

@@ -12,10 +12,11 @@ from typing import Any
 
 from planner.errors import ConfigError
 
-# Bounds that keep one plan's size reasonable; the service rejects anything beyond them.
-MAX_SAMPLES = 1024
-MAX_BINS = 256
-MAX_LEVELS = 12
+# Bounds that keep one plan's size reasonable (a plan at all three maxima takes seconds);
+# the service applies the same ones.
+MAX_SAMPLES = 512
+MAX_BINS = 64
+MAX_LEVELS = 8
 MAX_HORIZON = 30.0
 
 

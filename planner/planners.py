@@ -160,7 +160,11 @@ class Planner:
         result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, self.visibility, checks)
         status, reason, branch = Status.NOMINAL, "", result.branch
         if branch is None:
-            status, reason = Status.FALLBACK, "no branch of the tree survived its checks"
+            last = result.levels[-1]
+            status = Status.FALLBACK
+            reason = (f"no branch survived level {len(result.levels) - 1}: of "
+                      f"{last.candidates} candidates {last.feasible} feasible, {last.hope} "
+                      f"hoped-for, {last.prepared} prepared and safe")
         elif self.variant is Variant.SAFETY_FILTER and not bool(
                 _first_level(branch.segments[0], world, cfg)[0]):
             status, reason = Status.INTERVENTION, \

@@ -11,7 +11,7 @@ import argparse
 import logging
 import signal
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 import uvicorn
@@ -21,7 +21,10 @@ from service.settings import Settings
 
 
 def parser(defaults: Settings) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hopeplan serve", description=__doc__.splitlines()[0])
+    names = ", ".join(f"HOPEPLAN_{f.name.upper()}" for f in fields(Settings))
+    ap = argparse.ArgumentParser(
+        prog="hopeplan serve", description=__doc__.splitlines()[0],
+        epilog=f"Environment variables set the same settings (flags win): {names}.")
     ap.add_argument("--host", default=defaults.host, help="HTTP address (default %(default)s)")
     ap.add_argument("--port", type=int, default=defaults.port,
                     help="HTTP port (default %(default)s)")

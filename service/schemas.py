@@ -16,13 +16,11 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, create_model
 
 from planner import Limits, PlannerConfig
+from planner.config import MAX_BINS, MAX_LEVELS, MAX_SAMPLES
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
-# Bounds on the work one plan may ask for (the planner's own bounds are far larger).
-MAX_LEVELS = 8
-MAX_BINS = 64
-MAX_SAMPLES = 512
+# Bounds on the work one plan may ask for: the planner's own, plus the total below.
 MAX_TREE_WORK = 131_072          # levels × bins × samples (the default is 20 480)
 MAX_TRAJECTORY_SAMPLES = 5_000   # horizon / dt_out (the default is 250)
 MAX_VEHICLES = 64

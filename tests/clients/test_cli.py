@@ -90,3 +90,8 @@ def test_compare_prints_table_and_writes_figure(tmp_path):
     assert summary["crest-hidden"]["hope_only"]["collision"] is True
     assert summary["crest-hidden"]["contingency"]["collision"] is False
     assert summary["crest-free"]["contingency"]["braking_now_violations"] == 0
+
+
+def test_url_without_the_rest_transport_is_an_error():
+    r = run("simulate", "crest-free", "--url", "http://127.0.0.1:9")
+    assert r.returncode == 2 and "--url" in r.stderr

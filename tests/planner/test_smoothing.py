@@ -270,10 +270,17 @@ def test_warm_start_cuts_the_iterations_of_a_similar_solve():
 
 def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle():
     obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
+    served = 0
     for variant in ("hope_only", "safety_filter", "contingency"):
         plan = Planner(CFG, variant=variant).plan(obs, 55.0)
         if not plan.smoothing["applied"]:
             continue
+        served += 1
         assert plan.trajectory.p.max() <= 70.0
         assert plan.trajectory.v.min() >= 0.0
         assert plan.trajectory.a.min() >= LIM.a_min - 1e-9
+        if variant != "hope_only":  # braking from the next instant stays behind the vehicle
+            k = round(CFG.t_p / CFG.dt_out)
+            p, v = plan.trajectory.p[k], plan.trajectory.v[k]
+            assert p + v * v / (-2.0 * LIM.a_min) <= 70.0
+    assert served >= 2  # the test is about served smoothed plans: some must be served
