@@ -67,7 +67,8 @@ class Segments:
         s = np.minimum(t, tau1)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
         p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
-        a = (a0 + s * (6 * c3 + s * (12 * c4))) * (t <= tau1 + 1e-12)
+        # An action of zero length (braking at standstill) applies no acceleration at all.
+        a = (a0 + s * (6 * c3 + s * (12 * c4))) * ((t <= tau1 + 1e-12) & (tau1 > 0))
         return p, v_s, a
 
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -82,3 +82,9 @@ def test_session_hidden_set_never_reaches_behind_the_ego():
     plan = session.step(Observation(0.2, EgoState(11.0, 5.0), fov_end=60.0))
     assert session.tracker.lower == pytest.approx(60.0)
     assert plan.status == "nominal"
+
+
+def test_braking_at_standstill_applies_no_acceleration():
+    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 0.0, 0.0), fov_end=0.0))
+    assert plan.status == "fallback"
+    assert np.all(plan.trajectory.a == 0.0) and np.all(plan.trajectory.j == 0.0)
