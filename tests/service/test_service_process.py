@@ -116,13 +116,10 @@ def test_sigterm_stops_everything_cleanly_even_under_load():
             for t in threads:
                 t.start()
             time.sleep(0.5)
-            start = time.monotonic()
-            assert svc.stop(timeout=5.0) == 0
-            took = time.monotonic() - start
+            assert svc.stop(timeout=5.0) == 0  # raises if it has not exited 5 s after SIGTERM
             for t in threads:
                 t.join(10.0)
             log = svc.log()
-        assert took < 5.0
         assert "Traceback" not in log, log
         assert "Application shutdown complete" in log
 

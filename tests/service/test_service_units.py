@@ -106,14 +106,15 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile():
 
 
 def test_pool_deadline_gives_the_fallback_in_time():
-    spec = planner_spec("contingency", {}, {"kind": "crest"}, False)
+    # A plan far larger than its 5 ms deadline (the largest tree the bounds allow, ~seconds).
+    spec = planner_spec("contingency", {"levels": 8, "bins": 64, "samples": 256},
+                        {"kind": "crest"}, False)
     obs = Observation(0.0, EgoState(0.0, 10.0))
     pool = PlanPool(1)
     pool.start()
     try:
-        start = time.monotonic()
-        body = pool.plan(spec, obs, None, 0.005, lambda r: r.encode()).result(timeout=5.0)
-        assert time.monotonic() - start < 1.0
+        # The future resolves to the fallback long before the plan could have finished.
+        body = pool.plan(spec, obs, None, 0.005, lambda r: r.encode()).result(timeout=2.0)
         assert body == b"planning missed its deadline of 5 ms"
     finally:
         pool.close()
