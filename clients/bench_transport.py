@@ -84,10 +84,21 @@ def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
     return {"p50": _pct(lat, 50), "p99": _pct(lat, 99)}
 
 
+def closed_loop_states() -> list[dict[str, Any]]:
+    """The observations of the contingency planner's closed loop on `crest-free`, in order:
+    realistic load (an ego that drove as planned), unlike made-up states whose trees die at
+    once and plan in a fraction of the time."""
+    from clients.scenario import load_scenario
+    from clients.simulator import simulate
+
+    trace = simulate(load_scenario("crest-free"), "contingency", record_observations=True)
+    return [c["observation"] for c in trace["cycles"]]
+
+
 def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], seconds: float,
-                     smoothing: bool) -> dict[str, Any]:
-    """`n` sessions each publishing an OBS every 1/RATE_HZ s for `seconds`; the latency from
-    publication to the PLAN received."""
+                     smoothing: bool, states: list[dict[str, Any]]) -> dict[str, Any]:
+    """`n` sessions each publishing an OBS every 1/RATE_HZ s for `seconds` (the closed-loop
+    `states` in order); the latency from publication to the PLAN received."""
     tag = f"b{os.getpid()}x{n}r{next(_RUNS)}"
     ids = [f"{tag}-{i}" for i in range(n)]
     for sid in ids:
@@ -122,8 +133,7 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
                 delay = due - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
-                obs = {"t": k * period, "ego": {"p": 2.8 * k, "v": 14.0, "a": 0.0},
-                       "vehicles": []}
+                obs = dict(states[k % len(states)], t=k * period)
                 with lock:
                     sent[(sid, k)] = time.perf_counter()
                 client.publish_observation(sid, obs)
@@ -146,8 +156,9 @@ def max_sessions(client: ZenohClient, config: dict[str, Any], smoothing: bool,
                  ladder: list[int], seconds: float,
                  report: Callable[[str], None]) -> tuple[int, list[dict[str, Any]]]:
     best, rows = 0, []
+    states = closed_loop_states()
     for n in ladder:
-        row = sessions_at_rate(client, n, config, seconds, smoothing)
+        row = sessions_at_rate(client, n, config, seconds, smoothing, states)
         rows.append(row)
         report(f"    {n:4d} sessions: p50 {row['p50']:7.1f} ms  p99 {row['p99']:7.1f} ms  "
                f"late {row['late']}  missing {row['missing']}  {'ok' if row['ok'] else 'over'}")
