@@ -28,43 +28,23 @@ def _progress(label: str):  # pragma: no cover - cosmetic
 
 @contextlib.contextmanager
 def _transport(args: argparse.Namespace) -> Iterator[Any]:
+    """The simulator's transport; for REST or Zenoh without an address, a service of its own."""
     if args.transport == "inproc":
         from clients.transport import InprocTransport
 
         yield InprocTransport()
         return
-    from clients import rest
+    from clients import rest, zenoh_client
 
-    if args.transport == "rest":
-        if args.url:
-            t = rest.RestTransport(args.url)
-            try:
-                yield t
-            finally:
-                t.close()
-            return
-        with rest.start_service() as svc:
-            t = rest.RestTransport(svc.url)
-            try:
-                yield t
-            finally:
-                t.close()
-        return
-    from clients import zenoh_client
-
-    if args.zenoh_connect:
-        t = zenoh_client.ZenohTransport(args.zenoh_connect)
-        try:
-            yield t
-        finally:
-            t.close()
-        return
-    with rest.start_service() as svc:
-        t = zenoh_client.ZenohTransport(svc.zenoh)
-        try:
-            yield t
-        finally:
-            t.close()
+    with contextlib.ExitStack() as stack:
+        address = args.url if args.transport == "rest" else args.zenoh_connect
+        if not address:
+            svc = stack.enter_context(rest.start_service())
+            address = svc.url if args.transport == "rest" else svc.zenoh
+        kind = rest.RestTransport if args.transport == "rest" else zenoh_client.ZenohTransport
+        transport = kind(address)
+        stack.callback(transport.close)
+        yield transport
 
 
 def summary_line(trace: dict[str, Any]) -> str:

@@ -9,6 +9,9 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 
 class HopeplanError(Exception):
     """Base class of the planner's exceptions."""
@@ -25,3 +28,14 @@ class ConfigError(HopeplanError, ValueError):
 
 class SmoothingError(HopeplanError):
     """The smoothing QP could not be built."""
+
+
+def checked_number(field: str, value: Any, lo: float = -1e7, hi: float = 1e7) -> float:
+    """`value` as a float if it is a finite number in `[lo, hi]`, else a ConfigError naming
+    `field` (booleans are not numbers)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(field, f"must be a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(field, f"must be a finite number in [{lo}, {hi}], got {value}")
+    return value

@@ -2,20 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
-from typing import Any
 
 from planner.errors import ConfigError
-
-
-def _num(name: str, value: Any, lo: float = -1e7, hi: float = 1e7) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(name, f"must be a number, got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value) or not lo <= value <= hi:
-        raise ConfigError(name, f"must be a finite number in [{lo}, {hi}], got {value}")
-    return value
+from planner.errors import checked_number as _num
 
 
 @dataclass(frozen=True, slots=True)

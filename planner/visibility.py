@@ -6,13 +6,13 @@ numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
 from planner.errors import ConfigError
+from planner.errors import checked_number as _num
 
 
 class Visibility(Protocol):
@@ -21,15 +21,6 @@ class Visibility(Protocol):
     def fov_end(self, p: Any) -> Any: ...
 
     def to_dict(self) -> dict[str, Any]: ...
-
-
-def _num(name: str, value: Any, lo: float, hi: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(name, f"must be a number, got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value) or not lo <= value <= hi:
-        raise ConfigError(name, f"must be a finite number in [{lo}, {hi}], got {value}")
-    return value
 
 
 @dataclass(frozen=True, slots=True)
