@@ -31,6 +31,7 @@ class PlanningService:
         self.settings = settings
         self.deadline_s = settings.deadline_ms / 1e3
         self.pool = PlanPool(settings.workers, settings.worker_niceness)
+        self._spec = _SpecCache()
         self.sessions = SessionStore(settings.max_sessions, settings.session_ttl_s,
                                      lambda s: self.pool.close_session(s.id, s.worker))
 
@@ -45,7 +46,7 @@ class PlanningService:
 
     def plan(self, req: PlanRequest) -> Future[bytes]:
         """A stateless plan (validated: raises InvalidInput naming the field)."""
-        spec = _spec(req)
+        spec = self._spec(req)
         obs = observation(req.observation, "observation.")
         lower = spec.fov_end(obs) if req.hidden_lower is None else req.hidden_lower
         return self._submit(spec, obs, req.hidden_lower, lower)
@@ -53,7 +54,7 @@ class PlanningService:
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
-        session = self.sessions.create(_spec(req), self.pool.pin, sid)
+        session = self.sessions.create(self._spec(req), self.pool.pin, sid)
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:
@@ -94,23 +95,28 @@ class PlanningService:
 
 
 _SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}
-_SPECS: OrderedDict[bytes, PlannerSpec] = OrderedDict()
-_SPECS_LOCK = threading.Lock()
 SPEC_CACHE = 256
 
 
-def _spec(req: PlanRequest | SessionCreate) -> PlannerSpec:
-    """The request's planner parts, validated (cached: stateless clients repeat them)."""
-    key = req.__pydantic_serializer__.to_json(req, include=_SPEC_FIELDS, exclude_unset=True)
-    with _SPECS_LOCK:
-        spec = _SPECS.get(key)
-        if spec is not None:
-            _SPECS.move_to_end(key)
-            return spec
-    spec = planner_spec(req.planner, req.config.model_dump(exclude_unset=True),
-                        req.visibility.model_dump(), req.smoothing)
-    with _SPECS_LOCK:
-        _SPECS[key] = spec
-        while len(_SPECS) > SPEC_CACHE:
-            _SPECS.popitem(last=False)
-    return spec
+class _SpecCache:
+    """Validated planner parts by the request's JSON (stateless clients repeat them)."""
+
+    def __init__(self, size: int = SPEC_CACHE) -> None:
+        self._size = size
+        self._specs: OrderedDict[bytes, PlannerSpec] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, req: PlanRequest | SessionCreate) -> PlannerSpec:
+        key = req.__pydantic_serializer__.to_json(req, include=_SPEC_FIELDS, exclude_unset=True)
+        with self._lock:
+            spec = self._specs.get(key)
+            if spec is not None:
+                self._specs.move_to_end(key)
+                return spec
+        spec = planner_spec(req.planner, req.config.model_dump(exclude_unset=True),
+                            req.visibility.model_dump(), req.smoothing)
+        with self._lock:
+            self._specs[key] = spec
+            while len(self._specs) > self._size:
+                self._specs.popitem(last=False)
+        return spec
