@@ -31,7 +31,6 @@ from clients.simulator import simulate
 from clients.transport import observation_from_dict
 from planner import Planner, PlannerConfig, Trajectory, visibility_from_dict
 from planner.planners import output_times
-from planner.smoothing import branch_samples
 
 SCENARIOS = ("crest-free", "crest-hidden")
 SIGNIFICANT_JERK = 1e-2  # [m²/s⁵] ∫j² over the horizon below which a branch counts as jerk-free
@@ -82,7 +81,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
                 if plan.branch is not None:
                     p, v, a = plan.branch.sample(times)
                     j_branch = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
-                    p, v, a = branch_samples(plan.branch, times)
+                    p, v, a = plan.branch.sample(times, joints="right")
                     j_robust = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
                     j_served = plan.trajectory.jerk_cost()
                     row.update(j_branch=j_branch, j_branch_robust=j_robust, j_served=j_served)

@@ -167,26 +167,6 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
     return t[keep]
 
 
-def branch_samples(branch: Branch, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Branch `(p, v, a)` at relative times `t`, right limits where a level starts.
-
-    Times within 1e-9 s of a level's start belong to that level, so a joint time that float
-    rounding puts just past the previous level's end is not read as that level's tail.
-    """
-    p, v, a = np.empty_like(t), np.empty_like(t), np.empty_like(t)
-    ends = [*branch.starts[1:], np.inf]
-    for seg, s, e in zip(branch.segments, branch.starts, ends, strict=True):
-        m = (t >= s - 1e-9) & (t < e - 1e-9)
-        if e == np.inf:
-            m = t >= s - 1e-9
-        if not m.any():
-            continue
-        local = np.clip(t[m] - s, 0.0, None)
-        pp, vv, aa = seg.state_at(local[None, :])
-        p[m], v[m], a[m] = pp[0], vv[0], aa[0]
-    return p, v, a
-
-
 def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
            ) -> tuple[np.ndarray, np.ndarray]:
     """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s` (see the module doc)."""
@@ -358,7 +338,7 @@ class Smoother:
 
     def reference(self, ego: tuple[float, float, float], branch: Branch) -> JerkProfile:
         """The branch projected onto the grid (its knot accelerations, exact dynamics)."""
-        _, _, a_b = branch_samples(branch, self.t)
+        _, _, a_b = branch.sample(self.t, joints="right")
         a_knots = np.concatenate([[ego[2]], a_b[1:]])
         j = np.diff(a_knots) / self.h
         return JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)

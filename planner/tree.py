@@ -84,9 +84,11 @@ class Branch:
     starts: list[float]
     cost: float
 
-    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`(p, v, a)` at relative `times` (left limits at the joints between levels)."""
-        return sample_branch(self.segments, self.starts, times)
+    def sample(self, times: np.ndarray, joints: str = "left"
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(p, v, a)` at relative `times`; at a joint between levels the `left` limit (the
+        state the ego reaches; what is served) or the `right` one (the next level's start)."""
+        return sample_branch(self.segments, self.starts, times, joints)
 
 
 @dataclass(slots=True)
@@ -95,20 +97,25 @@ class TreeResult:
     levels: list[LevelStats] = field(default_factory=list)
 
 
-def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    p = np.empty_like(times)
-    v = np.empty_like(times)
-    a = np.empty_like(times)
+def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarray,
+                  joints: str = "left") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The branch's state at relative `times`. A time within 1e-9 s of a joint belongs to the
+    level on the `joints` side of it (so a joint time that float rounding moves a hair is not
+    read as the other level)."""
+    if joints not in ("left", "right"):
+        raise ValueError(f"joints: must be 'left' or 'right', got {joints!r}")
+    p, v, a = np.empty_like(times), np.empty_like(times), np.empty_like(times)
+    tol = 1e-9 if joints == "left" else -1e-9
+    ends = [s + seg.T for seg, s in zip(segments, starts, strict=True)]
     for k, (seg, s) in enumerate(zip(segments, starts, strict=True)):
-        last = k == len(segments) - 1
-        lo = -np.inf if k == 0 else s + 1e-12
-        hi = np.inf if last else s + seg.T + 1e-12
-        mask = (times > lo) & (times <= hi)
-        if k == 0:
-            mask = times <= hi
-        local = np.clip(times[mask] - s, 0.0, None)
-        pp, vv, aa = seg.state_at(np.broadcast_to(local, (1, local.size)))
+        lo = -np.inf if k == 0 else s + tol
+        hi = np.inf if k == len(segments) - 1 else ends[k] + tol
+        mask = (times > lo) & (times <= hi) if joints == "left" else \
+            (times >= lo) & (times < hi)
+        if not mask.any():
+            continue
+        local = np.clip(times[mask] - s, 0.0, seg.T)
+        pp, vv, aa = seg.state_at(local[None, :])
         p[mask], v[mask], a[mask] = pp[0], vv[0], aa[0]
     return p, v, a
 

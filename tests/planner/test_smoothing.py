@@ -10,7 +10,7 @@ import pytest
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.planners import output_times
 from planner.segments import Segments
-from planner.smoothing import Smoother, SmoothingStatus, _Solution, branch_samples, qp_grid
+from planner.smoothing import Smoother, SmoothingStatus, _Solution, qp_grid
 from planner.trajcheck import (
     JerkProfile,
     feasible,
@@ -164,7 +164,7 @@ def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
     times = output_times(CFG)
     from planner import Trajectory
 
-    p, v, a = branch_samples(plan.branch, times)
+    p, v, a = plan.branch.sample(times, joints="right")
     branch = Trajectory.from_samples(CFG.dt_out, times, p, v, a)
     assert plan.trajectory.jerk_cost() < 0.7 * branch.jerk_cost()
 

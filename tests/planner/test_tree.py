@@ -88,3 +88,22 @@ def test_braking_at_standstill_applies_no_acceleration():
     plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 0.0, 0.0), fov_end=0.0))
     assert plan.status == "fallback"
     assert np.all(plan.trajectory.a == 0.0) and np.all(plan.trajectory.j == 0.0)
+
+
+def test_branch_samples_left_or_right_limits_at_a_joint():
+    """A brake action starting at the second level: the joint reads the first level's end
+    acceleration from the left and a_min from the right, also a rounding error away."""
+    cfg = PlannerConfig()
+    plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, 0.0)))
+    branch = plan.branch
+    seg0 = branch.segments[0]
+    first_end_a = seg0.end_state()[2][0]
+    assert abs(first_end_a - cfg.ego_limits.a_min) > 1.0  # the two sides differ
+    brake = type(seg0)(*(np.array([x]) for x in (1.0, 9.0, cfg.ego_limits.a_min, 0.0, 0.0,
+                                                  1.0)), T=branch.segments[1].T)
+    branch.segments[1] = brake
+    t = np.array([cfg.t_p, cfg.t_p + 1e-12, cfg.t_p - 1e-12])
+    _, _, a_left = branch.sample(t)
+    _, _, a_right = branch.sample(t, joints="right")
+    assert np.allclose(a_left, first_end_a)
+    assert np.allclose(a_right, cfg.ego_limits.a_min)
