@@ -19,7 +19,7 @@ import numpy as np
 from planner.config import PlannerConfig
 from planner.errors import ConfigError
 from planner.segments import brake_actions
-from planner.smoothing import Smoother
+from planner.smoothing import Smoother, SmoothingStatus, not_applied
 from planner.state import Observation
 from planner.tracker import HiddenTracker
 from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
@@ -74,8 +74,8 @@ class Plan:
     plan_ms: float
     levels: list[dict[str, int]]
     reason: str = ""
-    smoothing: dict[str, Any] = field(default_factory=lambda: {"applied": False,
-                                                                "status": "disabled"})
+    smoothing: dict[str, Any] = field(default_factory=lambda: not_applied(
+        SmoothingStatus.DISABLED, "smoothing is off"))
     branch: Branch | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -170,15 +170,13 @@ class Planner:
             status, reason = Status.INTERVENTION, \
                 "first segment + braking may collide with a reachable participant"
             branch = None
-        smoothing: dict[str, Any] = {"applied": False, "status": "disabled", "solve_ms": 0.0,
-                                     "reason": "smoothing is off"}
+        smoothing = not_applied(SmoothingStatus.DISABLED, "smoothing is off")
         profile = None
         if self._smoother is not None and branch is not None:
             smoothed = self._smoother.smooth((ego.p, ego.v, ego.a), branch, world, obs.t)
             profile, smoothing = smoothed.profile, smoothed.to_dict()
         elif self._smoother is not None:
-            smoothing = {"applied": False, "status": "skipped", "solve_ms": 0.0,
-                         "reason": f"nothing to smooth: {status}"}
+            smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
         if branch is None:
             plan = braking_plan(cfg, obs, h0, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]

@@ -148,6 +148,11 @@ class SmoothingResult:
                 "solve_ms": round(self.solve_ms, 4), "reason": self.reason}
 
 
+def not_applied(status: SmoothingStatus, reason: str) -> dict[str, Any]:
+    """The PLAN document's `smoothing` field when nothing was smoothed."""
+    return SmoothingResult(None, status, 0.0, reason).to_dict()
+
+
 @dataclass(frozen=True, slots=True)
 class _Solution:
     status: SmoothingStatus

@@ -161,13 +161,16 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
 
 def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: World,
                   cfg: PlannerConfig, vis: Visibility) -> tuple[np.ndarray, np.ndarray]:
-    """Prepare at every planning instant of the segment; returns `(ok, h at the end)`."""
+    """Prepare at every planning instant of the segment; returns `(ok, h at the end)`.
+
+    `h_parent` is the hidden bound the branch has reached at the segment's start (at least
+    `world.h0`)."""
     lim = cfg.ego_limits
     local = planning_instants(start, seg.T, cfg.t_p)
     n, m = len(seg), local.size
     p, v, a = seg.state_at(np.broadcast_to(local, (n, m)))
+    # `h_parent` already includes h0 (the root's is h0; every node's only grows).
     h = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), h_parent[:, None])
-    h = np.maximum(h, world.h0)
     ok = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, h, lim.v_max, lim.a_min,
                                          cfg.min_gap), axis=1)
     for x, u in zip(world.x, world.u, strict=True):

@@ -10,6 +10,7 @@ from typing import Any
 
 from planner import Observation, PlannerConfig, Status
 from planner import braking_plan as _braking
+from planner.smoothing import SmoothingStatus, not_applied
 
 
 def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float,
@@ -17,6 +18,5 @@ def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float,
     """The PLAN document of braking at `a_min` from `obs.ego`, with status `fallback`."""
     plan = _braking(config, obs, hidden_lower, Status.FALLBACK, reason)
     plan.plan_ms = elapsed_ms
-    plan.smoothing = {"applied": False, "status": "skipped", "solve_ms": 0.0,
-                      "reason": "the plan was abandoned for braking"}
+    plan.smoothing = not_applied(SmoothingStatus.SKIPPED, "the plan was abandoned for braking")
     return plan.to_dict()
