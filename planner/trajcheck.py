@@ -27,12 +27,10 @@ import numpy as np
 
 from planner.config import Limits, PlannerConfig
 from planner.reach import (
-    MARGIN,
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
-    other_lower,
 )
-from planner.tree import World, planning_instants
+from planner.tree import World, first_level_clear, planning_instants
 from planner.visibility import Visibility
 
 SNAP = 1e-9  # times this close to a knot are evaluated at the knot itself [s]
@@ -175,29 +173,12 @@ def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig,
 
 
 def first_level_failure(prof: JerkProfile, world: World, cfg: PlannerConfig) -> str:
-    """`""` if the first level's part + braking now is clear of every evolution from now."""
-    lim, env = cfg.ego_limits, cfg.env_limits
+    """`""` if the first level's part + braking now is clear of every evolution from now (the
+    tree's own check, `planner.tree.first_level_clear`)."""
     T = cfg.level_durations[0]
-    pe, ve, ae = (np.asarray(z) for z in prof.state_at(np.array([T])))
-    if not fallback_clear_of_hidden(pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max,
-                                    lim.a_min, cfg.min_gap)[0]:
-        return "first level (hidden) fails"
-    if world.x.size == 0:
-        return ""
-    m = max(2, round(T / cfg.dt_out) + 1)
-    tl = np.linspace(0.0, T, m)
-    p, _, _ = prof.state_at(tl)
-    for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
-        low = other_lower(np.float64(x), np.float64(u), tl, env.a_min)
-        if not np.all(p[1:] <= low[:-1] - cfg.min_gap - MARGIN):
-            return "first level (seen, during the first cycle) fails"
-        s = min(T, u / -env.a_min)
-        x_t = x + u * s + 0.5 * env.a_min * s * s
-        u_t = max(u + env.a_min * T, 0.0)
-        if not fallback_clear_of_seen(pe, ve, ae, 0.0, np.float64(x_t), np.float64(u_t),
-                                      lim.v_max, lim.a_min, env.a_min, cfg.min_gap)[0]:
-            return "first level (seen, braking) fails"
-    return ""
+    end = tuple(np.asarray(z) for z in prof.state_at(np.array([T])))
+    ok = first_level_clear(T, lambda tl: prof.state_at(tl)[0][None, :], end, world, cfg)
+    return "" if bool(ok[0]) else "first level fails"
 
 
 def verify(prof: JerkProfile, world: World, cfg: PlannerConfig, vis: Visibility, *,

@@ -20,6 +20,7 @@ level. The plan is the cheapest leaf's branch.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -186,24 +187,34 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
 
 
 def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
-    """First segment, then braking now, against every evolution from the current observation.
+    """First segment, then braking now, against every evolution from the current observation."""
+    return first_level_clear(
+        seg.T, lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
+        seg.end_state(), world, cfg)
 
-    During the segment the gap `x_low(t) - p(t)` is sampled every `dt_out`; an interval is
+
+def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
+                      end: tuple[np.ndarray, np.ndarray, np.ndarray], world: World,
+                      cfg: PlannerConfig) -> np.ndarray:
+    """First-level safety of any ego motion over `[0, T]` (rows: candidates), given its
+    `positions(times)` (`[n, m]`) and its state `end` at `T`; the tree and the smoother share it.
+
+    During the first level the gap `x_low(t) - p(t)` is sampled every `dt_out`; an interval is
     clear by either of two sound conditions: the ego position and the participant's lower
     bound are both monotone, so `p(t_{i+1}) ≤ x_low(t_i)`; or the samples clear the gap's
     largest possible dip below their chord, `-a_min Δt² / 8` (its second derivative, the
-    other's acceleration minus the ego's, is at most `-a_min`). After the segment the braking
-    trace is checked exactly.
+    other's acceleration minus the ego's, is at most `-a_min` for a feasible ego). After `T`
+    the braking trace is checked exactly.
     """
     lim, env = cfg.ego_limits, cfg.env_limits
-    pe, ve, ae = seg.end_state()
+    pe, ve, ae = end
     ok = fallback_clear_of_hidden(pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max,
                                   lim.a_min, cfg.min_gap)
     if world.x.size == 0:
         return ok
-    m = max(2, round(seg.T / cfg.dt_out) + 1)
-    tl = np.linspace(0.0, seg.T, m)
-    p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
+    m = max(2, round(T / cfg.dt_out) + 1)
+    tl = np.linspace(0.0, T, m)
+    p = positions(tl)
     dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
     for x, u in zip(world.x, world.u, strict=True):
         low = other_lower(np.float64(x), np.float64(u), tl, env.a_min) - cfg.min_gap - MARGIN
@@ -211,9 +222,9 @@ def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.nda
         chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
         bracket = p[:, 1:] <= low[:-1]
         ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
-        s = min(seg.T, u / -env.a_min)
+        s = min(T, u / -env.a_min)  # the other's lowest state at T: braking since now
         x_t = x + u * s + 0.5 * env.a_min * s * s
-        u_t = max(u + env.a_min * seg.T, 0.0)
+        u_t = max(u + env.a_min * T, 0.0)
         ok &= fallback_clear_of_seen(pe, ve, ae, 0.0, np.float64(x_t), np.float64(u_t),
                                      lim.v_max, lim.a_min, env.a_min, cfg.min_gap)
     return ok
