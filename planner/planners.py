@@ -26,6 +26,8 @@ from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, buil
 from planner.tree import check_first_level as _first_level
 from planner.visibility import DEFAULT_VISIBILITY, Visibility
 
+SPEED_ROUNDING = 1e-9  # [m/s] a served speed this far below zero is a rounding error
+
 
 class Variant(enum.StrEnum):
     HOPE_ONLY = "hope_only"
@@ -53,6 +55,9 @@ class Trajectory:
     @classmethod
     def from_samples(cls, dt: float, t: np.ndarray, p: np.ndarray, v: np.ndarray,
                      a: np.ndarray) -> Trajectory:
+        """The samples; speeds a rounding error below zero (a stop) are served as zero, so that
+        a simulator following the plan never reports a negative speed."""
+        v = np.where((v < 0.0) & (v >= -SPEED_ROUNDING), 0.0, v)
         j = np.zeros_like(a)
         j[:-1] = np.diff(a) / dt
         return cls(dt, t, p, v, a, j)
