@@ -43,11 +43,15 @@ Each cycle only `q`, `l`, `u` are updated, and OSQP warm-starts from the previou
 solution shifted by the elapsed time. Two devices make it fast and exact: a *working set* —
 rows the reference touches or nearly touches, the fallback speed rows, rows active last cycle;
 the others are loose to OSQP and join only if violated — and an *exact polish*: OSQP runs a
-few iterations at a loose tolerance (1e-3; 100, then at most 400 more), and its iterate's
-active set is solved exactly in the jerks alone (the dynamics eliminated), with violated rows
-added and wrongly signed ones dropped. `solved` means the polished point meets every bound to
-1e-9 and either satisfies the KKT conditions (the exact optimum) or OSQP itself converged. The
-whole solve is limited to `qp_time_limit`; OSQP's statuses map to `SmoothingStatus`.
+few iterations at a loose tolerance (1e-3; 100, then at most 400 more), and an active-set
+method in the jerks alone (the dynamics eliminated) starts from its iterate's active set and
+solves the QP exactly, with every row, not only the working set's: primal-dual rounds (violated
+rows join, wrongly signed ones leave) until a point is feasible, then primal active-set steps
+that keep it feasible and lower the cost. `solved` means the polished point meets every bound
+to 1e-9 and either satisfies the KKT conditions (the exact optimum) or OSQP itself converged.
+The whole solve is limited to `qp_time_limit`; OSQP's statuses map to `SmoothingStatus`.
+Bounds keep `QP_MARGIN` inside the true ones except where that alone would exclude the
+reference (see `Smoother.bounds`).
 
 Re-verification. The solution's jerks are integrated exactly from the ego state and the result
 goes through `planner.trajcheck` (feasibility, hope, and — as the variant requires — first-level
@@ -64,6 +68,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.linalg import lapack
 
 from planner.config import PlannerConfig
 from planner.errors import SmoothingError
@@ -88,7 +93,9 @@ C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting e
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
 OSQP_STAGES = ((1e-3, 100), (1e-3, 400))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
-POLISH_ROUNDS = 4  # active-set corrections of the exact polish
+GUESS_ROUNDS = 6  # primal-dual rounds of the exact polish from OSQP's guess
+PRIMAL_ROUNDS = 40  # primal active-set steps of the exact polish from a feasible point
+STEP_TOL = 1e-12  # a row changes along a step if its rate exceeds this (deviation units)
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
@@ -172,10 +179,11 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
     return t[keep]
 
 
-def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
+def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float, margin: float
            ) -> tuple[np.ndarray, np.ndarray]:
-    """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s` (see the module doc)."""
-    s = s - QP_MARGIN
+    """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s`, keeping `margin` (see the
+    module doc)."""
+    s = s - margin
     ce = np.maximum(c, C_FLOOR)
     alpha = ce / (ce + t_p)
     # A negative slack (the reference fails the check) asks the QP to gain it back, linearly.
@@ -184,45 +192,36 @@ def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
     return (1.0 - alpha) * s, r
 
 
-def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """A solution of `S x = rhs` for a small symmetric positive semi-definite `S`.
+def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A solution of `S x = rhs` on a maximal independent set of rows, for a small symmetric
+    positive semi-definite `S`; returns `(x, kept)`.
 
-    LAPACK's Cholesky where `S` is definite and small (below the size at which OpenBLAS starts
-    threads, which stall for milliseconds on a loaded machine); otherwise a Cholesky of plain
-    matrix-vector steps in which rows whose pivot vanishes (active rows that depend on earlier
-    ones) get `x = 0`. Raises `LinAlgError` if such rows are inconsistent.
+    LAPACK's pivoted Cholesky (`dpstrf`) finds the rank and an independent set of rows (`kept`,
+    a mask); the leading factor solves for those, and the others (rows that depend on the kept
+    ones: active rows implied by other active rows, or contradicting them) get `x = 0`. The
+    systems are small: below the size at which OpenBLAS starts threads (which stall for
+    milliseconds on a loaded machine).
     """
     k = S.shape[0]
-    if k <= 64:
-        try:
-            c = np.linalg.cholesky(S)
-            return np.linalg.solve(c.T, np.linalg.solve(c, rhs))
-        except np.linalg.LinAlgError:
-            pass
-    L = np.zeros_like(S)
-    keep = np.zeros(k, dtype=bool)
-    tiny = 1e-11 * max(float(np.max(np.abs(np.diag(S)))), 1e-300)
-    for i in range(k):
-        li = L[i, :i]
-        d = S[i, i] - li @ li
-        if d <= tiny:
-            continue
-        keep[i] = True
-        L[i, i] = math.sqrt(d)
-        L[i + 1:, i] = (S[i + 1:, i] - L[i + 1:, :i] @ li) / L[i, i]
-    idx = np.flatnonzero(keep)
-    Lk = L[np.ix_(idx, idx)]
-    z = np.zeros(idx.size)
-    for n, i in enumerate(idx):
-        z[n] = (rhs[i] - Lk[n, :n] @ z[:n]) / Lk[n, n]
-    xk = np.zeros(idx.size)
-    for n in range(idx.size - 1, -1, -1):
-        xk[n] = (z[n] - Lk[n + 1:, n] @ xk[n + 1:]) / Lk[n, n]
+    kept = np.zeros(k, dtype=bool)
     x = np.zeros(k)
-    x[idx] = xk
-    if not np.allclose(S @ x, rhs, rtol=1e-7, atol=1e-9 * max(1.0, float(np.abs(rhs).max()))):
-        raise np.linalg.LinAlgError("dependent active rows with inconsistent bounds")
-    return x
+    if k == 0:
+        return x, kept
+    tiny = 1e-11 * max(float(np.max(np.abs(np.diag(S)))), 1e-300)
+    u, piv, rank, info = lapack.dpstrf(S, tol=tiny, lower=0)
+    if info < 0:
+        raise np.linalg.LinAlgError(f"dpstrf failed (info {info})")
+    if rank == 0:  # every row is zero
+        return x, kept
+    idx = piv[:rank] - 1
+    U = u[:rank, :rank]  # dtrtrs reads the upper triangle only
+    z, info1 = lapack.dtrtrs(U, rhs[idx], lower=0, trans=1)
+    sol, info2 = lapack.dtrtrs(U, z, lower=0, trans=0)
+    if info1 or info2:
+        raise np.linalg.LinAlgError("singular factor")
+    x[idx] = sol
+    kept[idx] = True
+    return x, kept
 
 
 class Smoother:
@@ -326,7 +325,8 @@ class Smoother:
             M[:, i] = np.concatenate([unit.p, unit.v, unit.a, unit.j])
         full_p = (self.P + sp.triu(self.P, 1).T).toarray()
         self._M, self._AM = M, np.asarray(A @ M)
-        self._Pc_inv = np.linalg.inv(M.T @ full_p @ M)
+        self._Pc = M.T @ full_p @ M
+        self._Pc_inv = np.linalg.inv(self._Pc)
         self._AM_Pinv = self._AM @ self._Pc_inv
         self._free_rows = np.ones(self.m, dtype=bool)
         self._free_rows[self.sl["dyn"]] = self._free_rows[self.sl["init"]] = False
@@ -348,8 +348,32 @@ class Smoother:
         j = np.diff(a_knots) / self.h
         return JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
 
+    def linear_cost(self, ref: JerkProfile) -> np.ndarray:
+        """The cost's linear term `q` (in the deviations from `ref`)."""
+        vres = (ref.v[:-1, None] + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
+                + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
+        return self._q_jref @ ref.j + self._q_vres @ vres.ravel()
+
     def bounds(self, ref: JerkProfile, world: World) -> tuple[np.ndarray, np.ndarray]:
-        """Row bounds `(lo, hi)`, as deviations from the reference."""
+        """Row bounds `(lo, hi)`, as deviations from the reference.
+
+        The bounds keep `QP_MARGIN` from the true ones, except where the margin alone would
+        exclude the reference (it meets the true bound, e.g. cruising at `v_max` or braking at
+        `a_min`): there the bound is the reference's own value, so that the reference stays a
+        feasible point for the exact polish to start from. Speeds keep their margin above
+        zero everywhere: a served speed a rounding error below zero is not a valid state.
+        """
+        lo, hi = self._bounds(ref, world, QP_MARGIN)
+        lo_true, hi_true = self._bounds(ref, world, 0.0)
+        hi = np.where(hi_true >= 0.0, np.maximum(hi, 0.0), hi)
+        widen = lo_true <= 0.0
+        widen[self.sl["v"]] = widen[self.sl["vm"]] = False
+        lo = np.where(widen, np.minimum(lo, 0.0), lo)
+        return lo, hi
+
+    def _bounds(self, ref: JerkProfile, world: World, margin: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The row bounds, `margin` inside the true ones."""
         cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
         tp, gap, brake = cfg.t_p, cfg.min_gap, -lim.a_min
         lo = np.full(self.m, -np.inf)
@@ -357,7 +381,7 @@ class Smoother:
         lo[self.sl["dyn"]] = hi[self.sl["dyn"]] = 0.0
         lo[self.sl["init"]] = hi[self.sl["init"]] = 0.0
         p, v, a, j = ref.p[1:], ref.v[1:], ref.a[1:], ref.j
-        eps = QP_MARGIN
+        eps = margin
         v_hi = np.full(self.n, lim.v_max - eps)
         p_hi = np.full(self.n, np.inf)
         tk = self.t[1:]
@@ -408,7 +432,7 @@ class Smoother:
         u_vm[0], l_vm[0] = max(u_vm[0], 0.0), min(l_vm[0], 0.0)
         hi[self.sl["vm"]], lo[self.sl["vm"]] = u_vm, l_vm
         if self.prepare:
-            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world)
+            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world, margin)
             hi[self.sl["q"]] = b1
             hi[self.sl["q_rel"]] = b3
             hi[self.sl["w"]] = r
@@ -417,7 +441,7 @@ class Smoother:
             lo[rows_a] = np.maximum(lo[rows_a], da_lo)
         return lo, hi
 
-    def _prepare_budgets(self, ref: JerkProfile, world: World
+    def _prepare_budgets(self, ref: JerkProfile, world: World, margin: float
                          ) -> tuple[np.ndarray, ...]:
         """Per planning instant: bounds of the `δq`, `δq - δp`, `δw` rows, the reference's
         `w`, and a floor for `δa` (see the module doc)."""
@@ -437,14 +461,14 @@ class Smoother:
         use_fov = s_fov > s_h0
         s_hid = np.where(use_fov, s_fov, s_h0)
         sig = np.where(use_fov, sigma, 0.0)
-        b, r = _split(s_hid, c, tp, brake)
+        b, r = _split(s_hid, c, tp, brake, margin)
         inf = np.full_like(b, np.inf)
         b1 = np.where(sig < 1.0, b, inf)
         b3 = np.where((sig > 0.0) & (sig < 1.0), b, inf)
         # Where the view's end moves with the ego (σ = 1) the position cancels:
         # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
         # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
-        s_pos = s_hid - QP_MARGIN
+        s_pos = s_hid - margin
         da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
         rest = s_pos - 0.5 * tp * tp * da_floor
         ct = tp + c
@@ -459,7 +483,7 @@ class Smoother:
             U = np.full_like(ti, uu)
             ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
-            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake)
+            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake, margin)
             b1 = np.minimum(b1, bs)
             r = np.minimum(r, rs)
         return b1, b3, r, w, da_lo
@@ -529,7 +553,8 @@ class Smoother:
         sol = _Solution(SmoothingStatus.FAILED, None, 0, 0.0)
         self._deadline = time.perf_counter() + self.cfg.qp_time_limit
         for _ in range(MAX_ROUNDS):
-            sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf))
+            sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf),
+                              lo, hi)
             total_ms += sol.solve_ms
             total_it += sol.iterations
             if sol.status is not SmoothingStatus.SOLVED or sol.x is None:
@@ -546,51 +571,107 @@ class Smoother:
 
     def _polish(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
                 y: np.ndarray) -> tuple[np.ndarray | None, bool]:
-        """Exact solution on the active set guessed from `(x, y)`, in the jerks alone.
+        """Exact solution in the jerks alone by an active-set method, started from the active
+        set guessed from OSQP's iterate `(x, y)`.
 
-        The dynamics are eliminated (`x = M dj`), the guessed active rows become equalities
-        and the small KKT system is solved in the range space (`S λ = G dj0 - b`,
-        `S = G Pc⁻¹ Gᵀ`; dependent rows skipped). Rows found violated join the set and rows
-        pulling the wrong way (`Pc dj + qc + Gᵀ λ = 0`: an upper bound has `λ ≥ 0`) leave it,
-        for a few rounds. Returns `(x, certified)`: `x` satisfies every row given to
-        `VIOLATION_TOL` (else None), and `certified` says that every multiplier has the right
-        sign too — the KKT conditions hold, so `x` is the exact optimum.
+        The dynamics are eliminated (`x = M dj`); the active rows become equalities and the
+        small KKT system is solved in the range space (`S λ = G dj0 - b`, `S = G Pc⁻¹ Gᵀ`),
+        rows that depend on other active rows dropped from the set. A row pulls the wrong way
+        if its multiplier has the wrong sign (`Pc dj + qc + Gᵀ λ = 0`: an upper bound needs
+        `λ ≥ 0`). First, for a few rounds, rows found violated join the set and rows pulling
+        the wrong way leave it (a primal-dual step: fast from a good guess). From the first
+        feasible point — or from the reference, if no round found one — a primal active-set
+        method takes over: it steps towards the solution on the current set as far as the
+        rows outside it allow (the first that blocks joins), and from the solution it releases
+        the row pulling hardest the wrong way; the cost falls at every step and every point
+        stays feasible. Returns `(x, certified)`: `x` satisfies every row to `VIOLATION_TOL`
+        (else None) and `certified` says the KKT conditions hold — `x` is the exact optimum.
         """
         z = self.A @ x
         free = self._free_rows
         lower = free & (z - lo < -y) & np.isfinite(lo)
         upper = free & (hi - z < y) & np.isfinite(hi) & ~lower
-        dj0 = self._dj0(q)
-        for _ in range(POLISH_ROUNDS):
-            rows = np.flatnonzero(lower | upper)
-            lam = np.zeros(0)
-            dj = dj0
-            if rows.size:
-                GP = self._AM_Pinv[rows]
-                G = self._AM[rows]
-                b = np.where(lower[rows], lo[rows], hi[rows])
-                try:
-                    lam = _psd_solve(GP @ G.T, G @ dj0 - b)
-                except np.linalg.LinAlgError:
-                    return None, False
-                dj = dj0 - GP.T @ lam
+        qc = self._M.T @ q
+        dj0 = -self._Pc_inv @ qc
+        start = None
+        for _ in range(GUESS_ROUNDS):
+            dj, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
             zp = self._AM @ dj
             over = free & (zp > hi + VIOLATION_TOL)
             under = free & (zp < lo - VIOLATION_TOL)
-            wrong = np.where(upper[rows], lam < -DUAL_TOL, lam > DUAL_TOL) & (lo[rows] < hi[rows])
+            wrong = self._wrong(lam, rows, lo, hi, lower, upper)
             if not (over.any() or under.any()):
-                return self._M @ dj, not wrong.any()
+                if not wrong.any():
+                    return self._M @ dj, True
+                start = dj
+                break
             upper |= over
             lower |= under
-            upper[rows[wrong]] = False
-            lower[rows[wrong]] = False
-        return None, False
+            upper[rows[wrong]] = lower[rows[wrong]] = False
+        if start is None:  # from the reference, if it is feasible (it is, but in rare cases)
+            if np.any(free & ((lo > VIOLATION_TOL) | (hi < -VIOLATION_TOL))):
+                return None, False
+            start = np.zeros_like(dj0)
+            lower = free & (lo > -ACTIVE_TOL)
+            upper = free & (hi < ACTIVE_TOL) & ~lower
+        dj, certified = self._primal_active_set(start, dj0, lo, hi, lower, upper)
+        return self._M @ dj, certified
 
-    def _dj0(self, q: np.ndarray) -> np.ndarray:
-        """The unconstrained minimiser in the jerks (dynamics eliminated)."""
-        return -self._Pc_inv @ (self._M.T @ q)
+    def _on_set(self, dj0: np.ndarray, lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
+                upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The minimiser with the rows of `lower`/`upper` held at those bounds: `(dj, λ,
+        rows)`; rows that depend on the others leave the sets (in place)."""
+        rows = np.flatnonzero(lower | upper)
+        if not rows.size:
+            return dj0, np.zeros(0), rows
+        GP = self._AM_Pinv[rows]
+        G = self._AM[rows]
+        b = np.where(lower[rows], lo[rows], hi[rows])
+        lam, kept = _psd_solve(GP @ G.T, G @ dj0 - b)
+        dependent = rows[~kept]
+        upper[dependent] = lower[dependent] = False
+        return dj0 - GP.T @ lam, lam, rows
 
-    def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _Solution:
+    @staticmethod
+    def _wrong(lam: np.ndarray, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """Which of `rows` (still in the sets) pull the wrong way: a mask over `rows`."""
+        held = upper[rows] | lower[rows]
+        wrong = np.where(upper[rows], lam < -DUAL_TOL, lam > DUAL_TOL)
+        return wrong & held & (lo[rows] < hi[rows])
+
+    def _primal_active_set(self, dj: np.ndarray, dj0: np.ndarray, lo: np.ndarray,
+                           hi: np.ndarray, lower: np.ndarray, upper: np.ndarray
+                           ) -> tuple[np.ndarray, bool]:
+        """From the feasible `dj` whose held rows are `lower`/`upper` (at their bounds): the
+        primal active-set method of `_polish`. Returns `(dj, certified)`."""
+        free = self._free_rows
+        for _ in range(PRIMAL_ROUNDS):
+            target, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
+            d = target - dj
+            z, zd = self._AM @ dj, self._AM @ d
+            out = free & ~(lower | upper)
+            rising = out & (zd > STEP_TOL) & np.isfinite(hi)
+            falling = out & (zd < -STEP_TOL) & np.isfinite(lo)
+            t = np.full(z.size, np.inf)
+            t[rising] = (hi[rising] - z[rising]) / zd[rising]
+            t[falling] = (lo[falling] - z[falling]) / zd[falling]
+            k = int(np.argmin(t))
+            if t[k] < 1.0:  # the rows outside the set that block the step first join it
+                dj = dj + max(t[k], 0.0) * d
+                block = t <= t[k] + STEP_TOL
+                upper |= block & rising
+                lower |= block & falling
+                continue
+            dj = target
+            wrong = self._wrong(lam, rows, lo, hi, lower, upper)
+            if not wrong.any():
+                return dj, True
+            upper[rows[wrong]] = lower[rows[wrong]] = False
+        return dj, False
+
+    def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray,
+               hi_all: np.ndarray) -> _Solution:
         """OSQP in stages of growing effort, each iterate followed by the exact polish.
 
         ADMM finds the active set long before it is accurate. So OSQP first runs a few
@@ -598,6 +679,8 @@ class Smoother:
         that meets the KKT conditions is the exact optimum (`solved`). Otherwise OSQP
         continues, warm, from where it stopped, with more iterations and tighter tolerances;
         once it reports `solved` itself, a polished point meeting every bound is accepted too.
+        OSQP sees the working set's bounds `lo`, `hi`; the polish sees all of them (`lo_all`,
+        `hi_all`), so that its point is feasible, and optimal when certified, for the whole QP.
         """
         t0 = time.perf_counter()
         self._solver.update(q=q, l=lo, u=hi)
@@ -618,7 +701,7 @@ class Smoother:
                               SmoothingStatus.INACCURATE):
                 break
             y = np.array(res.y)
-            x, certified = self._polish(q, lo, hi, np.array(res.x), y)
+            x, certified = self._polish(q, lo_all, hi_all, np.array(res.x), y)
             if x is not None and (certified or status is SmoothingStatus.SOLVED):
                 ms = (time.perf_counter() - t0) * 1e3
                 return _Solution(SmoothingStatus.SOLVED, x, its, ms, y)
@@ -635,9 +718,7 @@ class Smoother:
         (shifted by the elapsed time) is the warm start; else OSQP's last iterate is.
         """
         ref = self.reference(ego, branch)
-        vres = (ref.v[:-1, None] + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
-                + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
-        q = self._q_jref @ ref.j + self._q_vres @ vres.ravel()
+        q = self.linear_cost(ref)
         lo, hi = self.bounds(ref, world)
         try:
             sol, working = self._solve_working_set(q, lo, hi, t0, ego, ref)
@@ -657,6 +738,8 @@ class Smoother:
         # Jerk within its limits, or within the branch's own where the branch jumps.
         j_lo = np.minimum(self.cfg.j_min, ref.j) - 1e-9
         j_hi = np.maximum(self.cfg.j_max, ref.j) + 1e-9
+        if not why and float(np.min(prof.v)) < 0.0:  # within the tolerance, but not a state
+            why = f"speed {float(np.min(prof.v)):.3g} m/s below zero"
         if not why and not np.all((j >= j_lo) & (j <= j_hi)):
             k = int(np.argmax(np.maximum(j_lo - j, j - j_hi)))
             why = f"jerk {j[k]:.3f} m/s³ outside its limits at t = {self.t[k]:.2f} s"

@@ -10,7 +10,7 @@ import pytest
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.planners import output_times
 from planner.segments import Segments
-from planner.smoothing import Smoother, SmoothingStatus, _Solution, qp_grid
+from planner.smoothing import Smoother, SmoothingStatus, _psd_solve, _Solution, qp_grid
 from planner.trajcheck import (
     JerkProfile,
     feasible,
@@ -284,3 +284,73 @@ def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle
             p, v = plan.trajectory.p[k], plan.trajectory.v[k]
             assert p + v * v / (-2.0 * LIM.a_min) <= 70.0
     assert served >= 2  # the test is about served smoothed plans: some must be served
+
+
+# The exact polish -----------------------------------------------------------------------------
+
+def test_psd_solve_skips_dependent_rows_and_solves_the_others():
+    rng = np.random.default_rng(3)
+    G = rng.normal(size=(6, 10))
+    G[4] = 2.0 * G[1] - G[0]  # depends on rows 0 and 1
+    G[5] = 0.0  # a row that is zero in the jerks
+    S = G @ G.T
+    rhs = S @ rng.normal(size=6)  # consistent
+    x, kept = _psd_solve(S, rhs)
+    assert kept.sum() == 4 and not kept[5]
+    np.testing.assert_allclose(S @ x, rhs, atol=1e-9)
+    assert np.all(x[~kept] == 0.0)
+    x0, kept0 = _psd_solve(np.zeros((3, 3)), np.zeros(3))
+    assert not kept0.any() and np.all(x0 == 0.0)
+
+
+def _stopping_problem():
+    """A smoother and its QP for an ego braking towards a stopped vehicle (many active rows)."""
+    obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
+    plan = Planner(CFG, smoothing=False).plan(obs, 55.0)
+    world = World(np.array([70.0]), np.array([0.0]), 55.0)
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    ego = (obs.ego.p, obs.ego.v, obs.ego.a)
+    ref = sm.reference(ego, plan.branch)
+    lo, hi = sm.bounds(ref, world)
+    return sm, sm.linear_cost(ref), lo, hi
+
+
+def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
+    import osqp
+
+    sm, q, lo, hi = _stopping_problem()
+    tight = osqp.OSQP()
+    tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
+                max_iter=200000, polishing=True)
+    res = tight.solve(raise_error=False)
+    assert res.info.status == "solved"
+    for guess in (np.zeros(sm.nv), np.array(res.x) + 0.05):  # nothing known; a perturbed point
+        x, certified = sm._polish(q, lo, hi, guess, np.zeros(sm.m))
+        assert certified
+        z = sm.A @ x
+        assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
+        np.testing.assert_allclose(x, res.x, atol=1e-5)
+        cost = 0.5 * x @ (sm.P + sm.P.T - np.diag(sm.P.diagonal())) @ x + q @ x
+        xo = np.array(res.x)
+        best = 0.5 * xo @ (sm.P + sm.P.T - np.diag(sm.P.diagonal())) @ xo + q @ xo
+        assert cost <= best + 1e-9
+
+
+def test_margins_keep_a_reference_braking_at_a_min_feasible_but_speeds_above_zero():
+    sm, _, lo, hi = _stopping_problem()
+    a_rows = sm.sl["a"]
+    assert np.all(lo[a_rows] <= 0.0) and np.all(hi[a_rows] >= 0.0)  # braking at a_min is allowed
+    sm2 = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
+    stop = JerkProfile.simulate(sm2.t, 0.0, 0.0, 0.0, np.zeros(sm2.n))  # standing still
+    lo2, _ = sm2.bounds(stop, World(np.zeros(0), np.zeros(0), 1e3))
+    np.testing.assert_allclose(lo2[sm2.sl["v"]], 1e-6)  # the QP keeps v ≥ 1e-6, not v ≥ -0
+
+
+def test_served_speeds_a_rounding_error_below_zero_are_zero():
+    from planner import Trajectory
+
+    t = np.array([0.0, 0.02, 0.04])
+    traj = Trajectory.from_samples(0.02, t, np.zeros(3), np.array([1.0, -4e-16, -1e-3]),
+                                   np.zeros(3))
+    assert traj.v[1] == 0.0
+    assert traj.v[2] == -1e-3  # a real negative speed is not hidden
