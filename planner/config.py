@@ -77,6 +77,10 @@ class PlannerConfig:
     The smoothing QP weighs jerk `qp_w_jerk` times more than the tree does: with the tree's own
     weight (1) it spends the branch's jerk on speed as often as it removes it; at 5 it removes
     the jerk (median over the paper's states: ~55 % less ∫j², see `hopeplan bench`).
+
+    The QP's grid `qp_dt` is one planning cycle (0.2 s) by default: at 0.1 s the served plans
+    are a little smoother (median ∫j² reduction ~58 % rather than ~53 %) but the slowest
+    solves (braking to a stop) take about 30 % longer; `hopeplan bench` measures both.
     """
 
     v_des: float = 15.0
@@ -93,7 +97,7 @@ class PlannerConfig:
     # Smoothing QP (planner.smoothing).
     j_min: float = -10.0
     j_max: float = 10.0
-    qp_dt: float = 0.1
+    qp_dt: float = 0.2
     qp_w_ref: float = 0.1
     qp_w_jerk: float = 5.0
     qp_time_limit: float = 0.02
