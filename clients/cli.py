@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from clients.rest import ServiceError
 from clients.scenario import BUILTINS, ScenarioError, load_scenario
 from planner import ConfigError, HopeplanError
 
@@ -148,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, ConfigError, HopeplanError) as exc:
         print(f"hopeplan: error: {exc}", file=sys.stderr)
         return 2
+    except ServiceError as exc:  # the service refused, or did not answer
+        print(f"hopeplan: service error: {exc.detail}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

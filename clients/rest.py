@@ -11,9 +11,11 @@ offending field).
 from __future__ import annotations
 
 import contextlib
+import http.client
 import importlib.util
 import json
 import os
+import select
 import shlex
 import shutil
 import signal
@@ -22,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +56,8 @@ DEFAULT_COMMAND = ("hopeplan", "serve", "--host", "0.0.0.0", "--port", "8000",
 
 
 class ServiceError(Exception):
-    """The service refused a request: `status` (HTTP code), `field`, `detail`, `body`."""
+    """The service refused a request: `status` (HTTP code; 0 when there was no answer at all),
+    `field`, `detail`, `body`."""
 
     def __init__(self, status: int, detail: str, field: str = "", body: Any = None) -> None:
         super().__init__(f"{status}: {detail}")
@@ -74,14 +78,75 @@ def _encode(doc: Any) -> bytes:
     return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
 
 
-class RestClient:
-    """`hopeplan serve`'s REST API (CONTRACTS.md), one keep-alive connection."""
+class _Connection:
+    """One keep-alive HTTP/1.1 connection (the standard library's), reopened when the server
+    has closed it while idle.
 
-    def __init__(self, url: str, timeout: float = 10.0,
-                 transport: httpx.BaseTransport | None = None) -> None:
+    A lean client on purpose: a round trip costs about half of a general-purpose client's, and
+    the service's round trip is what a simulator waits for every cycle. A request is only
+    retried if nothing of it was sent (the idle connection was found closed).
+    """
+
+    def __init__(self, url: str, timeout: float) -> None:
+        parts = urllib.parse.urlsplit(url)
+        if parts.scheme not in ("http", "https") or not parts.hostname:
+            raise ValueError(f"not an http(s) URL: {url!r}")
+        self.url = url
+        self._base = parts.path.rstrip("/")
+        self._host = parts.hostname
+        self._port = parts.port
+        self._https = parts.scheme == "https"
+        self._timeout = timeout
+        self._conn: http.client.HTTPConnection | None = None
+
+    def _open(self) -> http.client.HTTPConnection:
+        kind = http.client.HTTPSConnection if self._https else http.client.HTTPConnection
+        conn = kind(self._host, self._port, timeout=self._timeout)
+        conn.connect()
+        conn.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        return conn
+
+    def _usable(self) -> http.client.HTTPConnection:
+        conn = self._conn
+        if conn is not None and conn.sock is not None:
+            readable, _, _ = select.select([conn.sock], [], [], 0.0)
+            if not readable:  # nothing pending: still open
+                return conn
+            conn.close()  # readable while idle: the server closed it
+        self._conn = self._open()
+        return self._conn
+
+    def request(self, method: str, path: str, body: bytes | None) -> tuple[int, bytes]:
+        headers = {"content-type": "application/json"} if body is not None else {}
+        try:
+            conn = self._usable()
+            conn.request(method, self._base + path, body=body, headers=headers)
+            response = conn.getresponse()
+            data = response.read()
+        except (OSError, http.client.HTTPException) as exc:
+            self.close()
+            raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: {exc}",
+                               "url") from exc
+        if response.will_close:
+            self.close()
+        return response.status, data
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+class RestClient:
+    """`hopeplan serve`'s REST API (CONTRACTS.md), one keep-alive connection.
+
+    A refused request raises `ServiceError` with the HTTP status; no answer at all (connection
+    refused or reset, timeout) raises it with status 0 and field `url`.
+    """
+
+    def __init__(self, url: str, timeout: float = 10.0) -> None:
         self.url = url.rstrip("/")
-        self._http = httpx.Client(base_url=self.url, timeout=timeout, transport=transport,
-                                  headers={"content-type": "application/json"})
+        self._http = _Connection(self.url, timeout)
 
     def __enter__(self) -> RestClient:
         return self
@@ -94,14 +159,14 @@ class RestClient:
 
     def _call(self, method: str, path: str, body: Any = None) -> Any:
         content = None if body is None else _encode(body)
-        r = self._http.request(method, path, content=content)
-        if r.status_code >= 400:
+        status, data = self._http.request(method, path, content)
+        if status >= 400:
             try:
-                payload: Any = r.json()
+                payload: Any = orjson.loads(data)
             except ValueError:
-                payload = r.text
-            raise ServiceError.from_body(r.status_code, payload)
-        return None if r.status_code == 204 or not r.content else orjson.loads(r.content)
+                payload = data.decode(errors="replace")
+            raise ServiceError.from_body(status, payload)
+        return None if status == 204 or not data else orjson.loads(data)
 
     def healthz(self) -> Doc:
         return self._call("GET", "/healthz")
@@ -149,7 +214,7 @@ class RestSession:
         return self.client.session_plan(self.id, obs)
 
     def close(self) -> None:
-        with contextlib.suppress(ServiceError, httpx.HTTPError):
+        with contextlib.suppress(ServiceError):
             self.client.delete_session(self.id)
         if self._owns:
             self.client.close()

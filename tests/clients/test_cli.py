@@ -95,3 +95,10 @@ def test_compare_prints_table_and_writes_figure(tmp_path):
 def test_url_without_the_rest_transport_is_an_error():
     r = run("simulate", "crest-free", "--url", "http://127.0.0.1:9")
     assert r.returncode == 2 and "--url" in r.stderr
+
+
+def test_a_service_that_does_not_answer_is_one_line_and_exit_1():
+    r = run("simulate", "crest-free", "--transport", "rest", "--url", "http://127.0.0.1:9")
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "service error" in lines[0] and "127.0.0.1:9" in lines[0]
