@@ -273,7 +273,8 @@ class PlanPool:
             closed = self._closed
             if not closed:
                 heapq.heappush(self._deadlines, (job.deadline, job.job_id, job))
-                self._cond.notify()
+                if self._deadlines[0][2] is job:  # else the deadline thread wakes earlier anyway
+                    self._cond.notify()
                 if self._inline is not None:
                     self._inline.submit(self._run_inline, job)
                 elif worker is not None:
@@ -344,6 +345,8 @@ class PlanPool:
             with self._cond:
                 while not self._closed and (
                         not self._deadlines or self._deadlines[0][0] > time.monotonic()):
+                    while self._deadlines and self._deadlines[0][2].done:
+                        heapq.heappop(self._deadlines)  # finished: no need to wake for it
                     if self._deadlines:
                         self._cond.wait(self._deadlines[0][0] - time.monotonic())
                     else:
