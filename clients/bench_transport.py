@@ -2,6 +2,9 @@
 
 - REST round trip minus plan time (p50/p99; target p50 ≤ 2 ms);
 - Zenoh query round trip minus plan time (p50/p99; target p50 ≤ 1 ms);
+- the floor in the same run: the same clients against an echo server on the same stack
+  (`clients.bench_floor`) that answers the same PLAN at once, after an idle gap of the plan's
+  length, and the service's overhead as a multiple of it;
 - what planning does to the transports: `/healthz` latency while plans run, with planning
   workers (the design) and with plans in the service's own process (`--workers 0`);
 - concurrent sessions served at 5 Hz over Zenoh with p99 latency ≤ 100 ms, at the default
@@ -14,19 +17,25 @@ All on loopback, each against a service started for it. `python -m clients.bench
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import os
+import subprocess
+import sys
+import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
+import orjson
 
-from clients.rest import RestClient, start_service
-from clients.zenoh_client import ZenohClient
+from clients.rest import RestClient, ServiceError, free_port, start_service
+from clients.zenoh_client import ZenohClient, wait_alive
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
@@ -53,6 +62,64 @@ def round_trips(call: Callable[[], dict[str, Any]], n: int) -> dict[str, float]:
         over.append(rt - doc["stats"]["plan_ms"])
         plan.append(doc["stats"]["plan_ms"])
     return {"p50": _pct(over, 50), "p99": _pct(over, 99), "plan_p50": _pct(plan, 50), "n": n}
+
+
+def idle_round_trips(call: Callable[[], Any], gap_ms: float, n: int) -> dict[str, float]:
+    """Round trips of `call` (ms), each after `gap_ms` of idling, as a plan of that length
+    leaves the transports idle."""
+    for _ in range(5):
+        call()
+    lat = []
+    for _ in range(n):
+        time.sleep(gap_ms / 1e3)
+        t0 = time.perf_counter()
+        call()
+        lat.append((time.perf_counter() - t0) * 1e3)
+    return {"p50": _pct(lat, 50), "p99": _pct(lat, 99), "n": n}
+
+
+@contextlib.contextmanager
+def echo_server(body: bytes) -> Iterator[tuple[str, str]]:
+    """`clients.bench_floor` in a process of its own: `(url, zenoh endpoint)`."""
+    port, zport = free_port(), free_port()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "plan.json"
+        path.write_bytes(body)
+        endpoint = f"tcp/127.0.0.1:{zport}"
+        proc = subprocess.Popen([sys.executable, "-m", "clients.bench_floor", "--port",
+                                 str(port), "--zenoh-listen", endpoint, "--body", str(path)],
+                                stdin=subprocess.DEVNULL)
+        url = f"http://127.0.0.1:{port}"
+        try:
+            end = time.monotonic() + 30.0
+            while True:
+                try:
+                    with RestClient(url, timeout=1.0) as probe:
+                        probe.healthz()
+                    break
+                except ServiceError:
+                    if proc.poll() is not None or time.monotonic() > end:
+                        raise RuntimeError("the echo server did not start") from None
+                    time.sleep(0.05)
+            if not wait_alive(endpoint, timeout=10.0):
+                raise RuntimeError("the echo server's Zenoh peer did not come up")
+            yield url, endpoint
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
+    """The same clients against an echo server that answers `body` at once (no service behind
+    it), after the same idle gap: what the machine and the libraries cost by themselves."""
+    with echo_server(body) as (url, endpoint), RestClient(url) as rest, \
+            ZenohClient(endpoint) as z:
+        return {"rest": idle_round_trips(lambda: rest.plan(OBS), gap_ms, n),
+                "zenoh": idle_round_trips(lambda: z.plan(OBS), gap_ms, n)}
 
 
 def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
@@ -177,6 +244,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
     with start_service() as svc, RestClient(svc.url) as rest, ZenohClient(svc.zenoh) as z:
         out["rest"] = round_trips(lambda: rest.plan(OBS), n)
         out["zenoh"] = round_trips(lambda: z.plan(OBS), n)
+        plan_doc = rest.plan(OBS)
         out["rest_tiny"] = round_trips(lambda: rest.plan(OBS, config=TINY, smoothing=False), n)
         out["zenoh_tiny"] = round_trips(lambda: z.plan(OBS, config=TINY, smoothing=False), n)
         out["healthz_under_load_workers"] = healthz_under_load(svc.url, n // 2)
@@ -198,6 +266,14 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         ladder = [8, 16, 32, 50, 64, 96, 128] if not quick else [8, 16, 32, 50]
         out["sessions_light"], out["sessions_light_rows"] = max_sessions(
             z, LIGHT, False, ladder, seconds, report)
+    gap = out["rest"]["plan_p50"]
+    out["floor"] = floors(orjson.dumps(plan_doc), gap, n)
+    report(f"  the floor: an echo server on the same stack answering the same PLAN at once, "
+           f"after the same idle gap ({gap:.1f} ms)")
+    for key in ("rest", "zenoh"):
+        f, r = out["floor"][key], out[key]
+        report(f"    {key + ' echo':<26} {f['p50']:7.2f}  {f['p99']:7.2f}   service overhead / "
+               f"floor (p50): {r['p50'] / f['p50']:.2f}")
     with start_service(["--workers", "0"]) as svc, RestClient(svc.url) as rest, \
             ZenohClient(svc.zenoh) as z:
         out["rest_inline"] = round_trips(lambda: rest.plan(OBS), n)
