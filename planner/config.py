@@ -79,8 +79,9 @@ class PlannerConfig:
     the jerk (median over the paper's states: ~55 % less ∫j², see `hopeplan bench`).
 
     The QP's grid `qp_dt` is one planning cycle (0.2 s) by default: at 0.1 s the served plans
-    are a little smoother (median ∫j² reduction ~58 % rather than ~53 %) but the slowest
-    solves (braking to a stop) take about 30 % longer; `hopeplan bench` measures both.
+    are a little smoother (median ∫j² reduction ~58 % rather than ~53 %) and a few more are
+    served (the branch's projection onto a finer grid is closer to it), but the slowest solves
+    (braking to a stop) take about 30 % longer; `hopeplan bench` measures all three.
     """
 
     v_des: float = 15.0

@@ -9,9 +9,10 @@ Reference and variables. The variables are deviations from a *reference*: the br
 onto the grid — the constant-jerk profile from the ego state that has the branch's acceleration
 at every knot (right limits where a level starts). The reference satisfies the dynamics exactly,
 so every dynamics row has right-hand side zero. It meets the bounds below wherever the branch
-does, up to the projection's error (millimetres, or an acceleration jump spread over one piece),
-so it is a feasible point of the QP in all but rare cases; there the QP may be infeasible and
-the branch is served. Bounds are the true limits with two exceptions: where the branch's jerk
+does, up to the projection's error (an acceleration jump spread over one piece, a stop between
+knots that the projection overshoots), so it is often, though not always, a feasible point
+of the QP (about two thirds of the paper's states); the polish starts from it only when it
+is. Bounds are the true limits with two exceptions: where the branch's jerk
 leaves `[j_min, j_max]` (an acceleration jump) that piece's jerk bound is *widened* to the
 reference's jerk — not clipped — and the vertex row of the first piece is widened to the ego
 state that fixes it.
@@ -93,9 +94,9 @@ C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting e
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
 OSQP_STAGES = ((1e-3, 100), (1e-3, 400))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
-GUESS_ROUNDS = 6  # primal-dual rounds of the exact polish from OSQP's guess
+GUESS_ROUNDS = 12  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
 PRIMAL_ROUNDS = 40  # primal active-set steps of the exact polish from a feasible point
-STEP_TOL = 1e-12  # a row changes along a step if its rate exceeds this (deviation units)
+STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
@@ -179,11 +180,18 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
     return t[keep]
 
 
+def _room(s: np.ndarray, margin: float) -> np.ndarray:
+    """A slack `s` of the reference less the QP's `margin`, but not below zero where the
+    reference meets the bound itself (`0 ≤ s < margin`): there the bound is the reference's own
+    value, so that the reference stays a feasible point."""
+    return np.where(s >= 0.0, np.maximum(s - margin, 0.0), s - margin)
+
+
 def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float, margin: float
            ) -> tuple[np.ndarray, np.ndarray]:
     """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s`, keeping `margin` (see the
     module doc)."""
-    s = s - margin
+    s = _room(s, margin)
     ce = np.maximum(c, C_FLOOR)
     alpha = ce / (ce + t_p)
     # A negative slack (the reference fails the check) asks the QP to gain it back, linearly.
@@ -328,6 +336,16 @@ class Smoother:
         self._Pc = M.T @ full_p @ M
         self._Pc_inv = np.linalg.inv(self._Pc)
         self._AM_Pinv = self._AM @ self._Pc_inv
+        self._row_norm = np.abs(self._AM).sum(axis=1)
+        self._margin_hi = np.zeros(self.m, dtype=bool)
+        self._margin_lo = np.zeros(self.m, dtype=bool)
+        for kind in ("v", "a", "vm", "p"):
+            self._margin_hi[self.sl[kind]] = True
+        self._margin_lo[self.sl["a"]] = True  # speeds keep their margin above zero
+        self._margin_hi[self.sl["vm"].start] = False  # the first piece's: widened to the ego
+        if self.first_level:  # the first level's end: its own budget
+            for kind in ("v", "p"):
+                self._margin_hi[self.sl[kind].start + self.k1 - 1] = False
         self._free_rows = np.ones(self.m, dtype=bool)
         self._free_rows[self.sl["dyn"]] = self._free_rows[self.sl["init"]] = False
         self._solver = osqp.OSQP()
@@ -362,13 +380,16 @@ class Smoother:
         `a_min`): there the bound is the reference's own value, so that the reference stays a
         feasible point for the exact polish to start from. Speeds keep their margin above
         zero everywhere: a served speed a rounding error below zero is not a valid state.
+        The limit rows are widened here; the budgets of the first level's end and of prepare,
+        where the margin enters non-linearly, in `_room`.
         """
         lo, hi = self._bounds(ref, world, QP_MARGIN)
-        lo_true, hi_true = self._bounds(ref, world, 0.0)
-        hi = np.where(hi_true >= 0.0, np.maximum(hi, 0.0), hi)
-        widen = lo_true <= 0.0
-        widen[self.sl["v"]] = widen[self.sl["vm"]] = False
-        lo = np.where(widen, np.minimum(lo, 0.0), lo)
+        # Rows whose bound is the true one less exactly QP_MARGIN (limits of v, a, the vertex
+        # rows and the hope positions); the first level's end and the prepare budgets keep
+        # the reference feasible through `_room`.
+        meets = QP_MARGIN + 1e-12  # the reference meets the true bound (up to rounding)
+        hi = np.where(self._margin_hi & (hi >= -meets), np.maximum(hi, 0.0), hi)
+        lo = np.where(self._margin_lo & (lo <= meets), np.minimum(lo, 0.0), lo)
         return lo, hi
 
     def _bounds(self, ref: JerkProfile, world: World, margin: float
@@ -410,7 +431,7 @@ class Smoother:
             c0 = max(ve, 0.0) / brake
             ce = max(c0, C_FLOOR)
             alpha = ce / (ce + tp)
-            s0 = slack - eps
+            s0 = float(_room(np.float64(slack), eps))
             r0 = brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0) if s0 >= 0 \
                 else alpha * s0 / ce
             p_hi[k1 - 1] = min(p_hi[k1 - 1], pe + (1.0 - alpha) * s0)
@@ -468,7 +489,7 @@ class Smoother:
         # Where the view's end moves with the ego (σ = 1) the position cancels:
         # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
         # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
-        s_pos = s_hid - margin
+        s_pos = _room(s_hid, margin)
         da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
         rest = s_pos - 0.5 * tp * tp * da_floor
         ct = tp + c
@@ -580,12 +601,13 @@ class Smoother:
         if its multiplier has the wrong sign (`Pc dj + qc + Gᵀ λ = 0`: an upper bound needs
         `λ ≥ 0`). First, for a few rounds, rows found violated join the set and rows pulling
         the wrong way leave it (a primal-dual step: fast from a good guess). From the first
-        feasible point — or from the reference, if no round found one — a primal active-set
-        method takes over: it steps towards the solution on the current set as far as the
-        rows outside it allow (the first that blocks joins), and from the solution it releases
-        the row pulling hardest the wrong way; the cost falls at every step and every point
-        stays feasible. Returns `(x, certified)`: `x` satisfies every row to `VIOLATION_TOL`
-        (else None) and `certified` says the KKT conditions hold — `x` is the exact optimum.
+        feasible point — or from the reference, if no round found one and the reference is
+        feasible — a primal active-set method takes over: it steps towards the solution on the
+        current set as far as the rows outside it allow (those that block first join), and
+        from the solution it releases every row pulling the wrong way; the cost falls at every
+        step and every point stays feasible. The polish stops at the solve's deadline.
+        Returns `(x, certified)`: `x` satisfies every row to `VIOLATION_TOL` (else None) and
+        `certified` says the KKT conditions hold — `x` is the exact optimum.
         """
         z = self.A @ x
         free = self._free_rows
@@ -595,6 +617,8 @@ class Smoother:
         dj0 = -self._Pc_inv @ qc
         start = None
         for _ in range(GUESS_ROUNDS):
+            if time.perf_counter() > self._deadline:
+                return None, False
             dj, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
             zp = self._AM @ dj
             over = free & (zp > hi + VIOLATION_TOL)
@@ -608,13 +632,16 @@ class Smoother:
             upper |= over
             lower |= under
             upper[rows[wrong]] = lower[rows[wrong]] = False
-        if start is None:  # from the reference, if it is feasible (it is, but in rare cases)
+        if start is None:  # from the reference (infeasible in about a third of the states)
             if np.any(free & ((lo > VIOLATION_TOL) | (hi < -VIOLATION_TOL))):
                 return None, False
             start = np.zeros_like(dj0)
-            lower = free & (lo > -ACTIVE_TOL)
-            upper = free & (hi < ACTIVE_TOL) & ~lower
+            lower = free & (np.abs(lo) <= VIOLATION_TOL)  # held only where it is at the bound
+            upper = free & (np.abs(hi) <= VIOLATION_TOL) & ~lower
         dj, certified = self._primal_active_set(start, dj0, lo, hi, lower, upper)
+        z = self._AM @ dj
+        if np.any(free & ((z > hi + VIOLATION_TOL) | (z < lo - VIOLATION_TOL))):
+            return None, False
         return self._M @ dj, certified
 
     def _on_set(self, dj0: np.ndarray, lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
@@ -647,19 +674,25 @@ class Smoother:
         primal active-set method of `_polish`. Returns `(dj, certified)`."""
         free = self._free_rows
         for _ in range(PRIMAL_ROUNDS):
+            if time.perf_counter() > self._deadline:
+                break
             target, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
             d = target - dj
             z, zd = self._AM @ dj, self._AM @ d
             out = free & ~(lower | upper)
-            rising = out & (zd > STEP_TOL) & np.isfinite(hi)
-            falling = out & (zd < -STEP_TOL) & np.isfinite(lo)
+            # A row changes along the step only beyond rounding: the rows that depend on the
+            # held ones (`zd` ≈ 0 up to noise) must not block it, or they would join and leave
+            # again for ever.
+            noise = STEP_TOL * self._row_norm * float(np.max(np.abs(d), initial=0.0))
+            rising = out & (zd > noise) & np.isfinite(hi)
+            falling = out & (zd < -noise) & np.isfinite(lo)
             t = np.full(z.size, np.inf)
             t[rising] = (hi[rising] - z[rising]) / zd[rising]
             t[falling] = (lo[falling] - z[falling]) / zd[falling]
             k = int(np.argmin(t))
             if t[k] < 1.0:  # the rows outside the set that block the step first join it
                 dj = dj + max(t[k], 0.0) * d
-                block = t <= t[k] + STEP_TOL
+                block = t <= t[k] + 1e-12
                 upper |= block & rising
                 lower |= block & falling
                 continue
@@ -738,8 +771,6 @@ class Smoother:
         # Jerk within its limits, or within the branch's own where the branch jumps.
         j_lo = np.minimum(self.cfg.j_min, ref.j) - 1e-9
         j_hi = np.maximum(self.cfg.j_max, ref.j) + 1e-9
-        if not why and float(np.min(prof.v)) < 0.0:  # within the tolerance, but not a state
-            why = f"speed {float(np.min(prof.v)):.3g} m/s below zero"
         if not why and not np.all((j >= j_lo) & (j <= j_hi)):
             k = int(np.argmax(np.maximum(j_lo - j, j - j_hi)))
             why = f"jerk {j[k]:.3f} m/s³ outside its limits at t = {self.t[k]:.2f} s"

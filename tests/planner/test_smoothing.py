@@ -324,6 +324,7 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
                 max_iter=200000, polishing=True)
     res = tight.solve(raise_error=False)
     assert res.info.status == "solved"
+    sm._deadline = math.inf  # the polish alone, without a solve's time limit
     for guess in (np.zeros(sm.nv), np.array(res.x) + 0.05):  # nothing known; a perturbed point
         x, certified = sm._polish(q, lo, hi, guess, np.zeros(sm.m))
         assert certified
@@ -337,13 +338,19 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
 
 
 def test_margins_keep_a_reference_braking_at_a_min_feasible_but_speeds_above_zero():
-    sm, _, lo, hi = _stopping_problem()
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
+    free = World(np.zeros(0), np.zeros(0), 1e3)
+    braking = JerkProfile.simulate(sm.t, 0.0, 14.0, LIM.a_min, np.zeros(sm.n))  # a = a_min
+    lo, hi = sm.bounds(braking, free)
     a_rows = sm.sl["a"]
-    assert np.all(lo[a_rows] <= 0.0) and np.all(hi[a_rows] >= 0.0)  # braking at a_min is allowed
-    sm2 = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
-    stop = JerkProfile.simulate(sm2.t, 0.0, 0.0, 0.0, np.zeros(sm2.n))  # standing still
-    lo2, _ = sm2.bounds(stop, World(np.zeros(0), np.zeros(0), 1e3))
-    np.testing.assert_allclose(lo2[sm2.sl["v"]], 1e-6)  # the QP keeps v ≥ 1e-6, not v ≥ -0
+    assert np.all(lo[a_rows] == 0.0)  # a_min itself, not a_min + margin: the reference is allowed
+    assert np.all(hi[a_rows] > 7.0)
+    cruise = JerkProfile.simulate(sm.t, 0.0, LIM.v_max, 0.0, np.zeros(sm.n))  # v = v_max
+    _, hi_c = sm.bounds(cruise, free)
+    assert np.all(hi_c[sm.sl["v"]] == 0.0)
+    stop = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, np.zeros(sm.n))  # standing still
+    lo_s, _ = sm.bounds(stop, free)
+    np.testing.assert_allclose(lo_s[sm.sl["v"]], 1e-6)  # the QP keeps v ≥ 1e-6, not v ≥ -0
 
 
 def test_served_speeds_a_rounding_error_below_zero_are_zero():
