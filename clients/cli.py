@@ -150,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hopeplan: error: {exc}", file=sys.stderr)
         return 2
     except ServiceError as exc:  # the service refused, or did not answer
-        print(f"hopeplan: service error: {exc.detail}", file=sys.stderr)
+        status = f" {exc.status}" if exc.status else ""
+        print(f"hopeplan: service error{status}: {exc.detail}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -23,6 +23,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.parse
 from collections.abc import Iterator, Mapping, Sequence
@@ -80,11 +81,13 @@ def _encode(doc: Any) -> bytes:
 
 class _Connection:
     """One keep-alive HTTP/1.1 connection (the standard library's), reopened when the server
-    has closed it while idle.
+    has closed it while idle; one request at a time (a lock serialises threads).
 
     A lean client on purpose: a round trip costs about half of a general-purpose client's, and
-    the service's round trip is what a simulator waits for every cycle. A request is only
-    retried if nothing of it was sent (the idle connection was found closed).
+    the service's round trip is what a simulator waits for every cycle. Nothing is ever sent
+    twice: before each request the idle connection is checked and reopened if the server
+    closed it; a request that then fails without an answer (the server closed the connection
+    at that very moment, or died) raises `ServiceError` with status 0.
     """
 
     def __init__(self, url: str, timeout: float) -> None:
@@ -98,6 +101,7 @@ class _Connection:
         self._https = parts.scheme == "https"
         self._timeout = timeout
         self._conn: http.client.HTTPConnection | None = None
+        self._lock = threading.Lock()
 
     def _open(self) -> http.client.HTTPConnection:
         kind = http.client.HTTPSConnection if self._https else http.client.HTTPConnection
@@ -109,8 +113,9 @@ class _Connection:
     def _usable(self) -> http.client.HTTPConnection:
         conn = self._conn
         if conn is not None and conn.sock is not None:
-            readable, _, _ = select.select([conn.sock], [], [], 0.0)
-            if not readable:  # nothing pending: still open
+            poller = select.poll()  # not select(): it fails for descriptors ≥ 1024
+            poller.register(conn.sock, select.POLLIN)
+            if not poller.poll(0):  # nothing pending: still open
                 return conn
             conn.close()  # readable while idle: the server closed it
         self._conn = self._open()
@@ -118,23 +123,31 @@ class _Connection:
 
     def request(self, method: str, path: str, body: bytes | None) -> tuple[int, bytes]:
         headers = {"content-type": "application/json"} if body is not None else {}
-        try:
-            conn = self._usable()
-            conn.request(method, self._base + path, body=body, headers=headers)
-            response = conn.getresponse()
-            data = response.read()
-        except (OSError, http.client.HTTPException) as exc:
-            self.close()
-            raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: {exc}",
-                               "url") from exc
-        if response.will_close:
-            self.close()
-        return response.status, data
+        with self._lock:
+            try:
+                conn = self._usable()
+                conn.request(method, self._base + path, body=body, headers=headers)
+                response = conn.getresponse()
+                data = response.read()
+            except (OSError, http.client.HTTPException) as exc:
+                self._close()
+                raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: "
+                                      f"{exc}", "url") from exc
+            except BaseException:  # e.g. KeyboardInterrupt mid-request: the stream is unusable
+                self._close()
+                raise
+            if response.will_close:
+                self._close()
+            return response.status, data
 
-    def close(self) -> None:
+    def _close(self) -> None:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+
+    def close(self) -> None:
+        with self._lock:
+            self._close()
 
 
 class RestClient:
@@ -166,7 +179,13 @@ class RestClient:
             except ValueError:
                 payload = data.decode(errors="replace")
             raise ServiceError.from_body(status, payload)
-        return None if status == 204 or not data else orjson.loads(data)
+        if status == 204 or not data:
+            return None
+        try:
+            return orjson.loads(data)
+        except ValueError:
+            raise ServiceError(status, f"{path}: the answer is not JSON: {data[:80]!r}",
+                               "body") from None
 
     def healthz(self) -> Doc:
         return self._call("GET", "/healthz")

@@ -75,3 +75,23 @@ def test_no_answer_raises_service_error_with_status_0():
 def test_a_url_that_is_not_http_is_refused():
     with pytest.raises(ValueError, match="http"):
         RestClient("ftp://example.invalid")
+
+
+def test_a_connection_on_a_descriptor_above_1024_is_checked_too(server):
+    import os
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard != resource.RLIM_INFINITY and hard < 1200:
+        pytest.skip("cannot open 1200 descriptors here")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, 1200), hard))
+    fillers = [os.open(os.devnull, os.O_RDONLY) for _ in range(1100)]
+    try:
+        with RestClient(server.url) as client:
+            for _ in range(2):  # the second request checks the kept connection
+                assert client.healthz()["status"] == "ok"
+                assert server.closed.acquire(timeout=5.0)
+    finally:
+        for fd in fillers:
+            os.close(fd)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
