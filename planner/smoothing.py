@@ -94,8 +94,9 @@ C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting e
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
 OSQP_STAGES = ((1e-3, 100), (1e-3, 400))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
-GUESS_ROUNDS = 12  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
-PRIMAL_ROUNDS = 40  # primal active-set steps of the exact polish from a feasible point
+GUESS_ROUNDS = 10  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
+PRIMAL_ROUNDS = 10  # primal active-set steps from a feasible point (the polish stays under
+# ~1.3 ms, less than the 400 OSQP iterations that follow a failed polish)
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
@@ -341,7 +342,9 @@ class Smoother:
         self._margin_lo = np.zeros(self.m, dtype=bool)
         for kind in ("v", "a", "vm", "p"):
             self._margin_hi[self.sl[kind]] = True
-        self._margin_lo[self.sl["a"]] = True  # speeds keep their margin above zero
+        for kind in ("v", "a", "vm"):
+            self._margin_lo[self.sl[kind]] = True
+        self._margin_lo[self.sl["vm"].start] = False
         self._margin_hi[self.sl["vm"].start] = False  # the first piece's: widened to the ego
         if self.first_level:  # the first level's end: its own budget
             for kind in ("v", "p"):
@@ -360,11 +363,46 @@ class Smoother:
     # One cycle --------------------------------------------------------------------------------
 
     def reference(self, ego: tuple[float, float, float], branch: Branch) -> JerkProfile:
-        """The branch projected onto the grid (its knot accelerations, exact dynamics)."""
-        _, _, a_b = branch.sample(self.t, joints="right")
+        """The branch projected onto the grid (its knot accelerations, exact dynamics).
+
+        Where the branch comes to rest between knots, the knot accelerations alone overshoot
+        the stop (the speed ends below zero and stays there, violating every later speed
+        row); there the two pieces before the first negative knot speed are replaced by the
+        jerks that reach rest (`v = a = 0`) exactly at that knot, if that keeps every speed
+        on the way at or above zero, and the reference stands still from then on."""
+        _, v_b, a_b = branch.sample(self.t, joints="right")
         a_knots = np.concatenate([[ego[2]], a_b[1:]])
         j = np.diff(a_knots) / self.h
-        return JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+        ref = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+        below = np.flatnonzero(ref.v < 0.0)
+        if below.size and below[0] >= 2 and np.all(v_b[below[0]:] <= 1e-9):
+            settled = self._settle(ref, int(below[0]), ego)
+            if settled is not None:
+                return settled
+        return ref
+
+    def _settle(self, ref: JerkProfile, k: int, ego: tuple[float, float, float]
+                ) -> JerkProfile | None:
+        """`ref` with the pieces `k-2`, `k-1` brought to rest at knot `k` (see `reference`)."""
+        h1, h2 = self.h[k - 2], self.h[k - 1]
+        v0, a0 = ref.v[k - 2], ref.a[k - 2]
+        # a_k = a0 + h1 j1 + h2 j2 = 0;  v_k = v0 + (h1 + h2) a0 + (h1²/2 + h1 h2) j1
+        #                                        + (h2²/2) j2 = 0
+        m = np.array([[h1, h2], [h1 * h1 / 2 + h1 * h2, h2 * h2 / 2]])
+        try:
+            j1, j2 = np.linalg.solve(m, [-a0, -v0 - (h1 + h2) * a0])
+        except np.linalg.LinAlgError:
+            return None
+        j = ref.j.copy()
+        j[k - 2], j[k - 1] = j1, j2
+        j[k:] = 0.0
+        out = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
+        _, v_fine, _ = out.state_at(np.linspace(self.t[k - 2], self.t[k], 41))
+        if np.min(out.v[k - 2:]) < -1e-12 or np.min(v_fine) < -1e-9:
+            return None
+        out.v[k:] = 0.0
+        out.a[k:] = 0.0
+        return out
 
     def linear_cost(self, ref: JerkProfile) -> np.ndarray:
         """The cost's linear term `q` (in the deviations from `ref`)."""
@@ -378,9 +416,9 @@ class Smoother:
         The bounds keep `QP_MARGIN` from the true ones, except where the margin alone would
         exclude the reference (it meets the true bound, e.g. cruising at `v_max` or braking at
         `a_min`): there the bound is the reference's own value, so that the reference stays a
-        feasible point for the exact polish to start from. Speeds keep their margin above
-        zero everywhere: a served speed a rounding error below zero is not a valid state.
-        The limit rows are widened here; the budgets of the first level's end and of prepare,
+        feasible point for the exact polish to start from (a served speed a rounding error
+        below zero is served as zero, `Trajectory.from_samples`). The limit rows are widened
+        here; the budgets of the first level's end and of prepare,
         where the margin enters non-linearly, in `_room`.
         """
         lo, hi = self._bounds(ref, world, QP_MARGIN)

@@ -337,7 +337,7 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
         assert cost <= best + 1e-9
 
 
-def test_margins_keep_a_reference_braking_at_a_min_feasible_but_speeds_above_zero():
+def test_margins_keep_a_reference_at_a_limit_feasible():
     sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
     free = World(np.zeros(0), np.zeros(0), 1e3)
     braking = JerkProfile.simulate(sm.t, 0.0, 14.0, LIM.a_min, np.zeros(sm.n))  # a = a_min
@@ -350,7 +350,29 @@ def test_margins_keep_a_reference_braking_at_a_min_feasible_but_speeds_above_zer
     assert np.all(hi_c[sm.sl["v"]] == 0.0)
     stop = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, np.zeros(sm.n))  # standing still
     lo_s, _ = sm.bounds(stop, free)
-    np.testing.assert_allclose(lo_s[sm.sl["v"]], 1e-6)  # the QP keeps v ≥ 1e-6, not v ≥ -0
+    assert np.all(lo_s[sm.sl["v"]] == 0.0)
+    moving = JerkProfile.simulate(sm.t, 0.0, 5.0, 0.0, np.zeros(sm.n))  # far from the limits
+    lo_m, hi_m = sm.bounds(moving, free)
+    np.testing.assert_allclose(lo_m[sm.sl["v"]], 1e-6 - 5.0)  # the margin is kept elsewhere
+    np.testing.assert_allclose(hi_m[sm.sl["v"]], LIM.v_max - 1e-6 - 5.0)
+
+
+def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
+    # A state of the crest-hidden closed loop: the branch brakes at a_min to a stop between
+    # two knots; its knot accelerations alone would end at a speed below zero.
+    planner = Planner(CFG, variant="safety_filter", smoothing=False)
+    ego = (56.81, 10.475, 1.589)
+    obs = Observation(5.2, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),))
+    branch = planner.plan(obs, 71.81).branch
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=True)
+    _, v_b, a_b = branch.sample(sm.t, joints="right")
+    assert v_b[-1] <= 1e-9  # the branch brakes to a stop
+    raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)
+    assert raw.v.min() < -1e-3  # the overshoot this is about
+    ref = sm.reference(ego, branch)
+    assert ref.v.min() >= 0.0  # no overshoot below zero
+    rest = np.flatnonzero(ref.v == 0.0)
+    assert rest.size and np.all(ref.v[rest[0]:] == 0.0) and np.all(ref.a[rest[0]:] == 0.0)
 
 
 def test_served_speeds_a_rounding_error_below_zero_are_zero():
