@@ -7,6 +7,8 @@ planner, so the QP sees the same sequence (and warm starts) as in the closed loo
 - QP solve time (`smoothing.solve_ms`, wall clock: OSQP updates and solves and the exact
   polish, all working-set rounds) p50/p99, and the CPU time smoothing adds to a plan (the same
   state planned without smoothing subtracted; not inflated by other processes on the machine);
+- the same solve time, per state the best of `--repeats` replays (default 3): on a shared
+  machine the single run's tail is partly other processes' time;
 - share of nominal cycles whose smoothed plan was served;
 - `∫ j²` of the served trajectory (`Trajectory.jerk_cost`, jumps included) against the
   branch's: the median over the states of the relative reduction — over all states with any
@@ -20,6 +22,8 @@ Benchmarks print figures; they are not timed tests.
 
 from __future__ import annotations
 
+import argparse
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -50,13 +54,34 @@ def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
     return sc, trace["cycles"]
 
 
-def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str, Any]:
+def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], repeats: int) -> np.ndarray:
+    """Per nominal state, the least `solve_ms` over `repeats` replays of every loop (each
+    through a fresh planner, so warm starts are as in the loop): the solve's own cost, with
+    what other processes on the machine add to a single run mostly removed."""
+    best: dict[tuple[int, int], float] = {}
+    for _ in range(repeats):
+        for li, (sc, variant, cycles) in enumerate(loops):
+            planner = Planner(PlannerConfig.from_dict(sc.planner),
+                              visibility_from_dict(sc.visibility), variant, smoothing=True)
+            for ci, cyc in enumerate(cycles):
+                lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
+                plan = planner.plan(observation_from_dict(cyc["observation"]), lower)
+                ms = plan.smoothing["solve_ms"]
+                if plan.status == "nominal" and ms > 0:
+                    best[(li, ci)] = min(best.get((li, ci), math.inf), ms)
+    return np.array(sorted(best.values()))
+
+
+def run(report: Callable[[str], None] = print, quick: bool = False,
+        repeats: int = 3) -> dict[str, Any]:
     """Replay the closed-loop states of both scenarios; print and return the figures."""
     planners = ("contingency",) if quick else PLANNERS
     rows: list[dict[str, Any]] = []
+    loops: list[tuple[Any, str, list[dict[str, Any]]]] = []
     for name in SCENARIOS:
         for variant in planners:
             sc, cycles = _states(name, variant)
+            loops.append((sc, variant, cycles))
             cfg = PlannerConfig.from_dict(sc.planner)
             vis = visibility_from_dict(sc.visibility)
             planner = Planner(cfg, vis, variant, smoothing=True)
@@ -126,6 +151,12 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
            f"{', '.join(SCENARIOS)} x {', '.join(planners)}")
     report(f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
            f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms")
+    if repeats > 1:
+        best = best_of(loops, repeats)
+        out["solve_ms_best_p50"] = float(np.percentile(best, 50))
+        out["solve_ms_best_p99"] = float(np.percentile(best, 99))
+        report(f"  QP solve time, per state the best of {repeats} replays: p50 "
+               f"{out['solve_ms_best_p50']:.3f} ms   p99 {out['solve_ms_best_p99']:.3f} ms")
     report(f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms;   CPU time smoothing adds to a "
            f"plan (reference, bounds, QP, checks) p50 {out['added_cpu_ms_p50']:.2f} ms   p99 "
            f"{out['added_cpu_ms_p99']:.2f} ms")
@@ -146,5 +177,17 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
     return out
 
 
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the contingency planner only")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="replays for the per-state best solve time (1: none; default 3)")
+    args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error("--repeats must be at least 1")
+    run(quick=args.quick, repeats=args.repeats)
+    return 0
+
+
 if __name__ == "__main__":
-    run()
+    raise SystemExit(main())
