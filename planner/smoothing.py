@@ -181,18 +181,17 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
     return t[keep]
 
 
-def _room(s: np.ndarray, margin: float) -> np.ndarray:
-    """A slack `s` of the reference less the QP's `margin`, but not below zero where the
-    reference meets the bound itself (`0 ≤ s < margin`): there the bound is the reference's own
-    value, so that the reference stays a feasible point."""
-    return np.where(s >= 0.0, np.maximum(s - margin, 0.0), s - margin)
+def _room(s: np.ndarray) -> np.ndarray:
+    """A slack `s` of the reference less `QP_MARGIN`, but not below zero where the reference
+    meets the bound itself (`0 ≤ s < QP_MARGIN`): there the bound is the reference's own value,
+    so that the reference stays a feasible point."""
+    return np.where(s >= 0.0, np.maximum(s - QP_MARGIN, 0.0), s - QP_MARGIN)
 
 
-def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float, margin: float
+def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
            ) -> tuple[np.ndarray, np.ndarray]:
-    """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s`, keeping `margin` (see the
-    module doc)."""
-    s = _room(s, margin)
+    """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s` (see the module doc)."""
+    s = _room(s)
     ce = np.maximum(c, C_FLOOR)
     alpha = ce / (ce + t_p)
     # A negative slack (the reference fails the check) asks the QP to gain it back, linearly.
@@ -334,8 +333,7 @@ class Smoother:
             M[:, i] = np.concatenate([unit.p, unit.v, unit.a, unit.j])
         full_p = (self.P + sp.triu(self.P, 1).T).toarray()
         self._M, self._AM = M, np.asarray(A @ M)
-        self._Pc = M.T @ full_p @ M
-        self._Pc_inv = np.linalg.inv(self._Pc)
+        self._Pc_inv = np.linalg.inv(M.T @ full_p @ M)
         self._AM_Pinv = self._AM @ self._Pc_inv
         self._row_norm = np.abs(self._AM).sum(axis=1)
         self._margin_hi = np.zeros(self.m, dtype=bool)
@@ -421,7 +419,7 @@ class Smoother:
         here; the budgets of the first level's end and of prepare,
         where the margin enters non-linearly, in `_room`.
         """
-        lo, hi = self._bounds(ref, world, QP_MARGIN)
+        lo, hi = self._margined_bounds(ref, world)
         # Rows whose bound is the true one less exactly QP_MARGIN (limits of v, a, the vertex
         # rows and the hope positions); the first level's end and the prepare budgets keep
         # the reference feasible through `_room`.
@@ -430,9 +428,9 @@ class Smoother:
         lo = np.where(self._margin_lo & (lo <= meets), np.minimum(lo, 0.0), lo)
         return lo, hi
 
-    def _bounds(self, ref: JerkProfile, world: World, margin: float
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """The row bounds, `margin` inside the true ones."""
+    def _margined_bounds(self, ref: JerkProfile, world: World
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """The row bounds, `QP_MARGIN` inside the true ones (the budgets through `_room`)."""
         cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
         tp, gap, brake = cfg.t_p, cfg.min_gap, -lim.a_min
         lo = np.full(self.m, -np.inf)
@@ -440,7 +438,7 @@ class Smoother:
         lo[self.sl["dyn"]] = hi[self.sl["dyn"]] = 0.0
         lo[self.sl["init"]] = hi[self.sl["init"]] = 0.0
         p, v, a, j = ref.p[1:], ref.v[1:], ref.a[1:], ref.j
-        eps = margin
+        eps = QP_MARGIN
         v_hi = np.full(self.n, lim.v_max - eps)
         p_hi = np.full(self.n, np.inf)
         tk = self.t[1:]
@@ -469,7 +467,7 @@ class Smoother:
             c0 = max(ve, 0.0) / brake
             ce = max(c0, C_FLOOR)
             alpha = ce / (ce + tp)
-            s0 = float(_room(np.float64(slack), eps))
+            s0 = float(_room(np.float64(slack)))
             r0 = brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0) if s0 >= 0 \
                 else alpha * s0 / ce
             p_hi[k1 - 1] = min(p_hi[k1 - 1], pe + (1.0 - alpha) * s0)
@@ -491,7 +489,7 @@ class Smoother:
         u_vm[0], l_vm[0] = max(u_vm[0], 0.0), min(l_vm[0], 0.0)
         hi[self.sl["vm"]], lo[self.sl["vm"]] = u_vm, l_vm
         if self.prepare:
-            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world, margin)
+            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world)
             hi[self.sl["q"]] = b1
             hi[self.sl["q_rel"]] = b3
             hi[self.sl["w"]] = r
@@ -500,7 +498,7 @@ class Smoother:
             lo[rows_a] = np.maximum(lo[rows_a], da_lo)
         return lo, hi
 
-    def _prepare_budgets(self, ref: JerkProfile, world: World, margin: float
+    def _prepare_budgets(self, ref: JerkProfile, world: World
                          ) -> tuple[np.ndarray, ...]:
         """Per planning instant: bounds of the `δq`, `δq - δp`, `δw` rows, the reference's
         `w`, and a floor for `δa` (see the module doc)."""
@@ -520,14 +518,14 @@ class Smoother:
         use_fov = s_fov > s_h0
         s_hid = np.where(use_fov, s_fov, s_h0)
         sig = np.where(use_fov, sigma, 0.0)
-        b, r = _split(s_hid, c, tp, brake, margin)
+        b, r = _split(s_hid, c, tp, brake)
         inf = np.full_like(b, np.inf)
         b1 = np.where(sig < 1.0, b, inf)
         b3 = np.where((sig > 0.0) & (sig < 1.0), b, inf)
         # Where the view's end moves with the ego (σ = 1) the position cancels:
         # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
         # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
-        s_pos = _room(s_hid, margin)
+        s_pos = _room(s_hid)
         da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
         rest = s_pos - 0.5 * tp * tp * da_floor
         ct = tp + c
@@ -542,7 +540,7 @@ class Smoother:
             U = np.full_like(ti, uu)
             ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
-            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake, margin)
+            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake)
             b1 = np.minimum(b1, bs)
             r = np.minimum(r, rs)
         return b1, b3, r, w, da_lo
