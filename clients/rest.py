@@ -38,10 +38,11 @@ __all__ = [
     "DEFAULT_COMMAND",
     "DOCKERFILE",
     "RestClient",
-    "RestSession",
     "RestTransport",
     "RunningService",
     "ServiceError",
+    "ServiceSession",
+    "ServiceTransport",
     "dockerfile_command",
     "free_port",
     "service_command",
@@ -221,38 +222,44 @@ class RestClient:
         self._call("DELETE", f"/v1/sessions/{session_id}")
 
 
-class RestSession:
-    """A simulator session (clients.transport.Session) over REST."""
+class ServiceSession:
+    """A simulator session (clients.transport.Session) on a running service, through its REST
+    or its Zenoh client (anything with `session_plan` and `delete_session`)."""
 
-    def __init__(self, client: RestClient, session_id: str, owns_client: bool = False) -> None:
+    def __init__(self, client: Any, session_id: str) -> None:
         self.client = client
         self.id = session_id
-        self._owns = owns_client
 
     def plan(self, obs: Doc) -> Doc:
         return self.client.session_plan(self.id, obs)
 
     def close(self) -> None:
-        with contextlib.suppress(ServiceError):
+        with contextlib.suppress(ServiceError):  # gone already, or the service is
             self.client.delete_session(self.id)
-        if self._owns:
-            self.client.close()
 
 
-class RestTransport:
-    """The simulator's transport (clients.transport.Transport) to a running service."""
+class ServiceTransport:
+    """The simulator's transport (clients.transport.Transport) to a running service, through a
+    client with `create_session`, `session_plan`, `delete_session` and `close`."""
 
-    def __init__(self, url: str, timeout: float = 10.0) -> None:
-        self.client = RestClient(url, timeout)
+    def __init__(self, client: Any) -> None:
+        self.client = client
 
     def open_session(self, planner: str, config: Doc, visibility: Doc,
-                     smoothing: bool) -> RestSession:
+                     smoothing: bool) -> ServiceSession:
         doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
                                          smoothing=smoothing)
-        return RestSession(self.client, doc["id"])
+        return ServiceSession(self.client, doc["id"])
 
     def close(self) -> None:
         self.client.close()
+
+
+class RestTransport(ServiceTransport):
+    """The simulator's transport over REST."""
+
+    def __init__(self, url: str, timeout: float = 10.0) -> None:
+        super().__init__(RestClient(url, timeout))
 
 
 # Starting the service -------------------------------------------------------------------------

@@ -9,7 +9,6 @@ replies raise `clients.rest.ServiceError` with the same `status`/`field` as over
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
 import uuid
@@ -19,9 +18,9 @@ from typing import Any
 import orjson
 import zenoh
 
-from clients.rest import ServiceError
+from clients.rest import ServiceError, ServiceTransport
 
-__all__ = ["ZenohClient", "ZenohSession", "ZenohTransport", "open_peer", "wait_alive"]
+__all__ = ["ZenohClient", "ZenohTransport", "open_peer", "wait_alive"]
 
 Doc = dict[str, Any]
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -79,11 +78,15 @@ class ZenohClient:
         return any(r.ok is not None for r in replies)
 
     def request(self, selector: str, payload: bytes | None = None) -> Doc:
-        """One query → the first reply's document; an error reply raises ServiceError."""
-        replies = self.zenoh.get(selector, payload=payload,
-                                   encoding=JSON if payload is not None else None,
-                                   timeout=self.timeout,
-                                   consolidation=zenoh.ConsolidationMode.NONE)
+        """One query → the first reply's document; an error reply raises ServiceError (status 0
+        when the query could not be sent)."""
+        try:
+            replies = self.zenoh.get(selector, payload=payload,
+                                     encoding=JSON if payload is not None else None,
+                                     timeout=self.timeout,
+                                     consolidation=zenoh.ConsolidationMode.NONE)
+        except zenoh.ZError as exc:  # e.g. the session is closed: no answer at all
+            raise ServiceError(0, f"{selector}: {exc}", "zenoh") from exc
         return _first(replies, selector, self.timeout)
 
     def plan(self, observation: Doc, *, planner: str = "contingency",
@@ -149,33 +152,9 @@ def _first(replies: Any, selector: str, timeout: float) -> Doc:
     raise ServiceError(504, f"{selector}: no reply within {timeout} s", "zenoh")
 
 
-class ZenohSession:
-    """A simulator session (clients.transport.Session) over Zenoh queries."""
-
-    def __init__(self, client: ZenohClient, session_id: str) -> None:
-        self.client = client
-        self.id = session_id
-
-    def plan(self, obs: Doc) -> Doc:
-        return self.client.session_plan(self.id, obs)
-
-    def close(self) -> None:
-        with contextlib.suppress(ServiceError, zenoh.ZError):
-            self.client.delete_session(self.id)
-
-
-class ZenohTransport:
-    """The simulator's transport (clients.transport.Transport) to a running service."""
+class ZenohTransport(ServiceTransport):
+    """The simulator's transport over Zenoh queries."""
 
     def __init__(self, connect_endpoint: str, prefix: str = "hopeplan",
                  timeout: float = 10.0) -> None:
-        self.client = ZenohClient(connect_endpoint, prefix, timeout)
-
-    def open_session(self, planner: str, config: Doc, visibility: Doc,
-                     smoothing: bool) -> ZenohSession:
-        doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
-                                         smoothing=smoothing)
-        return ZenohSession(self.client, doc["id"])
-
-    def close(self) -> None:
-        self.client.close()
+        super().__init__(ZenohClient(connect_endpoint, prefix, timeout))
