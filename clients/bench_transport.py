@@ -34,8 +34,8 @@ import httpx
 import numpy as np
 import orjson
 
-from clients.rest import RestClient, ServiceError, free_port, start_service
-from clients.zenoh_client import ZenohClient, wait_alive
+from clients.rest import RestClient, free_port, start_service, wait_ready
+from clients.zenoh_client import ZenohClient
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
@@ -91,18 +91,7 @@ def echo_server(body: bytes) -> Iterator[tuple[str, str]]:
                                 stdin=subprocess.DEVNULL)
         url = f"http://127.0.0.1:{port}"
         try:
-            end = time.monotonic() + 30.0
-            while True:
-                try:
-                    with RestClient(url, timeout=1.0) as probe:
-                        probe.healthz()
-                    break
-                except ServiceError:
-                    if proc.poll() is not None or time.monotonic() > end:
-                        raise RuntimeError("the echo server did not start") from None
-                    time.sleep(0.05)
-            if not wait_alive(endpoint, timeout=10.0):
-                raise RuntimeError("the echo server's Zenoh peer did not come up")
+            wait_ready(proc, url, endpoint)
             yield url, endpoint
         finally:
             proc.terminate()

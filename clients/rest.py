@@ -26,12 +26,11 @@ import tempfile
 import threading
 import time
 import urllib.parse
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import httpx
 import orjson
 
 __all__ = [
@@ -47,6 +46,7 @@ __all__ = [
     "free_port",
     "service_command",
     "start_service",
+    "wait_ready",
 ]
 
 Doc = dict[str, Any]
@@ -405,22 +405,29 @@ def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
 
 
 def _wait_ready(svc: RunningService, timeout: float, zenoh: bool) -> None:
+    wait_ready(svc.process, svc.url, svc.zenoh if zenoh else "", svc.prefix, timeout, svc.log)
+
+
+def wait_ready(process: subprocess.Popen[Any], url: str, zenoh: str = "",
+               prefix: str = "hopeplan", timeout: float = 30.0,
+               log: Callable[[], str] = lambda: "") -> None:
+    """Until `url` answers `/healthz` (and, with a `zenoh` endpoint, its liveliness token is
+    seen); RuntimeError, with the end of `log()`, if `process` exits or time runs out."""
     end = time.monotonic() + timeout
-    with httpx.Client(timeout=1.0) as http:
-        while True:
-            if svc.process.poll() is not None:
-                raise RuntimeError(f"the service exited with {svc.process.returncode}"
-                                   f"\n{svc.log()[-3000:]}")
-            try:
-                if http.get(f"{svc.url}/healthz").status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > end:
-                raise RuntimeError(f"no /healthz within {timeout} s\n{svc.log()[-3000:]}")
-            time.sleep(0.05)
+    while True:
+        if process.poll() is not None:
+            raise RuntimeError(f"the service exited with {process.returncode}\n{log()[-3000:]}")
+        try:
+            with RestClient(url, timeout=1.0) as probe:
+                probe.healthz()
+            break
+        except ServiceError:
+            pass
+        if time.monotonic() > end:
+            raise RuntimeError(f"no /healthz within {timeout} s\n{log()[-3000:]}")
+        time.sleep(0.05)
     if zenoh:
         from clients.zenoh_client import wait_alive
 
-        if not wait_alive(svc.zenoh, svc.prefix, max(1.0, end - time.monotonic())):
-            raise RuntimeError(f"no Zenoh liveliness token at {svc.zenoh}\n{svc.log()[-3000:]}")
+        if not wait_alive(zenoh, prefix, max(1.0, end - time.monotonic())):
+            raise RuntimeError(f"no Zenoh liveliness token at {zenoh}\n{log()[-3000:]}")
