@@ -54,12 +54,14 @@ def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
     return sc, trace["cycles"]
 
 
-def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], repeats: int) -> np.ndarray:
-    """Per nominal state, the least `solve_ms` over `repeats` replays of every loop (each
-    through a fresh planner, so warm starts are as in the loop): the solve's own cost, with
-    what other processes on the machine add to a single run mostly removed."""
-    best: dict[tuple[int, int], float] = {}
-    for _ in range(repeats):
+def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], more: int,
+            best: dict[tuple[int, int], float]) -> np.ndarray:
+    """Per nominal state `(loop, cycle)`, the least `solve_ms` of `best` (a first replay's)
+    and of `more` further replays of every loop (each through a fresh planner, so warm starts
+    are as in the loop): the solve's own cost, with what other processes on the machine add
+    to a single run mostly removed."""
+    best = dict(best)
+    for _ in range(more):
         for li, (sc, variant, cycles) in enumerate(loops):
             planner = Planner(PlannerConfig.from_dict(sc.planner),
                               visibility_from_dict(sc.visibility), variant, smoothing=True)
@@ -78,16 +80,18 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
     planners = ("contingency",) if quick else PLANNERS
     rows: list[dict[str, Any]] = []
     loops: list[tuple[Any, str, list[dict[str, Any]]]] = []
+    first: dict[tuple[int, int], float] = {}
     for name in SCENARIOS:
         for variant in planners:
             sc, cycles = _states(name, variant)
             loops.append((sc, variant, cycles))
+            li = len(loops) - 1
             cfg = PlannerConfig.from_dict(sc.planner)
             vis = visibility_from_dict(sc.visibility)
             planner = Planner(cfg, vis, variant, smoothing=True)
             plain = Planner(cfg, vis, variant, smoothing=False)
             times = output_times(cfg)
-            for cyc in cycles:
+            for ci, cyc in enumerate(cycles):
                 obs = observation_from_dict(cyc["observation"])
                 lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
                 c0 = time.process_time()
@@ -98,6 +102,8 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
                 plan_ms = (time.perf_counter() - t0) * 1e3
                 added_cpu_ms = (time.process_time() - c1 - (c1 - c0)) * 1e3
                 sm = plan.smoothing
+                if plan.status == "nominal" and sm["solve_ms"] > 0:
+                    first[(li, ci)] = sm["solve_ms"]
                 row: dict[str, Any] = {"scenario": name, "planner": variant,
                                        "status": str(plan.status), "plan_ms": plan_ms,
                                        "added_cpu_ms": added_cpu_ms,
@@ -152,7 +158,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
     report(f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
            f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms")
     if repeats > 1:
-        best = best_of(loops, repeats)
+        best = best_of(loops, repeats - 1, first)
         out["solve_ms_best_p50"] = float(np.percentile(best, 50))
         out["solve_ms_best_p99"] = float(np.percentile(best, 99))
         report(f"  QP solve time, per state the best of {repeats} replays: p50 "
