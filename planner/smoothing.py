@@ -94,9 +94,10 @@ C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting e
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
 OSQP_STAGES = ((1e-3, 100), (1e-3, 250))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
-GUESS_ROUNDS = 10  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
-PRIMAL_ROUNDS = 10  # primal active-set steps from a feasible point (the polish stays under
-# ~1.3 ms, less than the 250 OSQP iterations that follow a failed polish)
+GUESS_ROUNDS = 5  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
+PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds or releases one
+# row, and a step that certifies saves the 250 OSQP iterations and second polish that follow
+# a failed polish
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
@@ -640,8 +641,8 @@ class Smoother:
         feasible point — or from the reference, if no round found one and the reference is
         feasible — a primal active-set method takes over: it steps towards the solution on the
         current set as far as the rows outside it allow (those that block first join), and
-        from the solution it releases every row pulling the wrong way; the cost falls at every
-        step and every point stays feasible. The polish stops at the solve's deadline.
+        from the solution it releases the row pulling hardest the wrong way; the cost falls at
+        every step and every point stays feasible. The polish stops at the solve's deadline.
         Returns `(x, certified)`: `x` satisfies every row to `VIOLATION_TOL` (else None) and
         `certified` says the KKT conditions hold — `x` is the exact optimum.
         """
@@ -716,12 +717,15 @@ class Smoother:
             d = target - dj
             z, zd = self._AM @ dj, self._AM @ d
             out = free & ~(lower | upper)
-            # A row changes along the step only beyond rounding: the rows that depend on the
-            # held ones (`zd` ≈ 0 up to noise) must not block it, or they would join and leave
-            # again for ever.
+            # A row blocks the step only if it changes beyond rounding (the rows that depend
+            # on the held ones, `zd` ≈ 0 up to noise, must not, or they would join and leave
+            # again for ever) and would end beyond its bound by more than half the tolerance
+            # (else a step of rounding size, from a point that meets a row to rounding, is
+            # blocked by it at t < 0, again and again). A row thus never ends a step more
+            # than that half beyond its bound: the final check holds it to the tolerance.
             noise = STEP_TOL * self._row_norm * float(np.max(np.abs(d), initial=0.0))
-            rising = out & (zd > noise) & np.isfinite(hi)
-            falling = out & (zd < -noise) & np.isfinite(lo)
+            rising = out & (zd > noise) & (z + zd > hi + VIOLATION_TOL / 2)
+            falling = out & (zd < -noise) & (z + zd < lo - VIOLATION_TOL / 2)
             t = np.full(z.size, np.inf)
             t[rising] = (hi[rising] - z[rising]) / zd[rising]
             t[falling] = (lo[falling] - z[falling]) / zd[falling]
@@ -736,7 +740,11 @@ class Smoother:
             wrong = self._wrong(lam, rows, lo, hi, lower, upper)
             if not wrong.any():
                 return dj, True
-            upper[rows[wrong]] = lower[rows[wrong]] = False
+            # Release the row that pulls hardest the wrong way, only that one: rows at the same
+            # bound that depend on each other share their multipliers arbitrarily, and
+            # releasing all of those at once is undone at once by a step of length zero.
+            worst = rows[np.flatnonzero(wrong)[np.argmax(np.abs(lam[wrong]))]]
+            upper[worst] = lower[worst] = False
         return dj, False
 
     def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray,

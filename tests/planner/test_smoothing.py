@@ -383,3 +383,41 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
                                    np.zeros(3))
     assert traj.v[1] == 0.0
     assert traj.v[2] == -1e-3  # a real negative speed is not hidden
+
+
+def _cruising_problem():
+    """A smoother and its QP for an ego reaching v_max on a free road (a state of the
+    hope_only planner's crest-free run)."""
+    ego = (7.57, 14.06, 0.2)
+    obs = Observation(0.6, EgoState(*ego), ())
+    planner = Planner(CFG, variant="hope_only", smoothing=False)
+    plan = planner.plan(obs, math.inf)
+    world = World(np.zeros(0), np.zeros(0), math.inf)
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
+    ref = sm.reference(ego, plan.branch)
+    lo, hi = sm.bounds(ref, world)
+    return sm, sm.linear_cost(ref), lo, hi
+
+
+def test_polish_from_a_loose_iterate_does_not_stall_on_rounding_size_steps():
+    """From OSQP's first-stage iterate the polish once ran out of rounds here: its steps, of
+    rounding size, were blocked again and again by rows met to rounding (and the rows of the
+    speed at knots and within pieces, released all at once, came back at once)."""
+    import osqp
+
+    sm, q, lo, hi = _cruising_problem()
+    tight = osqp.OSQP()
+    tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
+                max_iter=200000, polishing=True)
+    best = tight.solve(raise_error=False)
+    assert best.info.status == "solved"
+    loose = osqp.OSQP()  # what the first stage of a solve hands the polish
+    loose.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-3, eps_rel=1e-3,
+                max_iter=100, polishing=False)
+    res = loose.solve(raise_error=False)
+    sm._deadline = math.inf
+    x, certified = sm._polish(q, lo, hi, np.array(res.x), np.array(res.y))
+    assert certified
+    z = sm.A @ x
+    assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
+    np.testing.assert_allclose(x, best.x, atol=1e-5)
