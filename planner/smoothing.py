@@ -98,6 +98,7 @@ GUESS_ROUNDS = 5  # primal-dual rounds of the exact polish from OSQP's guess (~6
 PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds or releases one
 # row, and a step that certifies saves the 250 OSQP iterations and second polish that follow
 # a failed polish
+PLAIN_PIVOT = 1e3  # the plain Cholesky factor serves if its pivots exceed this × the rank tol.
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
@@ -205,18 +206,27 @@ def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A solution of `S x = rhs` on a maximal independent set of rows, for a small symmetric
     positive semi-definite `S`; returns `(x, kept)`.
 
-    LAPACK's pivoted Cholesky (`dpstrf`) finds the rank and an independent set of rows (`kept`,
-    a mask); the leading factor solves for those, and the others (rows that depend on the kept
+    LAPACK's plain Cholesky factor serves sets that are plainly independent; otherwise its
+    pivoted one (`dpstrf`) finds the rank and an independent set of rows (`kept`, a mask),
+    and the leading factor solves for those, and the others (rows that depend on the kept
     ones: active rows implied by other active rows, or contradicting them) get `x = 0`. The
     systems are small: below the size at which OpenBLAS starts threads (which stall for
     milliseconds on a loaded machine).
     """
     k = S.shape[0]
+    if k == 0:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    tiny = 1e-11 * max(float(S.diagonal().max()), 1e-300)  # S's diagonal is ≥ 0
+    # Most sets are independent, and the plain factor (two LAPACK calls) is then enough: its
+    # pivots are the rows' Schur complements in their order, and all of them far above
+    # `tiny` leave no doubt about the rank; nearer to it, the pivoted factor decides.
+    c, info = lapack.dpotrf(S, lower=0, clean=0)
+    if info == 0 and float(c.diagonal().min()) ** 2 > PLAIN_PIVOT * tiny:
+        sol, info = lapack.dpotrs(c, rhs, lower=0)
+        if info == 0:
+            return sol, np.ones(k, dtype=bool)
     kept = np.zeros(k, dtype=bool)
     x = np.zeros(k)
-    if k == 0:
-        return x, kept
-    tiny = 1e-11 * max(float(np.max(np.abs(np.diag(S)))), 1e-300)
     u, piv, rank, info = lapack.dpstrf(S, tol=tiny, lower=0)
     if info < 0:
         raise np.linalg.LinAlgError(f"dpstrf failed (info {info})")
@@ -652,11 +662,12 @@ class Smoother:
         upper = free & (hi - z < y) & np.isfinite(hi) & ~lower
         qc = self._M.T @ q
         dj0 = -self._Pc_inv @ qc
+        z0 = self._AM @ dj0
         start = None
         for _ in range(GUESS_ROUNDS):
             if time.perf_counter() > self._deadline:
                 return None, False
-            dj, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
+            dj, lam, rows = self._on_set(dj0, z0, lo, hi, lower, upper)
             zp = self._AM @ dj
             over = free & (zp > hi + VIOLATION_TOL)
             under = free & (zp < lo - VIOLATION_TOL)
@@ -675,26 +686,28 @@ class Smoother:
             start = np.zeros_like(dj0)
             lower = free & (np.abs(lo) <= VIOLATION_TOL)  # held only where it is at the bound
             upper = free & (np.abs(hi) <= VIOLATION_TOL) & ~lower
-        dj, certified = self._primal_active_set(start, dj0, lo, hi, lower, upper)
+        dj, certified = self._primal_active_set(start, dj0, z0, lo, hi, lower, upper)
         z = self._AM @ dj
         if np.any(free & ((z > hi + VIOLATION_TOL) | (z < lo - VIOLATION_TOL))):
             return None, False
         return self._M @ dj, certified
 
-    def _on_set(self, dj0: np.ndarray, lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
-                upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _on_set(self, dj0: np.ndarray, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                lower: np.ndarray, upper: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The minimiser with the rows of `lower`/`upper` held at those bounds: `(dj, λ,
-        rows)`; rows that depend on the others leave the sets (in place)."""
-        rows = np.flatnonzero(lower | upper)
+        rows)`, from the unconstrained minimiser `dj0` and its rows `z0 = AM dj0`; rows that
+        depend on the others leave the sets (in place)."""
+        rows = (lower | upper).nonzero()[0]
         if not rows.size:
             return dj0, np.zeros(0), rows
         GP = self._AM_Pinv[rows]
-        G = self._AM[rows]
         b = np.where(lower[rows], lo[rows], hi[rows])
-        lam, kept = _psd_solve(GP @ G.T, G @ dj0 - b)
-        dependent = rows[~kept]
-        upper[dependent] = lower[dependent] = False
-        return dj0 - GP.T @ lam, lam, rows
+        lam, kept = _psd_solve(GP @ self._AM[rows].T, z0[rows] - b)
+        if not kept.all():
+            dependent = rows[~kept]
+            upper[dependent] = lower[dependent] = False
+        return dj0 - lam @ GP, lam, rows
 
     @staticmethod
     def _wrong(lam: np.ndarray, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -704,16 +717,16 @@ class Smoother:
         wrong = np.where(upper[rows], lam < -DUAL_TOL, lam > DUAL_TOL)
         return wrong & held & (lo[rows] < hi[rows])
 
-    def _primal_active_set(self, dj: np.ndarray, dj0: np.ndarray, lo: np.ndarray,
-                           hi: np.ndarray, lower: np.ndarray, upper: np.ndarray
-                           ) -> tuple[np.ndarray, bool]:
+    def _primal_active_set(self, dj: np.ndarray, dj0: np.ndarray, z0: np.ndarray,
+                           lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
+                           upper: np.ndarray) -> tuple[np.ndarray, bool]:
         """From the feasible `dj` whose held rows are `lower`/`upper` (at their bounds): the
         primal active-set method of `_polish`. Returns `(dj, certified)`."""
         free = self._free_rows
         for _ in range(PRIMAL_ROUNDS):
             if time.perf_counter() > self._deadline:
                 break
-            target, lam, rows = self._on_set(dj0, lo, hi, lower, upper)
+            target, lam, rows = self._on_set(dj0, z0, lo, hi, lower, upper)
             d = target - dj
             z, zd = self._AM @ dj, self._AM @ d
             out = free & ~(lower | upper)
@@ -723,13 +736,13 @@ class Smoother:
             # (else a step of rounding size, from a point that meets a row to rounding, is
             # blocked by it at t < 0, again and again). A row thus never ends a step more
             # than that half beyond its bound: the final check holds it to the tolerance.
-            noise = STEP_TOL * self._row_norm * float(np.max(np.abs(d), initial=0.0))
+            noise = (STEP_TOL * float(np.abs(d).max())) * self._row_norm
             rising = out & (zd > noise) & (z + zd > hi + VIOLATION_TOL / 2)
             falling = out & (zd < -noise) & (z + zd < lo - VIOLATION_TOL / 2)
             t = np.full(z.size, np.inf)
             t[rising] = (hi[rising] - z[rising]) / zd[rising]
             t[falling] = (lo[falling] - z[falling]) / zd[falling]
-            k = int(np.argmin(t))
+            k = int(t.argmin())
             if t[k] < 1.0:  # the rows outside the set that block the step first join it
                 dj = dj + max(t[k], 0.0) * d
                 block = t <= t[k] + 1e-12
@@ -743,7 +756,7 @@ class Smoother:
             # Release the row that pulls hardest the wrong way, only that one: rows at the same
             # bound that depend on each other share their multipliers arbitrarily, and
             # releasing all of those at once is undone at once by a step of length zero.
-            worst = rows[np.flatnonzero(wrong)[np.argmax(np.abs(lam[wrong]))]]
+            worst = rows[np.where(wrong, np.abs(lam), -1.0).argmax()]
             upper[worst] = lower[worst] = False
         return dj, False
 

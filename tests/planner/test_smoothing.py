@@ -303,6 +303,22 @@ def test_psd_solve_skips_dependent_rows_and_solves_the_others():
     assert not kept0.any() and np.all(x0 == 0.0)
 
 
+@pytest.mark.parametrize("rank", [8, 7, 5, 1])
+def test_psd_solve_finds_the_rank_of_full_and_deficient_sets_alike(rank):
+    # Full sets take the plain factor, deficient ones the pivoted: same contract for both.
+    rng = np.random.default_rng(rank)
+    G = rng.normal(size=(rank, 12))
+    G = np.vstack([G, rng.normal(size=(8 - rank, rank)) @ G])  # 8 rows of rank `rank`
+    S = G @ G.T
+    rhs = S @ rng.normal(size=8)
+    x, kept = _psd_solve(S, rhs)
+    assert kept.sum() == rank == np.linalg.matrix_rank(G)
+    np.testing.assert_allclose(S @ x, rhs, atol=1e-8 * np.abs(rhs).max())
+    assert np.all(x[~kept] == 0.0)
+    if rank == 8:
+        np.testing.assert_allclose(x, np.linalg.solve(S, rhs), rtol=1e-9)
+
+
 def _stopping_problem():
     """A smoother and its QP for an ego braking towards a stopped vehicle (many active rows)."""
     obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
