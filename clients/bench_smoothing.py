@@ -23,6 +23,7 @@ Benchmarks print figures; they are not timed tests.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -85,38 +86,45 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
         for variant in planners:
             sc, cycles = _states(name, variant)
             loops.append((sc, variant, cycles))
-            li = len(loops) - 1
-            cfg = PlannerConfig.from_dict(sc.planner)
-            vis = visibility_from_dict(sc.visibility)
-            planner = Planner(cfg, vis, variant, smoothing=True)
-            plain = Planner(cfg, vis, variant, smoothing=False)
-            times = output_times(cfg)
-            for ci, cyc in enumerate(cycles):
-                obs = observation_from_dict(cyc["observation"])
-                lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
-                c0 = time.process_time()
-                plain.plan(obs, lower)
-                c1 = time.process_time()
-                t0 = time.perf_counter()
-                plan = planner.plan(obs, lower)
-                plan_ms = (time.perf_counter() - t0) * 1e3
-                added_cpu_ms = (time.process_time() - c1 - (c1 - c0)) * 1e3
-                sm = plan.smoothing
-                if plan.status == "nominal" and sm["solve_ms"] > 0:
-                    first[(li, ci)] = sm["solve_ms"]
-                row: dict[str, Any] = {"scenario": name, "planner": variant,
-                                       "status": str(plan.status), "plan_ms": plan_ms,
-                                       "added_cpu_ms": added_cpu_ms,
-                                       "applied": sm["applied"], "qp_status": sm["status"],
-                                       "solve_ms": sm["solve_ms"], "reason": sm["reason"]}
-                if plan.branch is not None:
-                    p, v, a = plan.branch.sample(times)
-                    j_branch = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
-                    p, v, a = plan.branch.sample(times, joints="right")
-                    j_robust = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
-                    j_served = plan.trajectory.jerk_cost()
-                    row.update(j_branch=j_branch, j_branch_robust=j_robust, j_served=j_served)
-                rows.append(row)
+    # The recorded loops are long-lived: frozen out of the collector's way, so that a
+    # collection the benchmark's own bookkeeping triggers during a solve does not rescan
+    # every sample of every trace. (A planner holds no such heap: replaying a loop ten times
+    # through one planner triggers three young collections of at most 0.12 ms.)
+    gc.collect()
+    gc.freeze()
+    for li, (sc, variant, cycles) in enumerate(loops):
+        name = sc.name
+        cfg = PlannerConfig.from_dict(sc.planner)
+        vis = visibility_from_dict(sc.visibility)
+        planner = Planner(cfg, vis, variant, smoothing=True)
+        plain = Planner(cfg, vis, variant, smoothing=False)
+        times = output_times(cfg)
+        for ci, cyc in enumerate(cycles):
+            obs = observation_from_dict(cyc["observation"])
+            lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
+            c0 = time.process_time()
+            plain.plan(obs, lower)
+            c1 = time.process_time()
+            t0 = time.perf_counter()
+            plan = planner.plan(obs, lower)
+            plan_ms = (time.perf_counter() - t0) * 1e3
+            added_cpu_ms = (time.process_time() - c1 - (c1 - c0)) * 1e3
+            sm = plan.smoothing
+            if plan.status == "nominal" and sm["solve_ms"] > 0:
+                first[(li, ci)] = sm["solve_ms"]
+            row: dict[str, Any] = {"scenario": name, "planner": variant,
+                                   "status": str(plan.status), "plan_ms": plan_ms,
+                                   "added_cpu_ms": added_cpu_ms,
+                                   "applied": sm["applied"], "qp_status": sm["status"],
+                                   "solve_ms": sm["solve_ms"], "reason": sm["reason"]}
+            if plan.branch is not None:
+                p, v, a = plan.branch.sample(times)
+                j_branch = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
+                p, v, a = plan.branch.sample(times, joints="right")
+                j_robust = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
+                j_served = plan.trajectory.jerk_cost()
+                row.update(j_branch=j_branch, j_branch_robust=j_robust, j_served=j_served)
+            rows.append(row)
     nominal = [r for r in rows if r["status"] == "nominal"]
     solved = [r["solve_ms"] for r in nominal if r["solve_ms"] > 0]
     share = float(np.mean([r["applied"] for r in nominal])) if nominal else 0.0
@@ -180,6 +188,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
                f"over all nominal states: {100 * (total_red or 0.0):.1f} %")
     for why, count in sorted(reasons.items(), key=lambda kv: -kv[1]):
         report(f"  not served ({count}): {why}")
+    gc.unfreeze()
     return out
 
 
