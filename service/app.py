@@ -90,13 +90,93 @@ class BodyLimit:
 M = TypeVar("M", bound=BaseModel)
 
 
-async def parse_body(request: Request, model: type[M]) -> M:
+def parse(body: bytes, model: type[M]) -> M:
     """The body as `model`, parsed and validated in one pass by pydantic's JSON parser (FastAPI's
     own body handling cost milliseconds per plan); errors never echo the input."""
     try:
-        return model.model_validate_json(await request.body() or b"null")
+        return model.model_validate_json(body or b"null")
     except ValidationError as exc:
         raise from_validation(list(exc.errors(include_input=False))) from None
+
+
+async def parse_body(request: Request, model: type[M]) -> M:
+    return parse(await request.body(), model)
+
+
+async def plan_once(service: PlanningService, body: bytes) -> bytes:
+    """`POST /v1/plan`: the PLAN document (raises ServiceError)."""
+    return await asyncio.wrap_future(service.plan(parse(body, PlanRequest)))
+
+
+async def plan_session(service: PlanningService, sid: str, body: bytes) -> bytes:
+    """`POST /v1/sessions/{id}/plan`: the PLAN document (raises ServiceError)."""
+    return await asyncio.wrap_future(service.session_plan(sid, parse(body, ObservationIn)))
+
+
+MAX_ID = 256  # characters of a session id in a path (longer: 422, from FastAPI's validation)
+
+
+class PlanRoutes:
+    """The two planning routes, served before FastAPI's routing and dependency machinery.
+
+    Measured on 2 cores, a plan's round trip spent 0.75 ms between the ASGI entry and the
+    route function, and more in the teardown after it: a third of the service's own share.
+    Here the same functions (`plan_once`, `plan_session`) answer the same requests with the
+    same documents; anything else (other methods, odd paths, ids too long) goes on to FastAPI,
+    which also documents these routes. `BodyLimit` stays outside: a body over the limit is
+    413 before or while it is read.
+    """
+
+    def __init__(self, app: ASGIApp, owner: FastAPI, max_body_bytes: int) -> None:
+        self.app = app
+        self.owner = owner
+        self.limit = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path = scope.get("path", "") if scope["type"] == "http" else ""
+        sid = None
+        if path.startswith("/v1/sessions/") and path.endswith("/plan"):
+            sid = path[len("/v1/sessions/"):-len("/plan")]
+            if not 0 < len(sid) <= MAX_ID or "/" in sid:
+                sid = None
+        if scope.get("method") != "POST" or (path != "/v1/plan" and sid is None):
+            await self.app(scope, receive, send)
+            return
+        try:
+            body = await _read_body(receive)
+            service: PlanningService = self.owner.state.service
+            if sid is None:
+                response: Response = _json(await plan_once(service, body))
+            else:
+                response = _json(await plan_session(service, sid, body))
+        except ServiceError as exc:
+            response = JSONResponse(exc.to_dict(), status_code=exc.status)
+        except StarletteHTTPException as exc:  # from BodyLimit, as the body grew past it
+            response = http_error_response(exc, self.limit)
+        await response(scope, receive, send)
+
+
+async def _read_body(receive: Receive) -> bytes:
+    chunks = []
+    while True:
+        message = await receive()
+        if message["type"] == "http.disconnect":
+            break
+        chunks.append(message.get("body", b""))
+        if not message.get("more_body", False):
+            break
+    return b"".join(chunks)
+
+
+def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Response:
+    """The error document of an HTTP error (413 a body over the limit; else path errors)."""
+    field = "body" if exc.status_code == 413 else "path"
+    message = {413: f"is larger than {max_body_bytes} bytes"}.get(exc.status_code,
+                                                                  str(exc.detail))
+    response = _error(exc.status_code, field, message)
+    if exc.headers:
+        response.headers.update(exc.headers)
+    return response
 
 
 def json_body(model: type[BaseModel]) -> dict[str, Any]:
@@ -128,7 +208,7 @@ def get_service(request: Request) -> PlanningService:
 
 Service = Annotated[PlanningService, Depends(get_service)]
 # Any id is looked up: one that cannot exist is simply unknown (404), as the contract says.
-SessionId = Annotated[str, Path(alias="id", max_length=256)]
+SessionId = Annotated[str, Path(alias="id", max_length=MAX_ID)]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -162,7 +242,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         responses=ERRORS,
     )
 
-    app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(PlanRoutes, owner=app, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)  # outside PlanRoutes
 
     @app.exception_handler(ServiceError)
     async def service_error(request: Request, exc: ServiceError) -> JSONResponse:
@@ -176,13 +257,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
-        field = "body" if exc.status_code == 413 else "path"
-        message = {413: f"is larger than {settings.max_body_bytes} bytes"}.get(
-            exc.status_code, str(exc.detail))
-        response = _error(exc.status_code, field, message)
-        if exc.headers:
-            response.headers.update(exc.headers)
-        return response
+        return http_error_response(exc, settings.max_body_bytes)
 
     @app.get("/healthz", response_model=Health, tags=["service"])
     async def healthz() -> dict[str, str]:
@@ -194,9 +269,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.post("/v1/plan", response_model=PlanOut, tags=["planning"],
               summary="Plan once (stateless)", openapi_extra=json_body(PlanRequest))
-    async def plan(request: Request, service: Service) -> Response:
-        req = await parse_body(request, PlanRequest)
-        return _json(await asyncio.wrap_future(service.plan(req)))
+    async def plan(request: Request, service: Service) -> Response:  # served by PlanRoutes
+        return _json(await plan_once(service, await request.body()))
 
     @app.post("/v1/sessions", status_code=201, response_model=SessionOut, tags=["sessions"],
               summary="Open a session that tracks hidden participants between observations",
@@ -210,8 +284,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
               summary="Plan from the session's next observation (t must increase)",
               openapi_extra=json_body(ObservationIn))
     async def session_plan(sid: SessionId, request: Request, service: Service) -> Response:
-        obs = await parse_body(request, ObservationIn)
-        return _json(await asyncio.wrap_future(service.session_plan(sid, obs)))
+        return _json(await plan_session(service, sid, await request.body()))  # see PlanRoutes
 
     @app.get("/v1/sessions/{id}", response_model=SessionInfo, tags=["sessions"],
              summary="A session's configuration, last t and hidden set")

@@ -420,3 +420,19 @@ def test_concurrent_observations_of_one_session_keep_it_consistent(service, rest
 def test_a_session_id_that_cannot_exist_is_unknown_404(http):
     r = http.post("/v1/sessions/not%20an%20id!/plan", json={"t": 0.0, "ego": {"p": 0, "v": 1}})
     assert_error(r, 404, "id")
+
+
+# Requests the planning routes' fast path (service.app.PlanRoutes) leaves to FastAPI ---------
+
+
+def test_a_session_id_longer_than_any_is_422_naming_it(http):
+    r = post(http, "/v1/sessions/" + "a" * 257 + "/plan", obs_at(0.0))
+    assert_error(r, 422, "path.id")
+    assert_error(post(http, "/v1/sessions/" + "a" * 256 + "/plan", obs_at(0.0)), 404, "id")
+
+
+def test_other_methods_and_paths_near_the_planning_routes_get_error_documents(http):
+    assert_error(http.get("/v1/plan"), 405, "path")
+    assert_error(http.put("/v1/sessions/abc/plan", json=obs_at(0.0)), 405, "path")
+    r = post(http, "/v1/sessions/abc/def/plan", obs_at(0.0))
+    assert r.status_code == 404 and r.json()["status"] == 404
