@@ -86,12 +86,10 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
         for variant in planners:
             sc, cycles = _states(name, variant)
             loops.append((sc, variant, cycles))
-    # The recorded loops are long-lived: frozen out of the collector's way, so that a
-    # collection the benchmark's own bookkeeping triggers during a solve does not rescan
-    # every sample of every trace. (A planner holds no such heap: replaying a loop ten times
-    # through one planner triggers three young collections of at most 0.12 ms.)
+    # All loops are recorded before any replay, and collected once: the traces then sit in
+    # the oldest generation, out of the young collections a replay triggers (recorded
+    # between replays, they were rescanned by those: up to 3.5 ms each, inside timed solves).
     gc.collect()
-    gc.freeze()
     for li, (sc, variant, cycles) in enumerate(loops):
         name = sc.name
         cfg = PlannerConfig.from_dict(sc.planner)
@@ -188,7 +186,6 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
                f"over all nominal states: {100 * (total_red or 0.0):.1f} %")
     for why, count in sorted(reasons.items(), key=lambda kv: -kv[1]):
         report(f"  not served ({count}): {why}")
-    gc.unfreeze()
     return out
 
 
