@@ -3,6 +3,9 @@
 Routes: `GET /healthz`, `GET /v1/defaults`, `POST /v1/plan`, `POST /v1/sessions`,
 `POST /v1/sessions/{id}/plan`, `GET /v1/sessions/{id}`, `DELETE /v1/sessions/{id}`
 (CONTRACTS.md). Errors are `{"status", "detail", "field", "errors"}` documents.
+
+The two planning routes are answered by `PlanRoutes`, a middleware ahead of FastAPI's routing
+(per-request cost, see its doc); FastAPI documents them and serves everything else.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 import planner
@@ -157,11 +161,13 @@ class PlanRoutes:
 
 
 async def _read_body(receive: Receive) -> bytes:
+    """The whole body; a client gone before its end raises `ClientDisconnect` (nothing is
+    planned), as `Request.body` does."""
     chunks = []
     while True:
         message = await receive()
         if message["type"] == "http.disconnect":
-            break
+            raise ClientDisconnect()
         chunks.append(message.get("body", b""))
         if not message.get("more_body", False):
             break

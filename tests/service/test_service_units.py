@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import time
+from concurrent.futures import Future
+from types import SimpleNamespace
 
 import numpy as np
 import orjson
 import pytest
+from starlette.requests import ClientDisconnect
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from service.app import PlanRoutes
 from service.convert import planner_spec
 from service.errors import from_validation
 from service.fallback import braking_plan
@@ -136,3 +141,84 @@ def test_expired_sessions_are_closed_even_without_new_sessions():
     assert sorted(closed) == ["a", "b"] and len(store) == 1
     with pytest.raises(NotFound):
         store.get("a")
+
+
+# The planning routes' fast path (service.app.PlanRoutes), as raw ASGI ------------------------
+
+
+class _RecordingService:
+    """Stands in for PlanningService: records what it is asked to plan."""
+
+    def __init__(self) -> None:
+        self.asked: list[tuple[str | None, object]] = []
+
+    def _answer(self, sid: str | None, what: object) -> Future[bytes]:
+        self.asked.append((sid, what))
+        done: Future[bytes] = Future()
+        done.set_result(b'{"planned": true}')
+        return done
+
+    def plan(self, req: object) -> Future[bytes]:
+        return self._answer(None, req)
+
+    def session_plan(self, sid: str, obs: object) -> Future[bytes]:
+        return self._answer(sid, obs)
+
+
+_OBS = {"t": 0.2, "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "vehicles": []}
+
+
+def _asgi(path: str, messages: list[dict[str, object]], method: str = "POST"
+          ) -> tuple[_RecordingService, list[str], list[dict[str, object]]]:
+    service = _RecordingService()
+    owner = SimpleNamespace(state=SimpleNamespace(service=service))
+    passed_on: list[str] = []
+
+    async def fastapi(scope, receive, send) -> None:
+        passed_on.append(scope["path"])
+
+    routes = PlanRoutes(fastapi, owner, 1 << 20)
+    pending = iter(messages)
+    sent: list[dict[str, object]] = []
+
+    async def receive() -> dict[str, object]:
+        return next(pending)
+
+    async def send(message: dict[str, object]) -> None:
+        sent.append(message)
+
+    scope = {"type": "http", "method": method, "path": path, "headers": [],
+             "query_string": b"", "extensions": {}}
+    asyncio.run(routes(scope, receive, send))
+    return service, passed_on, sent
+
+
+@pytest.mark.parametrize(("path", "body", "sid"), [
+    ("/v1/plan", {"observation": _OBS}, None),
+    ("/v1/sessions/abc/plan", _OBS, "abc"),
+])
+def test_plan_routes_answer_both_planning_routes_themselves(path, body, sid):
+    service, passed_on, sent = _asgi(path, [{"type": "http.request",
+                                             "body": orjson.dumps(body)}])
+    assert passed_on == []
+    assert [s for s, _ in service.asked] == [sid]
+    assert sent[0]["status"] == 200
+    assert (b"content-type", b"application/json") in sent[0]["headers"]
+    assert sent[1]["body"] == b'{"planned": true}'
+
+
+def test_plan_routes_plan_nothing_for_a_client_gone_before_its_body_ends():
+    messages = [{"type": "http.request", "body": orjson.dumps(_OBS), "more_body": True},
+                {"type": "http.disconnect"}]
+    with pytest.raises(ClientDisconnect):
+        _asgi("/v1/sessions/abc/plan", messages)
+
+
+@pytest.mark.parametrize(("path", "method"), [("/v1/plan", "GET"), ("/v1/plan/", "POST"),
+                                              ("/v1/sessions/a/b/plan", "POST"),
+                                              ("/v1/sessions//plan", "POST"),
+                                              ("/v1/sessions/" + "a" * 257 + "/plan", "POST"),
+                                              ("/v1/sessions", "POST")])
+def test_plan_routes_leave_everything_else_to_fastapi(path, method):
+    service, passed_on, sent = _asgi(path, [], method)
+    assert passed_on == [path] and service.asked == [] and sent == []
