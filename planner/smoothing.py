@@ -95,9 +95,9 @@ C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting e
 OSQP_STAGES = ((1e-3, 100), (1e-3, 250))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
 GUESS_ROUNDS = 5  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
-PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds or releases one
-# row, and a step that certifies saves the 250 OSQP iterations and second polish that follow
-# a failed polish
+PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds the rows that
+# block it, or releases one; a polish that certifies saves the 250 OSQP iterations and the
+# second polish that follow a failed one
 PLAIN_PIVOT = 1e3  # the plain Cholesky factor serves if its pivots exceed this × the rank tol.
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
 MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
@@ -218,8 +218,11 @@ def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0), np.zeros(0, dtype=bool)
     tiny = 1e-11 * max(float(S.diagonal().max()), 1e-300)  # S's diagonal is ≥ 0
     # Most sets are independent, and the plain factor (two LAPACK calls) is then enough: its
-    # pivots are the rows' Schur complements in their order, and all of them far above
-    # `tiny` leave no doubt about the rank; nearer to it, the pivoted factor decides.
+    # pivots are the rows' Schur complements in their order. All of them far above `tiny`
+    # keep the system well enough conditioned (the pivots bound the diagonally scaled
+    # condition, not the smallest eigenvalue: a near-dependent pair can still pass, and is
+    # then solved rather than dropped; the polish's checks judge the point either way).
+    # Nearer to `tiny`, the pivoted factor decides the rank.
     c, info = lapack.dpotrf(S, lower=0, clean=0)
     if info == 0 and float(c.diagonal().min()) ** 2 > PLAIN_PIVOT * tiny:
         sol, info = lapack.dpotrs(c, rhs, lower=0)
@@ -652,7 +655,8 @@ class Smoother:
         feasible — a primal active-set method takes over: it steps towards the solution on the
         current set as far as the rows outside it allow (those that block first join), and
         from the solution it releases the row pulling hardest the wrong way; the cost falls at
-        every step and every point stays feasible. The polish stops at the solve's deadline.
+        every step and every point stays feasible (to the tolerance). The polish stops at the
+        solve's deadline.
         Returns `(x, certified)`: `x` satisfies every row to `VIOLATION_TOL` (else None) and
         `certified` says the KKT conditions hold — `x` is the exact optimum.
         """
@@ -734,8 +738,9 @@ class Smoother:
             # on the held ones, `zd` ≈ 0 up to noise, must not, or they would join and leave
             # again for ever) and would end beyond its bound by more than half the tolerance
             # (else a step of rounding size, from a point that meets a row to rounding, is
-            # blocked by it at t < 0, again and again). A row thus never ends a step more
-            # than that half beyond its bound: the final check holds it to the tolerance.
+            # blocked by it at t < 0, again and again). A row may so end a step up to that
+            # half beyond its bound, more only by rounding-level drift; the final check
+            # refuses a point beyond the tolerance.
             noise = (STEP_TOL * float(np.abs(d).max())) * self._row_norm
             rising = out & (zd > noise) & (z + zd > hi + VIOLATION_TOL / 2)
             falling = out & (zd < -noise) & (z + zd < lo - VIOLATION_TOL / 2)
