@@ -401,27 +401,33 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
     assert traj.v[2] == -1e-3  # a real negative speed is not hidden
 
 
-def _cruising_problem():
-    """A smoother and its QP for an ego reaching v_max on a free road (a state of the
-    hope_only planner's crest-free run)."""
-    ego = (7.57, 14.06, 0.2)
-    obs = Observation(0.6, EgoState(*ego), ())
-    planner = Planner(CFG, variant="hope_only", smoothing=False)
-    plan = planner.plan(obs, math.inf)
-    world = World(np.zeros(0), np.zeros(0), math.inf)
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
+def _free_road_problem(variant: str, t: float, ego: tuple[float, float, float],
+                       hidden: float):
+    """A smoother and its QP for `variant`'s plan on a free road, the hidden set at `hidden`."""
+    obs = Observation(t, EgoState(*ego), (), None if math.isinf(hidden) else hidden)
+    plan = Planner(CFG, variant=variant, smoothing=False).plan(obs, hidden)
+    world = World(np.zeros(0), np.zeros(0), hidden)
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=variant != "hope_only",
+                  first_level=variant == "contingency")
     ref = sm.reference(ego, plan.branch)
     lo, hi = sm.bounds(ref, world)
     return sm, sm.linear_cost(ref), lo, hi
 
 
-def test_polish_from_a_loose_iterate_does_not_stall_on_rounding_size_steps():
-    """From OSQP's first-stage iterate the polish once ran out of rounds here: its steps, of
-    rounding size, were blocked again and again by rows met to rounding (and the rows of the
-    speed at knots and within pieces, released all at once, came back at once)."""
+@pytest.mark.parametrize(("variant", "t", "ego", "hidden"), [
+    # Steps of rounding size were blocked, again and again, by rows met to rounding.
+    pytest.param("hope_only", 0.6, (7.57, 14.06, 0.2), math.inf, id="rounding-size-steps"),
+    # Releasing every wrong-signed row at once was undone at once, by a step of length zero.
+    pytest.param("safety_filter", 0.8,
+                 (10.10559876746331, 14.099664905069703, 0.24119378933505872), 50.0,
+                 id="one-wrong-row-at-a-time"),
+])
+def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, hidden):
+    """States of the crest-free runs (ego reaching v_max) where the polish, from OSQP's
+    first-stage iterate, once ran out of rounds."""
     import osqp
 
-    sm, q, lo, hi = _cruising_problem()
+    sm, q, lo, hi = _free_road_problem(variant, t, ego, hidden)
     tight = osqp.OSQP()
     tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
                 max_iter=200000, polishing=True)
