@@ -381,21 +381,23 @@ class Smoother:
         the stop (the speed ends below zero and stays there, violating every later speed
         row); there the two pieces before the first negative knot speed are replaced by the
         jerks that reach rest (`v = a = 0`) exactly at that knot, if that keeps every speed
-        on the way at or above zero, and the reference stands still from then on."""
+        on the way at or above zero; from rest the reference follows the branch's knot
+        accelerations again (standing still while the branch does, pulling away with it)."""
         _, v_b, a_b = branch.sample(self.t, joints="right")
         a_knots = np.concatenate([[ego[2]], a_b[1:]])
         j = np.diff(a_knots) / self.h
         ref = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         below = np.flatnonzero(ref.v < 0.0)
-        if below.size and below[0] >= 2 and np.all(v_b[below[0]:] <= 1e-9):
-            settled = self._settle(ref, int(below[0]), ego)
+        if below.size and below[0] >= 2 and v_b[below[0]] <= 1e-9:
+            settled = self._settle(ref, int(below[0]), ego, a_b)
             if settled is not None:
                 return settled
         return ref
 
-    def _settle(self, ref: JerkProfile, k: int, ego: tuple[float, float, float]
-                ) -> JerkProfile | None:
-        """`ref` with the pieces `k-2`, `k-1` brought to rest at knot `k` (see `reference`)."""
+    def _settle(self, ref: JerkProfile, k: int, ego: tuple[float, float, float],
+                a_b: np.ndarray) -> JerkProfile | None:
+        """`ref` with the pieces `k-2`, `k-1` brought to rest at knot `k`, and from there the
+        branch's knot accelerations `a_b` again (see `reference`)."""
         h1, h2 = self.h[k - 2], self.h[k - 1]
         v0, a0 = ref.v[k - 2], ref.a[k - 2]
         # a_k = a0 + h1 j1 + h2 j2 = 0;  v_k = v0 + (h1 + h2) a0 + (h1²/2 + h1 h2) j1
@@ -407,13 +409,15 @@ class Smoother:
             return None
         j = ref.j.copy()
         j[k - 2], j[k - 1] = j1, j2
-        j[k:] = 0.0
+        j[k:] = np.diff(np.concatenate([[0.0], a_b[k + 1:]])) / self.h[k:]
         out = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         _, v_fine, _ = out.state_at(np.linspace(self.t[k - 2], self.t[k], 41))
         if np.min(out.v[k - 2:]) < -1e-12 or np.min(v_fine) < -1e-9:
             return None
-        out.v[k:] = 0.0
-        out.a[k:] = 0.0
+        moving = np.flatnonzero(a_b[k + 1:] != 0.0)
+        rest = slice(k, k + 1 + (int(moving[0]) if moving.size else a_b.size))
+        out.v[rest] = 0.0  # exactly at rest while the branch is
+        out.a[rest] = 0.0
         return out
 
     def linear_cost(self, ref: JerkProfile) -> np.ndarray:

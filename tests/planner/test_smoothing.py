@@ -391,6 +391,27 @@ def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
     assert rest.size and np.all(ref.v[rest[0]:] == 0.0) and np.all(ref.a[rest[0]:] == 0.0)
 
 
+def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_moving():
+    # A state of the crest-hidden closed loop: the branch brakes at a_min to a stop between
+    # two knots, waits, and pulls away; its knot accelerations alone would stay below zero
+    # until it does (every speed row broken: the QP was then inaccurate, the branch served).
+    ego = (63.417, 7.127, -5.0)
+    obs = Observation(6.0, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),), 78.417)
+    branch = Planner(CFG, variant="contingency", smoothing=False).plan(obs, 78.417).branch
+    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    _, v_b, a_b = branch.sample(sm.t, joints="right")
+    assert v_b[8:13].max() <= 1e-9 and v_b[-1] > 0.5  # at rest, then pulling away
+    raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)
+    assert raw.v[8:13].max() < -0.1  # the overshoot this is about
+    ref = sm.reference(ego, branch)
+    assert ref.v.min() >= 0.0
+    rest = np.flatnonzero(ref.v == 0.0)
+    assert rest.size >= 5 and np.all(ref.a[rest] == 0.0)
+    after = slice(rest[-1] + 1, None)
+    assert np.all(v_b[after] > 0.0)
+    np.testing.assert_allclose(ref.v[after], v_b[after], atol=0.01)  # with the branch again
+
+
 def test_served_speeds_a_rounding_error_below_zero_are_zero():
     from planner import Trajectory
 
