@@ -44,7 +44,7 @@ Each cycle only `q`, `l`, `u` are updated, and OSQP warm-starts from the previou
 solution shifted by the elapsed time. Two devices make it fast and exact: a *working set* —
 rows the reference touches or nearly touches, the fallback speed rows, rows active last cycle;
 the others are loose to OSQP and join only if violated — and an *exact polish*: OSQP runs a
-few iterations at a loose tolerance (1e-3; 100, then at most 250 more), and an active-set
+few iterations at a loose tolerance (1e-3; 100, then at most 150 more), and an active-set
 method in the jerks alone (the dynamics eliminated) starts from its iterate's active set and
 solves the QP exactly, with every row, not only the working set's: primal-dual rounds (violated
 rows join, wrongly signed ones leave) until a point is feasible, then primal active-set steps
@@ -92,11 +92,11 @@ _GL_W = np.array([5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0])
 QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)
 C_FLOOR = 0.5  # [s] lower bound on `c` when splitting a slack (lets a resting ego start)
 # OSQP's stages (tolerance, iteration cap), each followed by the exact polish (Smoother._solve)
-OSQP_STAGES = ((1e-3, 100), (1e-3, 250))
+OSQP_STAGES = ((1e-3, 100), (1e-3, 150))
 DUAL_TOL = 1e-9  # a multiplier of the wrong sign beyond this means the guess was wrong
 GUESS_ROUNDS = 5  # primal-dual rounds of the exact polish from OSQP's guess (~60 us each)
 PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds the rows that
-# block it, or releases one; a polish that certifies saves the 250 OSQP iterations and the
+# block it, or releases one; a polish that certifies saves the 150 OSQP iterations and the
 # second polish that follow a failed one
 PLAIN_PIVOT = 1e3  # the plain Cholesky factor serves if its pivots exceed this × the rank tol.
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
