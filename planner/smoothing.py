@@ -776,7 +776,7 @@ class Smoother:
         ADMM finds the active set long before it is accurate. So OSQP first runs a few
         iterations at a loose tolerance; its iterate seeds the polish, and a polished point
         that meets the KKT conditions is the exact optimum (`solved`). Otherwise OSQP
-        continues, warm, from where it stopped, with more iterations and tighter tolerances;
+        continues, warm, from where it stopped, with more iterations;
         once it reports `solved` itself, a polished point meeting every bound is accepted too.
         OSQP sees the working set's bounds `lo`, `hi`; the polish sees all of them (`lo_all`,
         `hi_all`), so that its point is feasible, and optimal when certified, for the whole QP.

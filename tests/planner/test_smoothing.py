@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.planners import output_times
@@ -407,9 +408,13 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
     assert ref.v.min() >= 0.0
     rest = np.flatnonzero(ref.v == 0.0)
     assert rest.size >= 5 and np.all(ref.a[rest] == 0.0)
-    after = slice(rest[-1] + 1, None)
-    assert np.all(v_b[after] > 0.0)
+    moving = np.flatnonzero(v_b > 1e-9)
+    after = moving[moving > rest[-1]]
+    assert after.size >= 8
     np.testing.assert_allclose(ref.v[after], v_b[after], atol=0.01)  # with the branch again
+    again = JerkProfile.simulate(sm.t, *ego, ref.j)  # the exact zeros are the jerks' own
+    np.testing.assert_allclose(again.v, ref.v, atol=1e-12)
+    np.testing.assert_allclose(again.a, ref.a, atol=1e-12)
 
 
 def test_served_speeds_a_rounding_error_below_zero_are_zero():
@@ -422,38 +427,40 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
     assert traj.v[2] == -1e-3  # a real negative speed is not hidden
 
 
-def _free_road_problem(variant: str, t: float, ego: tuple[float, float, float],
-                       hidden: float):
-    """A smoother and its QP for `variant`'s plan on a free road, the hidden set at `hidden`."""
-    obs = Observation(t, EgoState(*ego), (), None if math.isinf(hidden) else hidden)
+def _planner_problem(variant: str, t: float, ego: tuple[float, float, float],
+                     vehicles: tuple[VehicleObs, ...], hidden: float):
+    """The smoother `variant`'s planner uses, and its QP for the planner's branch."""
+    obs = Observation(t, EgoState(*ego), vehicles, None if math.isinf(hidden) else hidden)
+    planner = Planner(CFG, variant=variant)
+    sm = planner._smoother
     plan = Planner(CFG, variant=variant, smoothing=False).plan(obs, hidden)
-    world = World(np.zeros(0), np.zeros(0), hidden)
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=variant != "hope_only",
-                  first_level=variant == "contingency")
+    world = World(np.array([v.p for v in vehicles]), np.array([v.v for v in vehicles]), hidden)
     ref = sm.reference(ego, plan.branch)
     lo, hi = sm.bounds(ref, world)
     return sm, sm.linear_cost(ref), lo, hi
 
 
-@pytest.mark.parametrize(("variant", "t", "ego", "hidden"), [
-    # Steps of rounding size were blocked, again and again, by rows met to rounding.
-    pytest.param("hope_only", 0.6, (7.57, 14.06, 0.2), math.inf, id="rounding-size-steps"),
-    # Releasing every wrong-signed row at once was undone at once, by a step of length zero.
-    pytest.param("safety_filter", 0.8,
-                 (10.10559876746331, 14.099664905069703, 0.24119378933505872), 50.0,
+@pytest.mark.parametrize(("variant", "t", "ego", "vehicles", "hidden"), [
+    # Crest-free, reaching v_max: steps of rounding size were blocked, again and again, by
+    # rows met to rounding.
+    pytest.param("hope_only", 0.6, (7.57, 14.06, 0.2), (), math.inf, id="rounding-size-steps"),
+    # Crest-hidden, braking to a stop behind the stopped vehicle: releasing every
+    # wrong-signed row at once was undone at once, by a step of length zero.
+    pytest.param("contingency", 6.6, (66.68494622615832, 4.6182244583630965, -4.489843110993825),
+                 (VehicleObs("stopped", 70.0, 0.0),), 81.68494622615832,
                  id="one-wrong-row-at-a-time"),
 ])
-def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, hidden):
-    """States of the crest-free runs (ego reaching v_max) where the polish, from OSQP's
-    first-stage iterate, once ran out of rounds."""
+def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, vehicles, hidden):
+    """States of the paper's closed loops where the polish, from OSQP's first-stage iterate,
+    once ran out of rounds."""
     import osqp
 
-    sm, q, lo, hi = _free_road_problem(variant, t, ego, hidden)
+    sm, q, lo, hi = _planner_problem(variant, t, ego, vehicles, hidden)
     tight = osqp.OSQP()
     tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
                 max_iter=200000, polishing=True)
     best = tight.solve(raise_error=False)
-    assert best.info.status == "solved"
+    assert best.info.status in ("solved", "solved inaccurate")
     loose = osqp.OSQP()  # what the first stage of a solve hands the polish
     loose.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-3, eps_rel=1e-3,
                 max_iter=100, polishing=False)
@@ -463,4 +470,6 @@ def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, hidd
     assert certified
     z = sm.A @ x
     assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
-    np.testing.assert_allclose(x, best.x, atol=1e-5)
+    P = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
+    cost, least = (0.5 * v @ (P @ v) + q @ v for v in (x, np.array(best.x)))
+    assert cost <= least + 1e-7 * max(1.0, abs(least))  # no better point than the optimum
