@@ -43,7 +43,7 @@ its Hessian and constraint matrix are extracted as sparse matrices and handed to
 Each cycle only `q`, `l`, `u` are updated, and OSQP warm-starts from the previous cycle's
 solution shifted by the elapsed time. Two devices make it fast and exact: a *working set* —
 rows the reference touches or nearly touches, the fallback speed rows, rows active last cycle;
-the others are loose to OSQP and join only if violated — and an *exact polish*: OSQP runs a
+the others are loose to OSQP (the polish holds them all) — and an *exact polish*: OSQP runs a
 few iterations at a loose tolerance (1e-3; 100, then at most 150 more), and an active-set
 method in the jerks alone (the dynamics eliminated) starts from its iterate's active set and
 solves the QP exactly, with every row, not only the working set's: primal-dual rounds (violated
@@ -100,7 +100,6 @@ PRIMAL_ROUNDS = 40  # primal active-set steps from a feasible point: each adds t
 # second polish that follow a failed one
 PLAIN_PIVOT = 1e3  # the plain Cholesky factor serves if its pivots exceed this × the rank tol.
 STEP_TOL = 1e-9  # a row changes along a step if its rate exceeds this × |row| × |step|
-MAX_ROUNDS = 6  # solves per cycle while rows left out of the working set are violated
 NEAR_BOUND = 0.05  # rows whose bound is this close to the reference start in the working set
 ACTIVE_TOL = 1e-7  # a row within this of a bound is active (deviation units)
 VIOLATION_TOL = 1e-9  # a left-out row beyond its bound by more than this joins the set
@@ -609,13 +608,15 @@ class Smoother:
     def _solve_working_set(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                            t0: float | None, ego: tuple[float, float, float], ref: JerkProfile
                            ) -> tuple[_Solution, np.ndarray]:
-        """Solve with only the rows likely to be active; add violated rows and re-solve.
+        """Solve with OSQP seeing only the rows likely to be active, and the polish all rows.
 
         Rows left out are loose to OSQP (infinite bounds), so a single penalty `rho` suits the
-        rows that matter; a solution of the reduced problem that satisfies every left-out row
-        is optimal for the full problem. The working set starts from the rows the reference
-        touches or nearly touches, the fallback speed rows, and the rows active in the previous
-        cycle (shifted by the elapsed time).
+        rows that matter; the exact polish holds every row, so a solved point is feasible, and
+        optimal when certified, for the whole QP (no re-solve with more rows is ever needed).
+        The working set is the rows the reference touches or nearly touches, the fallback
+        speed rows, and the rows active in the previous cycle (shifted by the elapsed time).
+        Returns the solution and its active rows within the working set (all of it if the
+        solve failed), for the next cycle.
         """
         working = (lo > -ACTIVE_TOL) | (hi < ACTIVE_TOL) | (np.minimum(-lo, hi) < NEAR_BOUND)
         working[self.sl["dyn"]] = working[self.sl["init"]] = True
@@ -624,25 +625,13 @@ class Smoother:
         shift = self._warm_start(t0, ego, ref)
         if shift is not None:
             working |= shift
-        total_ms, total_it = 0.0, 0
-        sol = _Solution(SmoothingStatus.FAILED, None, 0, 0.0)
         self._deadline = time.perf_counter() + self.cfg.qp_time_limit
-        for _ in range(MAX_ROUNDS):
-            sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf),
-                              lo, hi)
-            total_ms += sol.solve_ms
-            total_it += sol.iterations
-            if sol.status is not SmoothingStatus.SOLVED or sol.x is None:
-                break
-            ax = self.A @ sol.x
-            violated = ~working & ((ax > hi + VIOLATION_TOL) | (ax < lo - VIOLATION_TOL))
-            if not violated.any():
-                active = working & ((ax > hi - ACTIVE_TOL) | (ax < lo + ACTIVE_TOL))
-                return (_Solution(sol.status, sol.x, total_it, total_ms, sol.y), active)
-            working |= violated
-        else:
-            sol = _Solution(SmoothingStatus.MAX_ITER, None, sol.iterations, sol.solve_ms)
-        return _Solution(sol.status, None, total_it, total_ms), working
+        sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf),
+                          lo, hi)
+        if sol.status is not SmoothingStatus.SOLVED or sol.x is None:
+            return sol, working
+        ax = self.A @ sol.x
+        return sol, working & ((ax > hi - ACTIVE_TOL) | (ax < lo + ACTIVE_TOL))
 
     def _polish(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
                 y: np.ndarray) -> tuple[np.ndarray | None, bool]:
