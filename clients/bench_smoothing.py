@@ -5,7 +5,7 @@ planner variant (smoothing on). Each run's observations are replayed in order th
 planner, so the QP sees the same sequence (and warm starts) as in the closed loop. Figures:
 
 - QP solve time (`smoothing.solve_ms`, wall clock: OSQP updates and solves and the exact
-  polish, all working-set rounds) p50/p99, and the CPU time smoothing adds to a plan (the same
+  polish) p50/p99, and the CPU time smoothing adds to a plan (the same
   state planned without smoothing subtracted; not inflated by other processes on the machine);
 - the same solve time, per state the best of `--repeats` replays (default 3): on a shared
   machine the single run's tail is partly other processes' time;
@@ -55,6 +55,17 @@ def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
     return sc, trace["cycles"]
 
 
+def _planner(sc: Any, variant: str, smoothing: bool) -> Planner:
+    return Planner(PlannerConfig.from_dict(sc.planner), visibility_from_dict(sc.visibility),
+                   variant, smoothing=smoothing)
+
+
+def _inputs(cyc: dict[str, Any]) -> tuple[Any, float]:
+    """A recorded cycle's observation and hidden lower bound, as the planner takes them."""
+    lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
+    return observation_from_dict(cyc["observation"]), lower
+
+
 def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], more: int,
             best: dict[tuple[int, int], float]) -> np.ndarray:
     """Per nominal state `(loop, cycle)`, the least `solve_ms` of `best` (a first replay's)
@@ -64,11 +75,9 @@ def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], more: int,
     best = dict(best)
     for _ in range(more):
         for li, (sc, variant, cycles) in enumerate(loops):
-            planner = Planner(PlannerConfig.from_dict(sc.planner),
-                              visibility_from_dict(sc.visibility), variant, smoothing=True)
+            planner = _planner(sc, variant, smoothing=True)
             for ci, cyc in enumerate(cycles):
-                lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
-                plan = planner.plan(observation_from_dict(cyc["observation"]), lower)
+                plan = planner.plan(*_inputs(cyc))
                 ms = plan.smoothing["solve_ms"]
                 if plan.status == "nominal" and ms > 0:
                     best[(li, ci)] = min(best.get((li, ci), math.inf), ms)
@@ -92,14 +101,12 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
     gc.collect()
     for li, (sc, variant, cycles) in enumerate(loops):
         name = sc.name
-        cfg = PlannerConfig.from_dict(sc.planner)
-        vis = visibility_from_dict(sc.visibility)
-        planner = Planner(cfg, vis, variant, smoothing=True)
-        plain = Planner(cfg, vis, variant, smoothing=False)
+        planner = _planner(sc, variant, smoothing=True)
+        plain = _planner(sc, variant, smoothing=False)
+        cfg = planner.config
         times = output_times(cfg)
         for ci, cyc in enumerate(cycles):
-            obs = observation_from_dict(cyc["observation"])
-            lower = np.inf if cyc["hidden_lower"] is None else float(cyc["hidden_lower"])
+            obs, lower = _inputs(cyc)
             c0 = time.process_time()
             plain.plan(obs, lower)
             c1 = time.process_time()
