@@ -320,16 +320,29 @@ def test_psd_solve_finds_the_rank_of_full_and_deficient_sets_alike(rank):
         np.testing.assert_allclose(x, np.linalg.solve(S, rhs), rtol=1e-9)
 
 
-def _stopping_problem():
-    """A smoother and its QP for an ego braking towards a stopped vehicle (many active rows)."""
-    obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
-    plan = Planner(CFG, smoothing=False).plan(obs, 55.0)
-    world = World(np.array([70.0]), np.array([0.0]), 55.0)
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
-    ego = (obs.ego.p, obs.ego.v, obs.ego.a)
+def _planner_problem(variant: str, t: float, ego: tuple[float, float, float],
+                     vehicles: tuple[VehicleObs, ...], hidden: float):
+    """The smoother `variant`'s planner uses, and its QP for the planner's branch."""
+    obs = Observation(t, EgoState(*ego), vehicles, None if math.isinf(hidden) else hidden)
+    planner = Planner(CFG, variant=variant)
+    sm = planner._smoother
+    plan = Planner(CFG, variant=variant, smoothing=False).plan(obs, hidden)
+    world = World(np.array([v.p for v in vehicles]), np.array([v.v for v in vehicles]), hidden)
     ref = sm.reference(ego, plan.branch)
     lo, hi = sm.bounds(ref, world)
     return sm, sm.linear_cost(ref), lo, hi
+
+
+def _cost(sm: Smoother, q: np.ndarray, x: np.ndarray) -> float:
+    """The QP's objective at `x` (OSQP holds the upper triangle of `P`)."""
+    full = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
+    return float(0.5 * x @ (full @ x) + q @ x)
+
+
+def _stopping_problem():
+    """A smoother and its QP for an ego braking towards a stopped vehicle (many active rows)."""
+    return _planner_problem("contingency", 3.0, (40.0, 11.0, -1.0),
+                            (VehicleObs("stopped", 70.0, 0.0),), 55.0)
 
 
 def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
@@ -348,10 +361,7 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
         z = sm.A @ x
         assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
         np.testing.assert_allclose(x, res.x, atol=1e-5)
-        cost = 0.5 * x @ (sm.P + sm.P.T - np.diag(sm.P.diagonal())) @ x + q @ x
-        xo = np.array(res.x)
-        best = 0.5 * xo @ (sm.P + sm.P.T - np.diag(sm.P.diagonal())) @ xo + q @ xo
-        assert cost <= best + 1e-9
+        assert _cost(sm, q, x) <= _cost(sm, q, np.array(res.x)) + 1e-9
 
 
 def test_margins_keep_a_reference_at_a_limit_feasible():
@@ -427,19 +437,6 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
     assert traj.v[2] == -1e-3  # a real negative speed is not hidden
 
 
-def _planner_problem(variant: str, t: float, ego: tuple[float, float, float],
-                     vehicles: tuple[VehicleObs, ...], hidden: float):
-    """The smoother `variant`'s planner uses, and its QP for the planner's branch."""
-    obs = Observation(t, EgoState(*ego), vehicles, None if math.isinf(hidden) else hidden)
-    planner = Planner(CFG, variant=variant)
-    sm = planner._smoother
-    plan = Planner(CFG, variant=variant, smoothing=False).plan(obs, hidden)
-    world = World(np.array([v.p for v in vehicles]), np.array([v.v for v in vehicles]), hidden)
-    ref = sm.reference(ego, plan.branch)
-    lo, hi = sm.bounds(ref, world)
-    return sm, sm.linear_cost(ref), lo, hi
-
-
 @pytest.mark.parametrize(("variant", "t", "ego", "vehicles", "hidden"), [
     # Crest-free, reaching v_max: steps of rounding size were blocked, again and again, by
     # rows met to rounding.
@@ -470,6 +467,5 @@ def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, vehi
     assert certified
     z = sm.A @ x
     assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
-    P = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
-    cost, least = (0.5 * v @ (P @ v) + q @ v for v in (x, np.array(best.x)))
-    assert cost <= least + 1e-7 * max(1.0, abs(least))  # no better point than the optimum
+    least = _cost(sm, q, np.array(best.x))
+    assert _cost(sm, q, x) <= least + 1e-7 * max(1.0, abs(least))  # none better than it
