@@ -18,7 +18,7 @@ from typing import Any
 import orjson
 import zenoh
 
-from clients.rest import ServiceError, ServiceTransport
+from clients.rest import ServiceError, ServiceTransport, _encode
 
 __all__ = ["ZenohClient", "ZenohTransport", "open_peer", "wait_alive"]
 
@@ -48,11 +48,6 @@ def wait_alive(connect: str, prefix: str = "hopeplan", timeout: float = 10.0) ->
     return False
 
 
-def _encode(doc: Any) -> bytes:
-    """Strict JSON: NaN or infinity raise ValueError here rather than reach the service."""
-    return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
-
-
 class ZenohClient:
     """`hopeplan serve`'s Zenoh API (CONTRACTS.md) over one Zenoh session."""
 
@@ -80,14 +75,10 @@ class ZenohClient:
     def request(self, selector: str, payload: bytes | None = None) -> Doc:
         """One query → the first reply's document; an error reply raises ServiceError (status 0
         when the query could not be sent)."""
-        try:
-            replies = self.zenoh.get(selector, payload=payload,
-                                     encoding=JSON if payload is not None else None,
-                                     timeout=self.timeout,
-                                     consolidation=zenoh.ConsolidationMode.NONE)
-        except zenoh.ZError as exc:  # e.g. the session is closed: no answer at all
-            raise ServiceError(0, f"{selector}: {exc}", "zenoh") from exc
-        return _first(replies, selector, self.timeout)
+        return _first(lambda: self.zenoh.get(
+            selector, payload=payload, encoding=JSON if payload is not None else None,
+            timeout=self.timeout, consolidation=zenoh.ConsolidationMode.NONE),
+            selector, self.timeout)
 
     def plan(self, observation: Doc, *, planner: str = "contingency",
              config: Doc | None = None, visibility: Doc | None = None,
@@ -100,8 +91,8 @@ class ZenohClient:
         return self.plan_raw(_encode(body))
 
     def plan_raw(self, payload: bytes) -> Doc:
-        replies = self._plan_querier.get(payload=payload, encoding=JSON)
-        return _first(replies, f"{self.prefix}/v1/plan", self.timeout)
+        return _first(lambda: self._plan_querier.get(payload=payload, encoding=JSON),
+                      f"{self.prefix}/v1/plan", self.timeout)
 
     def create_session(self, session_id: str | None = None, *, planner: str = "contingency",
                        config: Doc | None = None, visibility: Doc | None = None,
@@ -138,7 +129,13 @@ class ZenohClient:
             f"{self.prefix}/v1/sessions/{session_id}/plan", on_sample)
 
 
-def _first(replies: Any, selector: str, timeout: float) -> Doc:
+def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:
+    """The first reply of `query()` as a document; an error reply raises ServiceError, and so
+    does a query that cannot be sent (status 0: e.g. the session is closed)."""
+    try:
+        replies = query()
+    except zenoh.ZError as exc:
+        raise ServiceError(0, f"{selector}: {exc}", "zenoh") from exc
     for reply in replies:
         if reply.ok is not None:
             return orjson.loads(reply.ok.payload.to_bytes())
