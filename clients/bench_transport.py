@@ -209,10 +209,9 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
 
 
 def max_sessions(client: ZenohClient, config: dict[str, Any], smoothing: bool,
-                 ladder: list[int], seconds: float,
+                 ladder: list[int], seconds: float, states: list[dict[str, Any]],
                  report: Callable[[str], None]) -> tuple[int, list[dict[str, Any]]]:
     best, rows = 0, []
-    states = closed_loop_states()
     for n in ladder:
         row = sessions_at_rate(client, n, config, seconds, smoothing, states)
         rows.append(row)
@@ -247,14 +246,15 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
             r = out[key]
             report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})")
         report(f"  sessions at {RATE_HZ:g} Hz (Zenoh pub/sub), p99 ≤ {P99_LIMIT_MS:g} ms:")
+        states = closed_loop_states()  # one closed loop's observations, for every ladder
         report("    default configuration:")
         ladder = [1, 2, 4, 6, 8, 12, 16, 24, 32] if not quick else [1, 2, 4, 8]
         out["sessions_default"], out["sessions_default_rows"] = max_sessions(
-            z, {}, True, ladder, seconds, report)
+            z, {}, True, ladder, seconds, states, report)
         report(f"    light configuration {LIGHT}, no smoothing:")
         ladder = [8, 16, 32, 50, 64, 96, 128] if not quick else [8, 16, 32, 50]
         out["sessions_light"], out["sessions_light_rows"] = max_sessions(
-            z, LIGHT, False, ladder, seconds, report)
+            z, LIGHT, False, ladder, seconds, states, report)
     gap = out["rest"]["plan_p50"]
     out["floor"] = floors(orjson.dumps(plan_doc), gap, n)
     report(f"  the floor: an echo server on the same stack answering the same PLAN at once, "

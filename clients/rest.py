@@ -394,7 +394,7 @@ def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
     svc = RunningService(f"http://{host}:{port}", listen if zenoh else "", prefix, proc, cmd,
                          log_path)
     try:
-        _wait_ready(svc, startup_timeout, zenoh)
+        wait_ready(proc, svc.url, svc.zenoh, prefix, startup_timeout, svc.log)
         yield svc
     finally:
         try:
@@ -402,10 +402,6 @@ def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
         finally:
             with contextlib.suppress(OSError):
                 log_path.unlink()
-
-
-def _wait_ready(svc: RunningService, timeout: float, zenoh: bool) -> None:
-    wait_ready(svc.process, svc.url, svc.zenoh if zenoh else "", svc.prefix, timeout, svc.log)
 
 
 def wait_ready(process: subprocess.Popen[Any], url: str, zenoh: str = "",
