@@ -10,7 +10,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from planner.errors import ConfigError
+from planner.errors import ConfigError, checked_number
 
 # Bounds that keep one plan's size reasonable (a plan at all three maxima takes seconds);
 # the service applies the same ones.
@@ -21,12 +21,7 @@ MAX_HORIZON = 30.0
 
 
 def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(name, f"must be a number, got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(name, "must be finite")
-    return value
+    return checked_number(name, value, -math.inf, math.inf)
 
 
 def _integer(name: str, value: Any, lo: int, hi: int) -> int:

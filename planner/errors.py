@@ -36,6 +36,8 @@ def checked_number(field: str, value: Any, lo: float = -1e7, hi: float = 1e7) ->
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(field, f"must be a number, got {type(value).__name__}")
     value = float(value)
-    if not math.isfinite(value) or not lo <= value <= hi:
+    if not math.isfinite(value):
+        raise ConfigError(field, "must be finite")
+    if not lo <= value <= hi:
         raise ConfigError(field, f"must be a finite number in [{lo}, {hi}], got {value}")
     return value

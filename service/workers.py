@@ -346,7 +346,7 @@ class PlanPool:
                 while not self._closed and (
                         not self._deadlines or self._deadlines[0][0] > time.monotonic()):
                     while self._deadlines and self._deadlines[0][2].done:
-                        heapq.heappop(self._deadlines)  # finished: no need to wake for it
+                        heapq.heappop(self._deadlines)  # finished: not waited for
                     if self._deadlines:
                         self._cond.wait(self._deadlines[0][0] - time.monotonic())
                     else:
