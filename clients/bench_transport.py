@@ -34,7 +34,7 @@ import httpx
 import numpy as np
 import orjson
 
-from clients.rest import RestClient, free_port, start_service, wait_ready
+from clients.rest import RestClient, RunningService, free_port, start_service, wait_ready
 from clients.zenoh_client import ZenohClient
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
@@ -83,23 +83,21 @@ def echo_server(body: bytes) -> Iterator[tuple[str, str]]:
     """`clients.bench_floor` in a process of its own: `(url, zenoh endpoint)`."""
     port, zport = free_port(), free_port()
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "plan.json"
+        path, log_path = Path(tmp) / "plan.json", Path(tmp) / "echo.log"
         path.write_bytes(body)
         endpoint = f"tcp/127.0.0.1:{zport}"
-        proc = subprocess.Popen([sys.executable, "-m", "clients.bench_floor", "--port",
-                                 str(port), "--zenoh-listen", endpoint, "--body", str(path)],
-                                stdin=subprocess.DEVNULL)
-        url = f"http://127.0.0.1:{port}"
+        cmd = [sys.executable, "-m", "clients.bench_floor", "--port", str(port),
+               "--zenoh-listen", endpoint, "--body", str(path)]
+        with log_path.open("wb") as log:
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL)
+        echo = RunningService(f"http://127.0.0.1:{port}", endpoint, "hopeplan", proc, cmd,
+                              log_path)
         try:
-            wait_ready(proc, url, endpoint)
-            yield url, endpoint
+            wait_ready(proc, echo.url, endpoint, timeout=30.0, log=echo.log)
+            yield echo.url, endpoint
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            echo.stop(10.0)
 
 
 def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
