@@ -103,10 +103,14 @@ def _worker_main(conn: Connection, niceness: int) -> None:
     """A child process: handle messages until told to stop (None) or orphaned.
 
     It runs at a lower priority than the service's process, so that on a busy machine the
-    transports are scheduled before planning."""
+    transports are scheduled before planning, and as a batch process: woken by a job, it does
+    not preempt the thread that sent it (which still has a reply to finish or a socket to
+    read)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     with contextlib.suppress(OSError):
         os.nice(niceness)
+    with contextlib.suppress(OSError, AttributeError):  # Linux only
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
     state = _WorkerState()
     while True:
         try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import os
 import time
 from concurrent.futures import Future
 from types import SimpleNamespace
@@ -106,6 +107,22 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile():
             if doc.get("status") == "nominal":
                 break
         assert doc.get("status") == "nominal"
+    finally:
+        pool.close()
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux scheduling policy")
+def test_pool_workers_plan_at_low_priority_as_batch_processes():
+    """Woken by a job, a worker must not preempt the transport thread that sent it."""
+    pool = PlanPool(1, niceness=5)
+    pool.start()
+    try:
+        pid = pool._workers[0].process.pid
+        end = time.monotonic() + 30.0
+        while os.sched_getscheduler(pid) != os.SCHED_BATCH and time.monotonic() < end:
+            time.sleep(0.05)  # the child sets it as it starts
+        assert os.sched_getscheduler(pid) == os.SCHED_BATCH
+        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 5
     finally:
         pool.close()
 
