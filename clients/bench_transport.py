@@ -4,7 +4,8 @@
 - Zenoh query round trip minus plan time (p50/p99; target p50 ≤ 1 ms);
 - the floor in the same run: the same clients against an echo server on the same stack
   (`clients.bench_floor`) that answers the same PLAN at once, after an idle gap of the plan's
-  length, and the service's overhead as a multiple of it;
+  length, and the service's overhead as a multiple of it; and a plain TCP echo of the same
+  bytes, what the machine costs without the libraries;
 - what planning does to the transports: `/healthz` latency while plans run, with planning
   workers (the design) and with plans in the service's own process (`--workers 0`);
 - concurrent sessions served at 5 Hz over Zenoh with p99 latency ≤ 100 ms, at the default
@@ -21,6 +22,7 @@ import contextlib
 import itertools
 import json
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -34,6 +36,7 @@ import httpx
 import numpy as np
 import orjson
 
+from clients.bench_floor import recv_frame, send_frame
 from clients.rest import RestClient, RunningService, free_port, start_service, wait_ready
 from clients.zenoh_client import ZenohClient
 
@@ -79,15 +82,15 @@ def idle_round_trips(call: Callable[[], Any], gap_ms: float, n: int) -> dict[str
 
 
 @contextlib.contextmanager
-def echo_server(body: bytes) -> Iterator[tuple[str, str]]:
-    """`clients.bench_floor` in a process of its own: `(url, zenoh endpoint)`."""
-    port, zport = free_port(), free_port()
+def echo_server(body: bytes) -> Iterator[tuple[str, str, int]]:
+    """`clients.bench_floor` in a process of its own: `(url, zenoh endpoint, TCP port)`."""
+    port, zport, tport = free_port(), free_port(), free_port()
     with tempfile.TemporaryDirectory() as tmp:
         path, log_path = Path(tmp) / "plan.json", Path(tmp) / "echo.log"
         path.write_bytes(body)
         endpoint = f"tcp/127.0.0.1:{zport}"
         cmd = [sys.executable, "-m", "clients.bench_floor", "--port", str(port),
-               "--zenoh-listen", endpoint, "--body", str(path)]
+               "--zenoh-listen", endpoint, "--tcp-port", str(tport), "--body", str(path)]
         with log_path.open("wb") as log:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL)
@@ -95,18 +98,29 @@ def echo_server(body: bytes) -> Iterator[tuple[str, str]]:
                               log_path)
         try:
             wait_ready(proc, echo.url, endpoint, timeout=30.0, log=echo.log)
-            yield echo.url, endpoint
+            yield echo.url, endpoint, tport
         finally:
             echo.stop(10.0)
 
 
 def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
     """The same clients against an echo server that answers `body` at once (no service behind
-    it), after the same idle gap: what the machine and the libraries cost by themselves."""
-    with echo_server(body) as (url, endpoint), RestClient(url) as rest, \
-            ZenohClient(endpoint) as z:
+    it), after the same idle gap: what the machine and the libraries cost by themselves; and a
+    plain TCP echo of the same bytes (`tcp`), what the machine costs without the libraries."""
+    request = orjson.dumps({"observation": OBS})
+    with echo_server(body) as (url, endpoint, tport), RestClient(url) as rest, \
+            ZenohClient(endpoint) as z, \
+            socket.create_connection(("127.0.0.1", tport), timeout=10.0) as sock:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+        def tcp() -> None:
+            send_frame(sock, request)
+            if len(recv_frame(sock)) != len(body):
+                raise ConnectionError("the TCP echo closed or answered short")
+
         return {"rest": idle_round_trips(lambda: rest.plan(OBS), gap_ms, n),
-                "zenoh": idle_round_trips(lambda: z.plan(OBS), gap_ms, n)}
+                "zenoh": idle_round_trips(lambda: z.plan(OBS), gap_ms, n),
+                "tcp": idle_round_trips(tcp, gap_ms, n)}
 
 
 def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
@@ -261,6 +275,8 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         f, r = out["floor"][key], out[key]
         report(f"    {key + ' echo':<26} {f['p50']:7.2f}  {f['p99']:7.2f}   service overhead / "
                f"floor (p50): {r['p50'] / f['p50']:.2f}")
+    f = out["floor"]["tcp"]
+    report(f"    {'tcp echo (no library)':<26} {f['p50']:7.2f}  {f['p99']:7.2f}")
     with start_service(["--workers", "0"]) as svc, RestClient(svc.url) as rest, \
             ZenohClient(svc.zenoh) as z:
         out["rest_inline"] = round_trips(lambda: rest.plan(OBS), n)
