@@ -11,7 +11,6 @@ offending field).
 from __future__ import annotations
 
 import contextlib
-import http.client
 import importlib.util
 import json
 import os
@@ -20,6 +19,7 @@ import shlex
 import shutil
 import signal
 import socket
+import ssl
 import subprocess
 import sys
 import tempfile
@@ -80,15 +80,21 @@ def _encode(doc: Any) -> bytes:
     return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
 
 
-class _Connection:
-    """One keep-alive HTTP/1.1 connection (the standard library's), reopened when the server
-    has closed it while idle; one request at a time (a lock serialises threads).
+MAX_LINE = 65_536  # bytes of a status or header line
+MAX_HEADERS = 100
 
-    A lean client on purpose: a round trip costs about half of a general-purpose client's, and
-    the service's round trip is what a simulator waits for every cycle. Nothing is ever sent
-    twice: before each request the idle connection is checked and reopened if the server
-    closed it; a request that then fails without an answer (the server closed the connection
-    at that very moment, or died) raises `ServiceError` with status 0.
+
+class _Connection:
+    """One keep-alive HTTP/1.1 connection, reopened when the server has closed it while idle;
+    one request at a time (a lock serialises threads).
+
+    A lean client on purpose: the service's round trip is what a simulator waits for every
+    cycle, and the standard library's `http.client` (header parsing through `email`) costs
+    about 0.35 ms of it on 2 cores. This speaks just what the service needs: requests with a
+    body of known length; responses with `content-length`, chunked, or ended by the close.
+    Nothing is ever sent twice: before each request the idle connection is checked and
+    reopened if the server closed it; a request that then fails without an answer (the server
+    closed the connection at that very moment, or died) raises `ServiceError` with status 0.
     """
 
     def __init__(self, url: str, timeout: float) -> None:
@@ -98,53 +104,113 @@ class _Connection:
         self.url = url
         self._base = parts.path.rstrip("/")
         self._host = parts.hostname
-        self._port = parts.port
         self._https = parts.scheme == "https"
+        self._port = parts.port or (443 if self._https else 80)
+        self._host_header = parts.netloc.rsplit("@", 1)[-1]
         self._timeout = timeout
-        self._conn: http.client.HTTPConnection | None = None
+        self._sock: socket.socket | None = None
+        self._reader: Any = None
         self._lock = threading.Lock()
 
-    def _open(self) -> http.client.HTTPConnection:
-        kind = http.client.HTTPSConnection if self._https else http.client.HTTPConnection
-        conn = kind(self._host, self._port, timeout=self._timeout)
-        conn.connect()
-        conn.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        return conn
+    def _open(self) -> socket.socket:
+        sock = socket.create_connection((self._host, self._port), timeout=self._timeout)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if self._https:
+            sock = ssl.create_default_context().wrap_socket(sock, server_hostname=self._host)
+        self._sock, self._reader = sock, sock.makefile("rb", buffering=65_536)
+        return sock
 
-    def _usable(self) -> http.client.HTTPConnection:
-        conn = self._conn
-        if conn is not None and conn.sock is not None:
+    def _usable(self) -> socket.socket:
+        sock = self._sock
+        if sock is not None:
             poller = select.poll()  # not select(): it fails for descriptors ≥ 1024
-            poller.register(conn.sock, select.POLLIN)
+            poller.register(sock, select.POLLIN)
             if not poller.poll(0):  # nothing pending: still open
-                return conn
-            conn.close()  # readable while idle: the server closed it
-        self._conn = self._open()
-        return self._conn
+                return sock
+            self._close()  # readable while idle: the server closed it
+        return self._open()
 
     def request(self, method: str, path: str, body: bytes | None) -> tuple[int, bytes]:
-        headers = {"content-type": "application/json"} if body is not None else {}
+        head = [f"{method} {self._base + path} HTTP/1.1", f"host: {self._host_header}"]
+        if body is not None:
+            head += ["content-type: application/json", f"content-length: {len(body)}"]
+        message = ("\r\n".join(head) + "\r\n\r\n").encode("latin-1") + (body or b"")
         with self._lock:
             try:
-                conn = self._usable()
-                conn.request(method, self._base + path, body=body, headers=headers)
-                response = conn.getresponse()
-                data = response.read()
-            except (OSError, http.client.HTTPException) as exc:
+                self._usable().sendall(message)
+                status, data, will_close = self._response(method)
+            except (OSError, ValueError) as exc:
                 self._close()
                 raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: "
                                       f"{exc}", "url") from exc
             except BaseException:  # e.g. KeyboardInterrupt mid-request: the stream is unusable
                 self._close()
                 raise
-            if response.will_close:
+            if will_close:
                 self._close()
-            return response.status, data
+            return status, data
+
+    def _line(self) -> bytes:
+        line = self._reader.readline(MAX_LINE + 1)
+        if not line:
+            raise ConnectionError("the server closed the connection without an answer")
+        if len(line) > MAX_LINE or not line.endswith(b"\r\n"):
+            raise ConnectionError("malformed HTTP response: a line too long or cut off")
+        return line[:-2]
+
+    def _response(self, method: str) -> tuple[int, bytes, bool]:
+        """`(status, body, whether the server closes the connection)`."""
+        version, _, rest = self._line().partition(b" ")
+        code = rest[:3]
+        if not version.startswith(b"HTTP/1.") or len(code) != 3 or not code.isdigit():
+            raise ConnectionError(f"malformed HTTP status line: {version + b' ' + rest!r:.80}")
+        status = int(code)
+        headers: dict[bytes, bytes] = {}
+        while line := self._line():
+            name, sep, value = line.partition(b":")
+            if not sep or len(headers) >= MAX_HEADERS:
+                raise ConnectionError(f"malformed HTTP header: {line!r:.80}")
+            headers[name.strip().lower()] = value.strip()
+        connection = headers.get(b"connection", b"").lower()
+        will_close = connection == b"close" or (version == b"HTTP/1.0"
+                                                 and connection != b"keep-alive")
+        if method == "HEAD" or status in (204, 304) or 100 <= status < 200:
+            return status, b"", will_close
+        if headers.get(b"transfer-encoding", b"").lower() == b"chunked":
+            return status, self._chunked(), will_close
+        length = headers.get(b"content-length")
+        if length is None:
+            return status, self._reader.read(), True  # ended by the close
+        if not length.isdigit():
+            raise ConnectionError(f"malformed content-length: {length!r:.40}")
+        data = self._reader.read(int(length))
+        if len(data) != int(length):
+            raise ConnectionError("the server closed the connection mid-answer")
+        return status, data, will_close
+
+    def _chunked(self) -> bytes:
+        chunks = []
+        while True:
+            size_text = self._line().split(b";", 1)[0].strip()
+            try:
+                size = int(size_text, 16)
+            except ValueError:
+                raise ConnectionError(f"malformed chunk size: {size_text!r:.40}") from None
+            if size == 0:
+                while self._line():  # trailers
+                    pass
+                return b"".join(chunks)
+            chunk = self._reader.read(size)
+            if len(chunk) != size or self._reader.read(2) != b"\r\n":
+                raise ConnectionError("the server closed the connection mid-chunk")
+            chunks.append(chunk)
 
     def _close(self) -> None:
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+        for part in (self._reader, self._sock):
+            if part is not None:
+                with contextlib.suppress(OSError):
+                    part.close()
+        self._sock = self._reader = None
 
     def close(self) -> None:
         with self._lock:

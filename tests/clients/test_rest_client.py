@@ -95,3 +95,106 @@ def test_a_connection_on_a_descriptor_above_1024_is_checked_too(server):
         for fd in fillers:
             os.close(fd)
         resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+
+
+class ScriptedServer:
+    """Answers each request, on one connection, with the next of the given raw responses,
+    then closes the connection."""
+
+    def __init__(self, *responses: bytes) -> None:
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen()
+        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.requests: list[bytes] = []
+        self.responses = list(responses)
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        conn, _ = self.sock.accept()
+        with conn:
+            data = b""
+            for response in self.responses:
+                while b"\r\n\r\n" not in data:
+                    data += conn.recv(65536)
+                head, _, data = data.partition(b"\r\n\r\n")
+                length = next((int(h.split(b":")[1]) for h in head.split(b"\r\n")
+                               if h.lower().startswith(b"content-length:")), 0)
+                while len(data) < length:
+                    data += conn.recv(65536)
+                self.requests.append(head + b"\r\n\r\n" + data[:length])
+                data = data[length:]
+                conn.sendall(response)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+OK_BODY = b'{"status": "ok", "version": "test"}'
+
+
+@pytest.mark.parametrize("response", [
+    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY,
+    b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n"
+    b"5\r\n" + OK_BODY[:5] + b"\r\n1e;ext=1\r\n" + OK_BODY[5:] + b"\r\n0\r\nx-trailer: 1\r\n\r\n",
+    b"HTTP/1.0 200 OK\r\nContent-Type: application/json\r\n\r\n" + OK_BODY,  # ends at close
+], ids=["content-length", "chunked", "until-close"])
+def test_responses_are_read_by_length_chunks_or_close(response):
+    srv = ScriptedServer(response)
+    try:
+        with RestClient(srv.url) as client:
+            assert client.healthz() == {"status": "ok", "version": "test"}
+    finally:
+        srv.close()
+    assert srv.requests[0].startswith(b"GET /healthz HTTP/1.1\r\n")
+
+
+def test_keep_alive_serves_several_requests_on_one_connection_and_sends_bodies():
+    ok = b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY
+    srv = ScriptedServer(ok, b"HTTP/1.1 204 No Content\r\n\r\n", ok)
+    try:
+        with RestClient(srv.url + "/base") as client:
+            assert client.plan({"t": 0.0})["status"] == "ok"
+            assert client.delete_session("s1") is None
+            assert client.healthz()["status"] == "ok"
+    finally:
+        srv.close()
+    first, second, third = srv.requests
+    assert first.startswith(b"POST /base/v1/plan HTTP/1.1\r\n")
+    assert b"content-type: application/json" in first and first.endswith(b',"smoothing":true}')
+    assert second.startswith(b"DELETE /base/v1/sessions/s1 HTTP/1.1\r\n")
+    assert third.startswith(b"GET /base/healthz HTTP/1.1\r\n")
+
+
+def test_an_error_status_raises_service_error_with_the_status_and_the_field():
+    body = b'{"status": 422, "detail": "observation.t: must be finite", ' \
+           b'"field": "observation.t", "errors": []}'
+    srv = ScriptedServer(b"HTTP/1.1 422 Unprocessable Entity\r\ncontent-length: "
+                         + str(len(body)).encode() + b"\r\n\r\n" + body)
+    try:
+        with RestClient(srv.url) as client, pytest.raises(ServiceError) as err:
+            client.plan({"t": 0.0})
+    finally:
+        srv.close()
+    assert err.value.status == 422 and err.value.field == "observation.t"
+
+
+@pytest.mark.parametrize("response", [
+    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY[:10],  # closed mid-answer
+    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n5\r\n{\"st",  # mid-chunk
+    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\nzz\r\n",  # not a chunk size
+    b"SMTP ready\r\n\r\n",  # not HTTP
+    b"HTTP/1.1 200 OK\r\nno colon here\r\n\r\n",
+    b"HTTP/1.1 200 OK\r\ncontent-length: -3\r\n\r\n",
+    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n",  # closed within the headers
+    b"",  # closed without a word
+], ids=["short-body", "short-chunk", "bad-chunk-size", "not-http", "bad-header",
+        "bad-length", "cut-headers", "nothing"])
+def test_a_broken_answer_raises_service_error_with_status_0(response):
+    srv = ScriptedServer(response)
+    try:
+        with RestClient(srv.url) as client, pytest.raises(ServiceError) as err:
+            client.healthz()
+    finally:
+        srv.close()
+    assert err.value.status == 0 and err.value.field == "url"
