@@ -224,6 +224,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         service = PlanningService(settings)
+        service.pool.use_loop(asyncio.get_running_loop())  # results read where REST awaits
         await asyncio.to_thread(service.start)
         node = None
         try:

@@ -11,10 +11,14 @@ document (JSON bytes, encoded in the worker) or, when the deadline passes first 
 fails, to the caller's fallback. A worker whose plan was abandoned finishes it (its result is
 dropped) and is then reused. `workers=0` plans in one thread of this process instead (for
 comparison: that is what starves the transports).
+
+Results are read by a thread of the pool's own, or, after `use_loop`, by the service's event
+loop (the service does this: it saves one thread hand-off per plan).
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import heapq
 import itertools
@@ -173,8 +177,15 @@ class PlanPool:
         self._inline_state = _WorkerState()
         self._wake_r: Connection | None = None
         self._wake_w: Connection | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._watched: dict[int, _Worker] = {}  # descriptors the loop reads: their workers
 
     # Life cycle -----------------------------------------------------------------------------
+
+    def use_loop(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Read the workers' results in `loop` (call before `start`) rather than in a thread
+        of the pool's own: one thread hand-off less per plan, for callers in that loop."""
+        self._loop = loop
 
     def start(self, warm_up: tuple[PlannerSpec, Observation] | None = None) -> None:
         """Start the workers; with `warm_up`, plan it once on each (so none starts cold)."""
@@ -183,8 +194,12 @@ class PlanPool:
         else:
             self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
             self._workers = [_Worker(self._ctx, self.niceness) for _ in range(self.n_workers)]
-            self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
-                                                  name="hopeplan-pool-reader"))
+            if self._loop is not None:
+                for w in self._workers:
+                    self._loop.call_soon_threadsafe(self._watch, w)
+            else:
+                self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
+                                                      name="hopeplan-pool-reader"))
         self._threads.append(threading.Thread(target=self._deadline_loop, daemon=True,
                                               name="hopeplan-pool-deadlines"))
         for t in self._threads:
@@ -211,6 +226,7 @@ class PlanPool:
             self._cond.notify_all()
         for job in jobs:
             self._finish(job, None, "the service is stopping")
+        self._unwatch_all()  # before the workers exit: their ends are no failures to read
         for w in self._workers:
             w.send(None)
         if self._wake_w is not None:
@@ -374,31 +390,86 @@ class PlanPool:
             for conn in wait([*conns, wake], timeout=1.0):
                 if conn is wake:
                     return
-                worker = conns[conn]
-                try:
-                    job_id, ok, payload = conn.recv()
-                except (EOFError, OSError):
-                    self._replace(worker)
-                    continue
-                with self._lock:
-                    job = worker.busy
-                    worker.busy = None
-                    if not self._closed:
-                        self._pump(worker)
-                if job is not None and job.job_id == job_id:
-                    self._reply(job, ok, payload)
+                self._receive(conns[conn])
+
+    def _receive(self, worker: _Worker) -> None:
+        """A worker's result is ready: resolve its job, give it the next one."""
+        try:
+            job_id, ok, payload = worker.conn.recv()
+        except (EOFError, OSError):
+            self._replace(worker)
+            return
+        with self._lock:
+            job = worker.busy
+            worker.busy = None
+            if not self._closed:
+                self._pump(worker)
+        if job is not None and job.job_id == job_id:
+            self._reply(job, ok, payload)
+
+    def _watch(self, worker: _Worker) -> None:
+        """Have the loop read `worker`'s results (in the loop's thread)."""
+        loop = self._loop
+        with self._lock:
+            if loop is None or self._closed or worker not in self._workers:
+                return
+        fd = worker.conn.fileno()
+        self._watched[fd] = worker
+        loop.add_reader(fd, self._on_readable, fd)
+        # Some loops (uvloop) make a watched descriptor non-blocking. The pipe must stay
+        # blocking: a result is read whole once its first bytes arrive, and a job is sent
+        # whole even when it is larger than the pipe's buffer.
+        os.set_blocking(fd, True)
+
+    def _on_readable(self, fd: int) -> None:
+        worker = self._watched.get(fd)
+        if worker is not None:
+            self._receive(worker)
+
+    def _unwatch(self, fd: int) -> None:
+        if self._loop is not None and self._watched.pop(fd, None) is not None:
+            self._loop.remove_reader(fd)
+
+    def _unwatch_all(self) -> None:
+        """Stop the loop reading (from any thread; waits for the loop up to 1 s)."""
+        loop = self._loop
+        if loop is None or not self._watched:
+            return
+        done = threading.Event()
+
+        def unwatch() -> None:
+            for fd in list(self._watched):
+                self._unwatch(fd)
+            done.set()
+
+        try:
+            running_here = asyncio.get_running_loop() is loop
+        except RuntimeError:
+            running_here = False
+        if running_here:
+            unwatch()
+            return
+        with contextlib.suppress(RuntimeError):  # the loop is closed: nothing reads anyway
+            loop.call_soon_threadsafe(unwatch)
+            done.wait(1.0)
 
     def _replace(self, dead: _Worker) -> None:
         """A worker died: fail its job, start another in its place (sessions rebuild there)."""
-        log.error("planning worker %s exited with %s", dead.process.pid, dead.process.exitcode)
+        for fd, w in list(self._watched.items()):  # the loop's thread, when it reads
+            if w is dead:
+                self._unwatch(fd)
         with self._lock:
             if self._closed:
-                return
+                return  # told to stop: not a failure
+            log.error("planning worker %s exited with %s", dead.process.pid,
+                      dead.process.exitcode)
             job, dead.busy = dead.busy, None
             fresh = _Worker(self._ctx, self.niceness)
             fresh.queue, fresh.pinned = dead.queue, dead.pinned
             self._workers[self._workers.index(dead)] = fresh
             self._pump(fresh)
+        if self._loop is not None:
+            self._watch(fresh)  # in the loop's thread: only the loop replaces workers then
         dead.conn.close()
         if job is not None:
             self._finish(job, None, "the planning worker failed")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import os
+import threading
 import time
 from concurrent.futures import Future
 from types import SimpleNamespace
@@ -86,11 +87,38 @@ def test_braking_fallback_is_the_planners_own():
     assert braking_plan(cfg, obs, float("inf"), "x", 1.0)["hidden"] == {"lower": None}
 
 
-def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile():
+@pytest.fixture(params=[None, "asyncio", "uvloop"])
+def reader_loop(request):
+    """Where the pool reads results: its own thread (None), or an event loop (in a thread of
+    its own here, as the service's is to the pool)."""
+    if request.param is None:
+        yield None
+        return
+    if request.param == "uvloop":
+        uvloop = pytest.importorskip("uvloop")
+        loop = uvloop.new_event_loop()
+    else:
+        loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    yield loop
+    loop.call_soon_threadsafe(loop.stop)
+    thread.join(5.0)
+    loop.close()
+
+
+def _pool(workers: int, loop) -> PlanPool:
+    pool = PlanPool(workers)
+    if loop is not None:
+        pool.use_loop(loop)
+    return pool
+
+
+def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_loop):
     spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"},
                         False)
     obs = Observation(0.0, EgoState(0.0, 10.0))
-    pool = PlanPool(1)
+    pool = _pool(1, reader_loop)
     pool.start(warm_up=(spec, obs))
     try:
         ok = orjson.loads(pool.plan(spec, obs, None, 30.0, lambda r: b"{}").result())
@@ -123,6 +151,25 @@ def test_pool_workers_plan_at_low_priority_as_batch_processes():
             time.sleep(0.05)  # the child sets it as it starts
         assert os.sched_getscheduler(pid) == os.SCHED_BATCH
         assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 5
+    finally:
+        pool.close()
+
+
+def test_pool_results_larger_than_the_pipe_arrive_whole(reader_loop):
+    """A PLAN of 4801 samples (~0.26 MB of JSON, more than the pipe's socket buffer of
+    ~0.21 MB) is read whole, whatever the loop does to the pipe's descriptor, and the pipe
+    still carries the next job and result."""
+    spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8, "horizon": 24.0,
+                                        "dt_out": 0.005, "qp_dt": 0.1},
+                        {"kind": "crest"}, False)
+    obs = Observation(0.0, EgoState(0.0, 10.0))
+    pool = _pool(1, reader_loop)
+    pool.start()
+    try:
+        for _ in range(2):
+            body = pool.plan(spec, obs, None, 60.0, lambda r: r.encode()).result(timeout=60.0)
+            doc = orjson.loads(body)
+            assert len(body) > 250_000 and len(doc["trajectory"]["t"]) == 4801
     finally:
         pool.close()
 
