@@ -25,7 +25,10 @@ import itertools
 import logging
 import multiprocessing
 import os
+import pickle
 import signal
+import socket
+import struct
 import threading
 import time
 from collections import OrderedDict, deque
@@ -45,6 +48,8 @@ from service.errors import InvalidInput, ServiceError, Unavailable
 log = logging.getLogger("hopeplan.workers")
 
 PLANNER_CACHE = 16
+_FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
+_BIG_FRAME = struct.Struct("!Q")
 
 
 def encode(doc: dict[str, Any]) -> bytes:
@@ -150,6 +155,8 @@ class _Worker:
         self.busy: _Job | None = None
         self.queue: deque[_Job] = deque()
         self.pinned = 0
+        self.inbox = bytearray()  # bytes read by the event loop, not yet a whole message
+        self.reader: socket.socket | None = None  # the loop's handle on `conn`, when watched
 
     def send(self, msg: Any) -> None:
         with contextlib.suppress(OSError, ValueError):
@@ -195,8 +202,16 @@ class PlanPool:
             self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
             self._workers = [_Worker(self._ctx, self.niceness) for _ in range(self.n_workers)]
             if self._loop is not None:
-                for w in self._workers:
-                    self._loop.call_soon_threadsafe(self._watch, w)
+                watched = threading.Event()
+
+                def watch_all() -> None:
+                    for w in self._workers:
+                        self._watch(w)
+                    watched.set()
+
+                self._loop.call_soon_threadsafe(watch_all)
+                if not watched.wait(30.0):
+                    raise RuntimeError("the event loop did not take the planning workers")
             else:
                 self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
                                                       name="hopeplan-pool-reader"))
@@ -393,12 +408,17 @@ class PlanPool:
                 self._receive(conns[conn])
 
     def _receive(self, worker: _Worker) -> None:
-        """A worker's result is ready: resolve its job, give it the next one."""
+        """A worker's result is ready (its pool's reader thread): take it."""
         try:
-            job_id, ok, payload = worker.conn.recv()
+            msg = worker.conn.recv()
         except (EOFError, OSError):
             self._replace(worker)
             return
+        self._deliver(worker, msg)
+
+    def _deliver(self, worker: _Worker, msg: tuple[int, bool, Any]) -> None:
+        """Resolve the worker's job with its result, give it the next one."""
+        job_id, ok, payload = msg
         with self._lock:
             job = worker.busy
             worker.busy = None
@@ -407,39 +427,75 @@ class PlanPool:
         if job is not None and job.job_id == job_id:
             self._reply(job, ok, payload)
 
+    # The event loop as the reader ------------------------------------------------------------
+    #
+    # The loop never blocks on a worker: it reads what is there (MSG_DONTWAIT) into the
+    # worker's inbox and takes each whole message (the framing of `Connection.send`: a 4-byte
+    # big-endian length, or -1 and an 8-byte one, then the pickle). A result over 16 KiB comes
+    # in two writes, and a worker (low priority) may be descheduled between them.
+
     def _watch(self, worker: _Worker) -> None:
         """Have the loop read `worker`'s results (in the loop's thread)."""
         loop = self._loop
-        with self._lock:
+        with self._lock:  # sends happen under it: none sees the descriptor non-blocking
             if loop is None or self._closed or worker not in self._workers:
                 return
-        fd = worker.conn.fileno()
-        self._watched[fd] = worker
-        loop.add_reader(fd, self._on_readable, fd)
-        # Some loops (uvloop) make a watched descriptor non-blocking. The pipe must stay
-        # blocking: a result is read whole once its first bytes arrive, and a job is sent
-        # whole even when it is larger than the pipe's buffer.
-        os.set_blocking(fd, True)
+            reader = socket.socket(fileno=os.dup(worker.conn.fileno()))
+            worker.reader = reader
+            self._watched[reader.fileno()] = worker
+            loop.add_reader(reader.fileno(), self._on_readable, reader.fileno())
+            # Some loops (uvloop) make a watched descriptor non-blocking, and with it the
+            # connection it shares its open file with: sends must stay blocking (whole).
+            os.set_blocking(reader.fileno(), True)
 
     def _on_readable(self, fd: int) -> None:
         worker = self._watched.get(fd)
-        if worker is not None:
-            self._receive(worker)
+        if worker is None or worker.reader is None:
+            return
+        try:
+            data = worker.reader.recv(1 << 20, socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:  # the worker is gone
+            self._replace(worker)
+            return
+        inbox = worker.inbox
+        inbox += data
+        while len(inbox) >= 4:
+            (size,) = _FRAME.unpack_from(inbox)
+            head = 4
+            if size == -1:
+                if len(inbox) < 12:
+                    break
+                (size,) = _BIG_FRAME.unpack_from(inbox, 4)
+                head = 12
+            if len(inbox) < head + size:
+                break
+            msg = pickle.loads(inbox[head:head + size])
+            del inbox[:head + size]
+            self._deliver(worker, msg)
 
-    def _unwatch(self, fd: int) -> None:
-        if self._loop is not None and self._watched.pop(fd, None) is not None:
-            self._loop.remove_reader(fd)
+    def _unwatch(self, worker: _Worker) -> None:
+        """Stop reading `worker` (in the loop's thread)."""
+        reader, worker.reader = worker.reader, None
+        if reader is None or self._loop is None:
+            return
+        self._watched.pop(reader.fileno(), None)
+        self._loop.remove_reader(reader.fileno())
+        reader.close()
 
     def _unwatch_all(self) -> None:
-        """Stop the loop reading (from any thread; waits for the loop up to 1 s)."""
+        """Stop the loop reading, through the loop (waits for it up to 5 s)."""
         loop = self._loop
-        if loop is None or not self._watched:
+        if loop is None:
             return
         done = threading.Event()
 
         def unwatch() -> None:
-            for fd in list(self._watched):
-                self._unwatch(fd)
+            for w in list(self._watched.values()):
+                self._unwatch(w)
             done.set()
 
         try:
@@ -449,15 +505,16 @@ class PlanPool:
         if running_here:
             unwatch()
             return
-        with contextlib.suppress(RuntimeError):  # the loop is closed: nothing reads anyway
+        try:
             loop.call_soon_threadsafe(unwatch)
-            done.wait(1.0)
+        except RuntimeError:  # the loop is closed: it reads nothing
+            return
+        if not done.wait(5.0):
+            log.error("the event loop did not stop reading the planning workers")
 
     def _replace(self, dead: _Worker) -> None:
         """A worker died: fail its job, start another in its place (sessions rebuild there)."""
-        for fd, w in list(self._watched.items()):  # the loop's thread, when it reads
-            if w is dead:
-                self._unwatch(fd)
+        self._unwatch(dead)  # in the loop's thread, when the loop reads
         with self._lock:
             if self._closed:
                 return  # told to stop: not a failure

@@ -13,7 +13,7 @@ Key expressions under the prefix `P` (default `hopeplan`):
 
 Error replies and documents are the REST error documents (`status` is the HTTP code).
 Each queryable and the subscriber is drained by its own thread; plans run in the service's
-workers and are answered from their completion callbacks.
+workers and are answered, once done, from a reply thread.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import logging
 import re
 import threading
 from collections.abc import Callable, Iterable
-from concurrent.futures import Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import zenoh
@@ -73,6 +73,10 @@ class ZenohNode:
         self._declared: list[Any] = []
         self._threads: list[threading.Thread] = []
         self._token: zenoh.LivelinessToken | None = None
+        # Replies and publications of finished plans leave from a thread of their own: the
+        # futures resolve in the service's event loop, which a congested Zenoh peer (whose
+        # replies block) must not hold up.
+        self._replies = ThreadPoolExecutor(1, thread_name_prefix="hopeplan-zenoh-reply")
 
     # Life cycle -----------------------------------------------------------------------------
 
@@ -108,6 +112,7 @@ class ZenohNode:
                 entity.undeclare()
         for thread in self._threads:
             thread.join(5.0)
+        self._replies.shutdown(wait=True)
         self._session.close()
         for thread in self._threads:
             thread.join(1.0)
@@ -150,7 +155,12 @@ class ZenohNode:
         if isinstance(result, bytes):
             self._reply(query, key, result)
             return
-        result.add_done_callback(lambda f: self._reply_future(query, key, f))
+        result.add_done_callback(lambda f: self._later(self._reply_future, query, key, f))
+
+    def _later(self, fn: Callable[..., None], *args: Any) -> None:
+        """`fn(*args)` on the reply thread; nothing once the node has closed."""
+        with contextlib.suppress(RuntimeError):
+            self._replies.submit(fn, *args)
 
     def _reply_future(self, query: zenoh.Query, key: str, future: Future[Any]) -> None:
         try:
@@ -231,7 +241,7 @@ class ZenohNode:
         except ServiceError as exc:
             self._put(f"{head}/error", _error_body(exc))
             return
-        future.add_done_callback(lambda f: self._publish_plan(f"{head}/plan", f))
+        future.add_done_callback(lambda f: self._later(self._publish_plan, f"{head}/plan", f))
 
     def _publish_plan(self, key: str, future: Future[bytes]) -> None:
         try:

@@ -5,8 +5,12 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import os
+import pickle
+import socket
+import struct
 import threading
 import time
+from collections import deque
 from concurrent.futures import Future
 from types import SimpleNamespace
 
@@ -23,7 +27,7 @@ from service.fallback import braking_plan
 from service.main import settings_from_args
 from service.schemas import ConfigIn
 from service.settings import Settings
-from service.workers import PlanPool
+from service.workers import PlanPool, _Job, _Worker
 
 
 def test_settings_read_hopeplan_environment_variables():
@@ -150,7 +154,8 @@ def test_pool_workers_plan_at_low_priority_as_batch_processes():
         while os.sched_getscheduler(pid) != os.SCHED_BATCH and time.monotonic() < end:
             time.sleep(0.05)  # the child sets it as it starts
         assert os.sched_getscheduler(pid) == os.SCHED_BATCH
-        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 5
+        assert os.getpriority(os.PRIO_PROCESS, pid) == min(
+            19, os.getpriority(os.PRIO_PROCESS, 0) + 5)
     finally:
         pool.close()
 
@@ -172,6 +177,38 @@ def test_pool_results_larger_than_the_pipe_arrive_whole(reader_loop):
             assert len(body) > 250_000 and len(doc["trajectory"]["t"]) == 4801
     finally:
         pool.close()
+
+
+def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
+    """A result over 16 KiB is written in two parts, and a worker may be descheduled between
+    them: the loop reads what is there and returns, and takes the message once it is whole."""
+    pool = PlanPool(1)
+    pool.use_loop(asyncio.new_event_loop())  # not running: only its bookkeeping is used
+    ours, theirs = socket.socketpair()
+    worker = _Worker.__new__(_Worker)  # no process: this test writes its side
+    worker.queue, worker.pinned, worker.inbox, worker.reader = deque(), 0, bytearray(), ours
+    job = _Job(7, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
+    worker.busy = job
+    pool._workers = [worker]
+    pool._watched[ours.fileno()] = worker
+    msg = pickle.dumps((7, True, b"x" * 50_000))
+    frame = struct.pack("!i", len(msg)) + msg
+    try:
+        for piece in (frame[:2], frame[2:4], frame[4:30_000], frame[30_000:]):
+            assert not job.future.done()
+            theirs.sendall(piece)
+            for _ in range(2):  # the second time nothing is pending
+                reading = threading.Thread(target=pool._on_readable, args=(ours.fileno(),),
+                                           daemon=True)
+                reading.start()
+                reading.join(2.0)
+                assert not reading.is_alive(), "the loop's read blocked"
+        assert job.future.result(timeout=1.0) == b"x" * 50_000
+        assert not worker.inbox and worker.busy is None
+    finally:
+        ours.close()
+        theirs.close()
+        pool._loop.close()
 
 
 def test_pool_deadline_gives_the_fallback_in_time():
