@@ -14,6 +14,7 @@ import contextlib
 import importlib.util
 import json
 import os
+import re
 import select
 import shlex
 import shutil
@@ -82,6 +83,9 @@ def _encode(doc: Any) -> bytes:
 
 MAX_LINE = 65_536  # bytes of a status or header line
 MAX_HEADERS = 100
+MAX_BODY = 64 << 20  # bytes of an answer (a PLAN is well under 1 MB)
+_UNSAFE = re.compile(r"[\x00-\x20\x7f-\U0010ffff]")  # not in a request line, unquoted
+_HEX = re.compile(rb"[0-9a-fA-F]{1,16}")
 
 
 class _Connection:
@@ -117,7 +121,7 @@ class _Connection:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         if self._https:
             sock = ssl.create_default_context().wrap_socket(sock, server_hostname=self._host)
-        self._sock, self._reader = sock, sock.makefile("rb", buffering=65_536)
+        self._sock = sock
         return sock
 
     def _usable(self) -> socket.socket:
@@ -131,13 +135,16 @@ class _Connection:
         return self._open()
 
     def request(self, method: str, path: str, body: bytes | None) -> tuple[int, bytes]:
-        head = [f"{method} {self._base + path} HTTP/1.1", f"host: {self._host_header}"]
-        if body is not None:
-            head += ["content-type: application/json", f"content-length: {len(body)}"]
-        message = ("\r\n".join(head) + "\r\n\r\n").encode("latin-1") + (body or b"")
         with self._lock:
             try:
-                self._usable().sendall(message)
+                message = self._message(method, self._base + path, body)
+                sock = self._usable()
+                # A reader per response: bytes past its end (none, from a sound server) are
+                # dropped with it, never taken for the next answer.
+                if self._reader is not None:
+                    self._reader.close()
+                self._reader = sock.makefile("rb", buffering=65_536)
+                sock.sendall(message)
                 status, data, will_close = self._response(method)
             except (OSError, ValueError) as exc:
                 self._close()
@@ -150,6 +157,14 @@ class _Connection:
                 self._close()
             return status, data
 
+    def _message(self, method: str, target: str, body: bytes | None) -> bytes:
+        if _UNSAFE.search(target):
+            raise ValueError(f"the path {target!r} holds a space or a control character")
+        head = [f"{method} {target} HTTP/1.1", f"host: {self._host_header}"]
+        if body is not None:
+            head += ["content-type: application/json", f"content-length: {len(body)}"]
+        return ("\r\n".join(head) + "\r\n\r\n").encode("ascii") + (body or b"")
+
     def _line(self) -> bytes:
         line = self._reader.readline(MAX_LINE + 1)
         if not line:
@@ -160,42 +175,58 @@ class _Connection:
 
     def _response(self, method: str) -> tuple[int, bytes, bool]:
         """`(status, body, whether the server closes the connection)`."""
+        while True:
+            version, status, headers = self._head()
+            if not 100 <= status < 200 or status == 101:
+                break  # an interim answer (100 Continue, 103 Early Hints) is followed by one
+        connection = headers.get(b"connection", b"").lower()
+        will_close = connection == b"close" or (version == b"HTTP/1.0"
+                                                 and connection != b"keep-alive")
+        if method == "HEAD" or status in (204, 304) or 100 <= status < 200:
+            return status, b"", will_close
+        coding = headers.get(b"transfer-encoding")
+        if coding is not None:
+            if coding.lower() != b"chunked":
+                raise ConnectionError(f"unsupported transfer-encoding: {coding!r:.40}")
+            return status, self._chunked(), will_close
+        length = headers.get(b"content-length")
+        if length is None:  # ended by the close
+            data = self._reader.read(MAX_BODY + 1)
+            if len(data) > MAX_BODY:
+                raise ConnectionError(f"an answer over {MAX_BODY} bytes")
+            return status, data, True
+        if not length.isdigit() or int(length) > MAX_BODY:
+            raise ConnectionError(f"content-length {length!r:.40} is not a size up to "
+                                  f"{MAX_BODY} bytes")
+        data = self._reader.read(int(length))
+        if len(data) != int(length):
+            raise ConnectionError("the server closed the connection mid-answer")
+        return status, data, will_close
+
+    def _head(self) -> tuple[bytes, int, dict[bytes, bytes]]:
+        """A status line and its headers: `(version, status, headers by lower-case name)`."""
         version, _, rest = self._line().partition(b" ")
         code = rest[:3]
         if not version.startswith(b"HTTP/1.") or len(code) != 3 or not code.isdigit():
             raise ConnectionError(f"malformed HTTP status line: {version + b' ' + rest!r:.80}")
-        status = int(code)
         headers: dict[bytes, bytes] = {}
         while line := self._line():
             name, sep, value = line.partition(b":")
             if not sep or len(headers) >= MAX_HEADERS:
                 raise ConnectionError(f"malformed HTTP header: {line!r:.80}")
             headers[name.strip().lower()] = value.strip()
-        connection = headers.get(b"connection", b"").lower()
-        will_close = connection == b"close" or (version == b"HTTP/1.0"
-                                                 and connection != b"keep-alive")
-        if method == "HEAD" or status in (204, 304) or 100 <= status < 200:
-            return status, b"", will_close
-        if headers.get(b"transfer-encoding", b"").lower() == b"chunked":
-            return status, self._chunked(), will_close
-        length = headers.get(b"content-length")
-        if length is None:
-            return status, self._reader.read(), True  # ended by the close
-        if not length.isdigit():
-            raise ConnectionError(f"malformed content-length: {length!r:.40}")
-        data = self._reader.read(int(length))
-        if len(data) != int(length):
-            raise ConnectionError("the server closed the connection mid-answer")
-        return status, data, will_close
+        return version, int(code), headers
 
     def _chunked(self) -> bytes:
-        chunks = []
+        chunks, total = [], 0
         while True:
             size_text = self._line().split(b";", 1)[0].strip()
-            try:
-                size = int(size_text, 16)
-            except ValueError:
-                raise ConnectionError(f"malformed chunk size: {size_text!r:.40}") from None
+            if not _HEX.fullmatch(size_text):
+                raise ConnectionError(f"malformed chunk size: {size_text!r:.40}")
+            size = int(size_text, 16)
+            total += size
+            if total > MAX_BODY:
+                raise ConnectionError(f"an answer over {MAX_BODY} bytes")
             if size == 0:
                 while self._line():  # trailers
                     pass
@@ -215,6 +246,11 @@ class _Connection:
     def close(self) -> None:
         with self._lock:
             self._close()
+
+
+def _quote(session_id: str) -> str:
+    """A session id as one path segment (the service checks what it may be)."""
+    return urllib.parse.quote(session_id, safe="")
 
 
 class RestClient:
@@ -279,13 +315,13 @@ class RestClient:
         return self._call("POST", "/v1/sessions", body)
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
-        return self._call("POST", f"/v1/sessions/{session_id}/plan", observation)
+        return self._call("POST", f"/v1/sessions/{_quote(session_id)}/plan", observation)
 
     def session(self, session_id: str) -> Doc:
-        return self._call("GET", f"/v1/sessions/{session_id}")
+        return self._call("GET", f"/v1/sessions/{_quote(session_id)}")
 
     def delete_session(self, session_id: str) -> None:
-        self._call("DELETE", f"/v1/sessions/{session_id}")
+        self._call("DELETE", f"/v1/sessions/{_quote(session_id)}")
 
 
 class ServiceSession:

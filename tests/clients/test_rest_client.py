@@ -188,8 +188,11 @@ def test_an_error_status_raises_service_error_with_the_status_and_the_field():
     b"HTTP/1.1 200 OK\r\ncontent-length: -3\r\n\r\n",
     b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n",  # closed within the headers
     b"",  # closed without a word
+    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n-1\r\n",  # a negative size
+    b"HTTP/1.1 200 OK\r\ntransfer-encoding: gzip, chunked\r\n\r\n0\r\n\r\n",
+    b"HTTP/1.1 200 OK\r\ncontent-length: 99999999999999\r\n\r\n",  # not to be allocated
 ], ids=["short-body", "short-chunk", "bad-chunk-size", "not-http", "bad-header",
-        "bad-length", "cut-headers", "nothing"])
+        "bad-length", "cut-headers", "nothing", "negative-chunk", "gzip", "huge-length"])
 def test_a_broken_answer_raises_service_error_with_status_0(response):
     srv = ScriptedServer(response)
     try:
@@ -197,4 +200,34 @@ def test_a_broken_answer_raises_service_error_with_status_0(response):
             client.healthz()
     finally:
         srv.close()
+    assert err.value.status == 0 and err.value.field == "url"
+
+
+def test_interim_answers_are_skipped_and_bytes_past_an_answer_never_become_the_next():
+    ok = b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY
+    srv = ScriptedServer(b"HTTP/1.1 100 Continue\r\n\r\n" + ok + b"HTTP/1.1 418 junk\r\n\r\n",
+                         b"HTTP/1.1 304 Not Modified\r\ncontent-length: 35\r\n\r\n")
+    try:
+        with RestClient(srv.url) as client:
+            assert client.healthz() == {"status": "ok", "version": "test"}
+            # The junk after the first answer is dropped (or the connection refused as
+            # closed), so the second request reads its own answer: 304, without a body.
+            assert client._http.request("GET", "/healthz", None) == (304, b"")
+    finally:
+        srv.close()
+
+
+def test_session_ids_travel_as_one_quoted_path_segment_and_unsafe_paths_are_refused():
+    ok = b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY
+    srv = ScriptedServer(ok)
+    try:
+        with RestClient(srv.url) as client:
+            client.session("a b\r\nhost: x\r\n\r\nDELETE /v1/sessions/victim")
+            with pytest.raises(ServiceError) as err:
+                client._http.request("GET", "/v1/sessions/a b", None)
+    finally:
+        srv.close()
+    assert len(srv.requests) == 1 and srv.requests[0].startswith(
+        b"GET /v1/sessions/a%20b%0D%0Ahost%3A%20x%0D%0A%0D%0ADELETE%20%2Fv1%2Fsessions%2Fvictim "
+        b"HTTP/1.1\r\n")
     assert err.value.status == 0 and err.value.field == "url"

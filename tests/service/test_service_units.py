@@ -160,9 +160,9 @@ def test_pool_workers_plan_at_low_priority_as_batch_processes():
         pool.close()
 
 
-def test_pool_results_larger_than_the_pipe_arrive_whole(reader_loop):
-    """A PLAN of 4801 samples (~0.26 MB of JSON, more than the pipe's socket buffer of
-    ~0.21 MB) is read whole, whatever the loop does to the pipe's descriptor, and the pipe
+def test_pool_results_larger_than_the_socket_buffer_arrive_whole(reader_loop):
+    """A PLAN of 4801 samples (~0.26 MB of JSON, more than the worker connection's socket
+    buffer of ~0.21 MB) is read whole, whatever the loop does to its descriptor, and it
     still carries the next job and result."""
     spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8, "horizon": 24.0,
                                         "dt_out": 0.005, "qp_dt": 0.1},
