@@ -121,6 +121,7 @@ def _worker_main(conn: Connection, niceness: int) -> None:
     with contextlib.suppress(OSError, AttributeError):  # Linux only
         os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
     state = _WorkerState()
+    out = socket.socket(fileno=os.dup(conn.fileno()))
     while True:
         try:
             msg = conn.recv()
@@ -131,7 +132,19 @@ def _worker_main(conn: Connection, niceness: int) -> None:
         job_id, body = msg
         reply = state.handle(body)
         if reply is not None:
-            conn.send((job_id, *reply))
+            try:
+                send_whole(out, (job_id, *reply))
+            except OSError:
+                return
+
+
+def send_whole(sock: socket.socket, obj: Any) -> None:
+    """`Connection.send`'s message (length, pickle) in one write, not two: the reader gets it
+    whole at once, and a worker descheduled between two writes cannot delay a result."""
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    head = _FRAME.pack(len(data)) if len(data) <= 0x7FFFFFFF else \
+        _FRAME.pack(-1) + _BIG_FRAME.pack(len(data))
+    sock.sendall(head + data)
 
 
 @dataclass(eq=False)
@@ -431,8 +444,8 @@ class PlanPool:
     #
     # The loop never blocks on a worker: it reads what is there (MSG_DONTWAIT) into the
     # worker's inbox and takes each whole message (the framing of `Connection.send`: a 4-byte
-    # big-endian length, or -1 and an 8-byte one, then the pickle). A result over 16 KiB comes
-    # in two writes, and a worker (low priority) may be descheduled between them.
+    # big-endian length, or -1 and an 8-byte one, then the pickle). Workers write a result in
+    # one go (`send_whole`), but one larger than the socket's buffer still arrives in parts.
 
     def _watch(self, worker: _Worker) -> None:
         """Have the loop read `worker`'s results (in the loop's thread)."""
