@@ -215,16 +215,7 @@ class PlanPool:
             self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
             self._workers = [_Worker(self._ctx, self.niceness) for _ in range(self.n_workers)]
             if self._loop is not None:
-                watched = threading.Event()
-
-                def watch_all() -> None:
-                    for w in self._workers:
-                        self._watch(w)
-                    watched.set()
-
-                self._loop.call_soon_threadsafe(watch_all)
-                if not watched.wait(30.0):
-                    raise RuntimeError("the event loop did not take the planning workers")
+                self._watch_all(self._loop)
             else:
                 self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
                                                       name="hopeplan-pool-reader"))
@@ -447,6 +438,35 @@ class PlanPool:
     # big-endian length, or -1 and an 8-byte one, then the pickle). Workers write a result in
     # one go (`send_whole`), but one larger than the socket's buffer still arrives in parts.
 
+    def _watch_all(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Watch every worker, in the loop's thread; returns once done (or raises what went
+        wrong). From another thread the loop must be running."""
+        try:
+            here = asyncio.get_running_loop() is loop
+        except RuntimeError:
+            here = False
+        if here:
+            for w in self._workers:
+                self._watch(w)
+            return
+        done: Future[None] = Future()
+
+        def watch_all() -> None:
+            try:
+                for w in self._workers:
+                    self._watch(w)
+            except Exception as exc:
+                done.set_exception(exc)
+            else:
+                done.set_result(None)
+
+        loop.call_soon_threadsafe(watch_all)
+        try:
+            done.result(timeout=30.0)
+        except TimeoutError:
+            raise RuntimeError("the event loop did not take the planning workers (is it "
+                               "running?)") from None
+
     def _watch(self, worker: _Worker) -> None:
         """Have the loop read `worker`'s results (in the loop's thread)."""
         loop = self._loop
@@ -484,9 +504,22 @@ class PlanPool:
                     break
                 (size,) = _BIG_FRAME.unpack_from(inbox, 4)
                 head = 12
-            if len(inbox) < head + size:
-                break
-            msg = pickle.loads(inbox[head:head + size])
+            if size < 0 or len(inbox) < head + size:
+                if size >= 0:
+                    break  # the rest is still on its way
+                msg = None
+            else:
+                try:
+                    msg = pickle.loads(inbox[head:head + size])
+                except Exception:
+                    msg = None
+            if not (isinstance(msg, tuple) and len(msg) == 3):
+                # Only a broken worker writes this: it is stopped and replaced (its job
+                # gets the fallback), rather than left to jam its sessions.
+                log.error("planning worker %s sent a malformed result", worker.process.pid)
+                worker.process.terminate()
+                self._replace(worker)
+                return
             del inbox[:head + size]
             self._deliver(worker, msg)
 

@@ -211,6 +211,41 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
         pool._loop.close()
 
 
+@pytest.mark.parametrize("frame", [
+    struct.pack("!i", -5) + b"x" * 8,  # a length no sender writes
+    struct.pack("!i", 4) + b"junk",  # not a pickle
+    struct.pack("!i", len(pickle.dumps("?"))) + pickle.dumps("?"),  # not a result
+], ids=["bad-length", "bad-pickle", "not-a-result"])
+def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
+    """Its job gets the fallback at once and a fresh worker takes its place, instead of the
+    frame jamming the worker's sessions for good."""
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    pool = PlanPool(1)
+    pool.use_loop(loop)
+    ours, theirs = socket.socketpair()
+    worker = _Worker.__new__(_Worker)  # a worker whose side this test writes
+    worker.queue, worker.pinned, worker.inbox, worker.reader = deque(), 0, bytearray(), ours
+    worker.conn = SimpleNamespace(close=lambda: None)
+    worker.process = SimpleNamespace(pid=0, exitcode=None, terminate=lambda: None)
+    job = _Job(3, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
+    worker.busy = job
+    pool._workers = [worker]
+    pool._watched[ours.fileno()] = worker
+    try:
+        theirs.sendall(frame)
+        loop.call_soon_threadsafe(pool._on_readable, ours.fileno())
+        assert job.future.result(timeout=30.0) == b"the planning worker failed"
+        assert pool._workers[0] is not worker and pool._workers[0].process.is_alive()
+    finally:
+        pool.close()
+        theirs.close()
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5.0)
+        loop.close()
+
+
 def test_pool_deadline_gives_the_fallback_in_time():
     # A plan far larger than its 5 ms deadline (the largest tree the bounds allow, ~seconds).
     spec = planner_spec("contingency", {"levels": 8, "bins": 64, "samples": 256},
