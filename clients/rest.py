@@ -84,6 +84,7 @@ def _encode(doc: Any) -> bytes:
 MAX_LINE = 65_536  # bytes of a status or header line
 MAX_HEADERS = 100
 MAX_BODY = 64 << 20  # bytes of an answer (a PLAN is well under 1 MB)
+MAX_INTERIM = 10  # interim (1xx) answers before the answer
 _UNSAFE = re.compile(r"[\x00-\x20\x7f-\U0010ffff]")  # not in a request line, unquoted
 _HEX = re.compile(rb"[0-9a-fA-F]{1,16}")
 
@@ -110,7 +111,13 @@ class _Connection:
         self._host = parts.hostname
         self._https = parts.scheme == "https"
         self._port = parts.port or (443 if self._https else 80)
-        self._host_header = parts.netloc.rsplit("@", 1)[-1]
+        host = parts.netloc.rsplit("@", 1)[-1]
+        if not host.isascii():  # an internationalised name travels in its ASCII form
+            name = parts.hostname.encode("idna").decode("ascii")
+            host = name if parts.port is None else f"{name}:{parts.port}"
+        self._host_header = host
+        if _UNSAFE.search(self._base):
+            raise ValueError(f"the URL's path {parts.path!r} must be percent-encoded")
         self._timeout = timeout
         self._sock: socket.socket | None = None
         self._reader: Any = None
@@ -175,10 +182,14 @@ class _Connection:
 
     def _response(self, method: str) -> tuple[int, bytes, bool]:
         """`(status, body, whether the server closes the connection)`."""
-        while True:
+        for _ in range(MAX_INTERIM + 1):
             version, status, headers = self._head()
-            if not 100 <= status < 200 or status == 101:
+            if status == 101:
+                raise ConnectionError("the server switched protocols, unasked")
+            if not 100 <= status < 200:
                 break  # an interim answer (100 Continue, 103 Early Hints) is followed by one
+        else:
+            raise ConnectionError(f"more than {MAX_INTERIM} interim answers")
         connection = headers.get(b"connection", b"").lower()
         will_close = connection == b"close" or (version == b"HTTP/1.0"
                                                  and connection != b"keep-alive")

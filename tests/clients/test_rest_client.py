@@ -75,6 +75,15 @@ def test_no_answer_raises_service_error_with_status_0():
 def test_a_url_that_is_not_http_is_refused():
     with pytest.raises(ValueError, match="http"):
         RestClient("ftp://example.invalid")
+    with pytest.raises(ValueError, match="percent-encoded"):
+        RestClient("http://example.invalid/a b")
+
+
+def test_an_internationalised_host_name_is_sent_in_its_ascii_form():
+    conn = RestClient("http://bücher.example:8000/api")._http
+    assert conn._host_header == "xn--bcher-kva.example:8000"
+    assert conn._message("GET", "/api/healthz", None).startswith(
+        b"GET /api/healthz HTTP/1.1\r\nhost: xn--bcher-kva.example:8000\r\n")
 
 
 def test_a_connection_on_a_descriptor_above_1024_is_checked_too(server):
@@ -191,8 +200,11 @@ def test_an_error_status_raises_service_error_with_the_status_and_the_field():
     b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n-1\r\n",  # a negative size
     b"HTTP/1.1 200 OK\r\ntransfer-encoding: gzip, chunked\r\n\r\n0\r\n\r\n",
     b"HTTP/1.1 200 OK\r\ncontent-length: 99999999999999\r\n\r\n",  # not to be allocated
+    b"HTTP/1.1 101 Switching Protocols\r\n\r\n",  # never asked for
+    b"HTTP/1.1 100 Continue\r\n\r\n" * 11,  # interim answers without end
 ], ids=["short-body", "short-chunk", "bad-chunk-size", "not-http", "bad-header",
-        "bad-length", "cut-headers", "nothing", "negative-chunk", "gzip", "huge-length"])
+        "bad-length", "cut-headers", "nothing", "negative-chunk", "gzip", "huge-length",
+        "switching", "endless-interim"])
 def test_a_broken_answer_raises_service_error_with_status_0(response):
     srv = ScriptedServer(response)
     try:
@@ -210,8 +222,8 @@ def test_interim_answers_are_skipped_and_bytes_past_an_answer_never_become_the_n
     try:
         with RestClient(srv.url) as client:
             assert client.healthz() == {"status": "ok", "version": "test"}
-            # The junk after the first answer is dropped (or the connection refused as
-            # closed), so the second request reads its own answer: 304, without a body.
+            # The junk after the first answer arrives with it (one write, on loopback) and is
+            # dropped with its reader: the second request reads its own answer, a 304.
             assert client._http.request("GET", "/healthz", None) == (304, b"")
     finally:
         srv.close()
