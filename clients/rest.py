@@ -152,7 +152,7 @@ class _Connection:
                     self._reader.close()
                 self._reader = sock.makefile("rb", buffering=65_536)
                 sock.sendall(message)
-                status, data, will_close = self._response(method)
+                status, data, will_close = self._response()
             except (OSError, ValueError) as exc:
                 self._close()
                 raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: "
@@ -180,7 +180,7 @@ class _Connection:
             raise ConnectionError("malformed HTTP response: a line too long or cut off")
         return line[:-2]
 
-    def _response(self, method: str) -> tuple[int, bytes, bool]:
+    def _response(self) -> tuple[int, bytes, bool]:
         """`(status, body, whether the server closes the connection)`."""
         for _ in range(MAX_INTERIM + 1):
             version, status, headers = self._head()
@@ -193,7 +193,7 @@ class _Connection:
         connection = headers.get(b"connection", b"").lower()
         will_close = connection == b"close" or (version == b"HTTP/1.0"
                                                  and connection != b"keep-alive")
-        if method == "HEAD" or status in (204, 304) or 100 <= status < 200:
+        if status in (204, 304):  # no body (and the client sends no HEAD)
             return status, b"", will_close
         coding = headers.get(b"transfer-encoding")
         if coding is not None:
