@@ -138,6 +138,32 @@ def _worker_main(conn: Connection, niceness: int) -> None:
                 return
 
 
+def take_message(inbox: bytearray) -> Any:
+    """The first whole message of `inbox` in `send_whole`'s framing, removed from it; None
+    while it is not whole yet. Raises ValueError for bytes no sender writes."""
+    if len(inbox) < 4:
+        return None
+    (size,) = _FRAME.unpack_from(inbox)
+    head = 4
+    if size == -1:
+        if len(inbox) < 12:
+            return None
+        (size,) = _BIG_FRAME.unpack_from(inbox, 4)
+        head = 12
+    if size < 0:
+        raise ValueError(f"a message length of {size}")
+    if len(inbox) < head + size:
+        return None
+    try:
+        msg = pickle.loads(inbox[head:head + size])
+    except Exception as exc:
+        raise ValueError(f"not a pickle: {type(exc).__name__}") from None
+    if msg is None:
+        raise ValueError("an empty message")
+    del inbox[:head + size]
+    return msg
+
+
 def send_whole(sock: socket.socket, obj: Any) -> None:
     """`Connection.send`'s message (length, pickle) in one write, not two: the reader gets it
     whole at once, and a worker descheduled between two writes cannot delay a result."""
@@ -198,7 +224,6 @@ class PlanPool:
         self._wake_r: Connection | None = None
         self._wake_w: Connection | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._watched: dict[int, _Worker] = {}  # descriptors the loop reads: their workers
 
     # Life cycle -----------------------------------------------------------------------------
 
@@ -215,7 +240,7 @@ class PlanPool:
             self._wake_r, self._wake_w = self._ctx.Pipe(duplex=False)
             self._workers = [_Worker(self._ctx, self.niceness) for _ in range(self.n_workers)]
             if self._loop is not None:
-                self._watch_all(self._loop)
+                self._watch_all()
             else:
                 self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
                                                       name="hopeplan-pool-reader"))
@@ -438,31 +463,39 @@ class PlanPool:
     # big-endian length, or -1 and an 8-byte one, then the pickle). Workers write a result in
     # one go (`send_whole`), but one larger than the socket's buffer still arrives in parts.
 
-    def _watch_all(self, loop: asyncio.AbstractEventLoop) -> None:
-        """Watch every worker, in the loop's thread; returns once done (or raises what went
-        wrong). From another thread the loop must be running."""
+    def _in_loop(self, fn: Callable[[], None], timeout: float) -> None:
+        """`fn()` in the loop's thread, now if this is it, else through the (running) loop;
+        returns once it ran, raises what it raised, TimeoutError if the loop did not run it."""
+        loop = self._loop
+        if loop is None:
+            return
         try:
             here = asyncio.get_running_loop() is loop
         except RuntimeError:
             here = False
         if here:
-            for w in self._workers:
-                self._watch(w)
+            fn()
             return
         done: Future[None] = Future()
 
-        def watch_all() -> None:
+        def run() -> None:
             try:
-                for w in self._workers:
-                    self._watch(w)
+                fn()
             except Exception as exc:
                 done.set_exception(exc)
             else:
                 done.set_result(None)
 
-        loop.call_soon_threadsafe(watch_all)
+        loop.call_soon_threadsafe(run)  # RuntimeError if the loop is closed
+        done.result(timeout=timeout)
+
+    def _watch_all(self) -> None:
+        def watch() -> None:
+            for w in self._workers:
+                self._watch(w)
+
         try:
-            done.result(timeout=30.0)
+            self._in_loop(watch, 30.0)
         except TimeoutError:
             raise RuntimeError("the event loop did not take the planning workers (is it "
                                "running?)") from None
@@ -475,15 +508,13 @@ class PlanPool:
                 return
             reader = socket.socket(fileno=os.dup(worker.conn.fileno()))
             worker.reader = reader
-            self._watched[reader.fileno()] = worker
-            loop.add_reader(reader.fileno(), self._on_readable, reader.fileno())
+            loop.add_reader(reader.fileno(), self._on_readable, worker)
             # Some loops (uvloop) make a watched descriptor non-blocking, and with it the
             # connection it shares its open file with: sends must stay blocking (whole).
             os.set_blocking(reader.fileno(), True)
 
-    def _on_readable(self, fd: int) -> None:
-        worker = self._watched.get(fd)
-        if worker is None or worker.reader is None:
+    def _on_readable(self, worker: _Worker) -> None:
+        if worker.reader is None:
             return
         try:
             data = worker.reader.recv(1 << 20, socket.MSG_DONTWAIT)
@@ -494,33 +525,22 @@ class PlanPool:
         if not data:  # the worker is gone
             self._replace(worker)
             return
-        inbox = worker.inbox
-        inbox += data
-        while len(inbox) >= 4:
-            (size,) = _FRAME.unpack_from(inbox)
-            head = 4
-            if size == -1:
-                if len(inbox) < 12:
-                    break
-                (size,) = _BIG_FRAME.unpack_from(inbox, 4)
-                head = 12
-            if size < 0 or len(inbox) < head + size:
-                if size >= 0:
-                    break  # the rest is still on its way
-                msg = None
-            else:
-                try:
-                    msg = pickle.loads(inbox[head:head + size])
-                except Exception:
-                    msg = None
-            if not (isinstance(msg, tuple) and len(msg) == 3):
+        worker.inbox += data
+        while True:
+            try:
+                msg = take_message(worker.inbox)
+                if msg is not None and not (isinstance(msg, tuple) and len(msg) == 3):
+                    raise ValueError("not a result")
+            except ValueError as exc:
                 # Only a broken worker writes this: it is stopped and replaced (its job
                 # gets the fallback), rather than left to jam its sessions.
-                log.error("planning worker %s sent a malformed result", worker.process.pid)
+                log.error("planning worker %s sent a malformed result (%s)",
+                          worker.process.pid, exc)
                 worker.process.terminate()
                 self._replace(worker)
                 return
-            del inbox[:head + size]
+            if msg is None:
+                return
             self._deliver(worker, msg)
 
     def _unwatch(self, worker: _Worker) -> None:
@@ -528,34 +548,20 @@ class PlanPool:
         reader, worker.reader = worker.reader, None
         if reader is None or self._loop is None:
             return
-        self._watched.pop(reader.fileno(), None)
         self._loop.remove_reader(reader.fileno())
         reader.close()
 
     def _unwatch_all(self) -> None:
-        """Stop the loop reading, through the loop (waits for it up to 5 s)."""
-        loop = self._loop
-        if loop is None:
-            return
-        done = threading.Event()
-
+        """Stop the loop reading the workers (waits for the loop up to 5 s)."""
         def unwatch() -> None:
-            for w in list(self._watched.values()):
+            for w in self._workers:
                 self._unwatch(w)
-            done.set()
 
         try:
-            running_here = asyncio.get_running_loop() is loop
-        except RuntimeError:
-            running_here = False
-        if running_here:
-            unwatch()
-            return
-        try:
-            loop.call_soon_threadsafe(unwatch)
+            self._in_loop(unwatch, 5.0)
         except RuntimeError:  # the loop is closed: it reads nothing
-            return
-        if not done.wait(5.0):
+            pass
+        except TimeoutError:
             log.error("the event loop did not stop reading the planning workers")
 
     def _replace(self, dead: _Worker) -> None:

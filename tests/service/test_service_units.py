@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import multiprocessing
 import os
 import pickle
 import socket
@@ -27,7 +28,7 @@ from service.fallback import braking_plan
 from service.main import settings_from_args
 from service.schemas import ConfigIn
 from service.settings import Settings
-from service.workers import PlanPool, _Job, _Worker
+from service.workers import PlanPool, _Job, _Worker, send_whole, take_message
 
 
 def test_settings_read_hopeplan_environment_variables():
@@ -179,6 +180,31 @@ def test_pool_results_larger_than_the_socket_buffer_arrive_whole(reader_loop):
         pool.close()
 
 
+def test_send_whole_frames_what_take_message_and_connection_recv_read():
+    """The worker's framing is `Connection.send`'s: the pool's reader thread reads it with
+    `Connection.recv`, the loop with `take_message` (the 8-byte form included)."""
+    ours, theirs = multiprocessing.Pipe(duplex=True)
+    with socket.socket(fileno=os.dup(theirs.fileno())) as out:
+        send_whole(out, (1, True, b"x" * 70_000))
+        assert ours.recv() == (1, True, b"x" * 70_000)
+    ours.close()
+    theirs.close()
+    a, b = socket.socketpair()
+    with a, b:
+        send_whole(a, (2, False, ("field", "reason")))
+        inbox = bytearray(b.recv(1 << 16))
+    whole = bytes(inbox)
+    assert take_message(bytearray(whole[:3])) is None  # not even the length yet
+    assert take_message(bytearray(whole[:-1])) is None
+    assert take_message(inbox) == (2, False, ("field", "reason")) and not inbox
+    data = pickle.dumps((3, True, b""))
+    big = bytearray(struct.pack("!i", -1) + struct.pack("!Q", len(data)) + data + b"next")
+    assert take_message(big) == (3, True, b"") and big == b"next"
+    for broken in (struct.pack("!i", -5), struct.pack("!i", 4) + b"junk"):
+        with pytest.raises(ValueError):
+            take_message(bytearray(broken))
+
+
 def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
     """A result over 16 KiB is written in two parts, and a worker may be descheduled between
     them: the loop reads what is there and returns, and takes the message once it is whole."""
@@ -190,7 +216,6 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
     job = _Job(7, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
     worker.busy = job
     pool._workers = [worker]
-    pool._watched[ours.fileno()] = worker
     msg = pickle.dumps((7, True, b"x" * 50_000))
     frame = struct.pack("!i", len(msg)) + msg
     try:
@@ -198,7 +223,7 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
             assert not job.future.done()
             theirs.sendall(piece)
             for _ in range(2):  # the second time nothing is pending
-                reading = threading.Thread(target=pool._on_readable, args=(ours.fileno(),),
+                reading = threading.Thread(target=pool._on_readable, args=(worker,),
                                            daemon=True)
                 reading.start()
                 reading.join(2.0)
@@ -232,10 +257,9 @@ def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
     job = _Job(3, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
     worker.busy = job
     pool._workers = [worker]
-    pool._watched[ours.fileno()] = worker
     try:
         theirs.sendall(frame)
-        loop.call_soon_threadsafe(pool._on_readable, ours.fileno())
+        loop.call_soon_threadsafe(pool._on_readable, worker)
         assert job.future.result(timeout=30.0) == b"the planning worker failed"
         assert pool._workers[0] is not worker and pool._workers[0].process.is_alive()
     finally:
