@@ -94,9 +94,10 @@ class _Connection:
     one request at a time (a lock serialises threads).
 
     A lean client on purpose: the service's round trip is what a simulator waits for every
-    cycle, and the standard library's `http.client` (header parsing through `email`) costs
-    about 0.35 ms of it on 2 cores. This speaks just what the service needs: requests with a
-    body of known length; responses with `content-length`, chunked, or ended by the close.
+    cycle, and the standard library's `http.client` (header parsing through `email`) cost
+    about 0.3 ms of it on 2 cores (1.22 against 0.93 ms per plan against an echo server).
+    This speaks just what the service needs: requests with a body of known length; responses
+    with `content-length`, chunked, or ended by the close.
     Nothing is ever sent twice: before each request the idle connection is checked and
     reopened if the server closed it; a request that then fails without an answer (the server
     closed the connection at that very moment, or died) raises `ServiceError` with status 0.
