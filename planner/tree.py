@@ -230,19 +230,23 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
     return ok
 
 
-def prune(v_end: np.ndarray, cum_cost: np.ndarray, valid: np.ndarray, bins: int) -> np.ndarray:
-    """Indices of the cheapest valid candidate per bin of end velocity (range reached)."""
-    idx = np.flatnonzero(valid)
-    if idx.size == 0:
-        return idx
-    v = v_end[idx]
-    lo, hi = v.min(), v.max()
+def prune(v_end: np.ndarray, cum_cost: np.ndarray, bins: int) -> np.ndarray:
+    """Indices of the cheapest candidate per bin of end velocity (over the range reached), in
+    the order of the bins; of equally cheap ones the first."""
+    n = v_end.size
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo, hi = v_end.min(), v_end.max()
     width = (hi - lo) / bins
-    b = np.zeros(idx.size, dtype=np.int64) if width <= 1e-12 else \
-        np.minimum(((v - lo) / width).astype(np.int64), bins - 1)
-    order = np.lexsort((cum_cost[idx], b))
-    _, first = np.unique(b[order], return_index=True)
-    return idx[order[first]]
+    b = np.zeros(n, dtype=np.int64) if width <= 1e-12 else \
+        np.minimum(((v_end - lo) / width).astype(np.int64), bins - 1)
+    # One pass instead of a sort: each bin's lowest cost, then its first candidate at that cost.
+    best = np.full(bins, np.inf)
+    np.fmin.at(best, b, cum_cost)
+    cheapest = np.flatnonzero(cum_cost == best[b])
+    first = np.full(bins, n)
+    np.minimum.at(first, b[cheapest], cheapest)
+    return first[first < n]
 
 
 def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig,
@@ -268,8 +272,6 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         seg = Segments(*(np.concatenate([getattr(quart, k), getattr(brake, k)])
                          for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
         parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
-        a_prev = par_a[parent]
-        cum = par_cost[parent] + cost(seg, cfg.v_des, cfg.lambda_v, a_prev, cfg.dt_out)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max)
         if start == 0.0 and not (lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9
                                  and -1e-9 <= v0 <= lim.v_max + 1e-9):
@@ -288,15 +290,19 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         if checks.first_level and start == 0.0:
             rows = np.flatnonzero(ok)
             ok[rows] = check_first_level(seg.take(rows), world, cfg)
-        n_prep = int(ok.sum())
-        p_end, v_end, a_end = seg.end_state()
-        keep = prune(v_end, cum, ok, cfg.bins)
-        stats.append(LevelStats(len(seg), n_feas, n_hope, n_prep, int(keep.size)))
+        # Costs and end states only for the candidates that passed (the rest is never kept).
+        rows = np.flatnonzero(ok)
+        valid = seg.take(rows)
+        cum = par_cost[parent[rows]] + cost(valid, cfg.v_des, cfg.lambda_v, par_a[parent[rows]],
+                                            cfg.dt_out)
+        p_end, v_end, a_end = valid.end_state()
+        keep = prune(v_end, cum, cfg.bins)
+        stats.append(LevelStats(len(seg), n_feas, n_hope, rows.size, int(keep.size)))
         if keep.size == 0:
             return TreeResult(None, stats)
-        history.append((seg.take(keep), parent[keep]))
+        history.append((valid.take(keep), parent[rows[keep]]))
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
-        par_cost, par_h = cum[keep], h_end[keep]
+        par_cost, par_h = cum[keep], h_end[rows[keep]]
     best = int(np.argmin(par_cost))
     chain: list[Segments] = []
     node = best

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner import (
     ConfigError,
@@ -16,6 +18,7 @@ from planner import (
     PlanningSession,
     VehicleObs,
 )
+from planner.tree import prune
 
 
 def test_root_acceleration_outside_the_limits_leaves_only_braking():
@@ -107,3 +110,26 @@ def test_branch_samples_left_or_right_limits_at_a_joint():
     _, _, a_right = branch.sample(t, joints="right")
     assert np.allclose(a_left, first_end_a)
     assert np.allclose(a_right, cfg.ego_limits.a_min)
+
+
+def _prune_by_hand(v_end: list[float], cost: list[float], bins: int) -> list[int]:
+    """Per bin of `[min v, max v]` the cheapest candidate, the first of equally cheap ones."""
+    lo, hi = min(v_end), max(v_end)
+    width = (hi - lo) / bins
+    best: dict[int, int] = {}
+    for i, (v, c) in enumerate(zip(v_end, cost, strict=True)):
+        k = 0 if width <= 1e-12 else min(int((v - lo) / width), bins - 1)
+        if k not in best or c < cost[best[k]]:
+            best[k] = i
+    return [best[k] for k in sorted(best)]
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.sampled_from([0.0, 3.0, 7.5, 7.5000001, 20.0]),
+                          st.sampled_from([0.0, 1.0, 1.0, 2.5, 1e6])), min_size=0, max_size=40),
+       st.integers(1, 8))
+def test_prune_keeps_the_first_cheapest_candidate_of_each_bin(cands, bins) -> None:
+    v = np.array([c[0] for c in cands])
+    cost = np.array([c[1] for c in cands])
+    got = prune(v, cost, bins).tolist()
+    assert got == (_prune_by_hand(v.tolist(), cost.tolist(), bins) if cands else [])
