@@ -371,12 +371,15 @@ def hope(seg: RefSegment, start: float, world: World, cfg: PlannerConfig,
 
 
 def instants(start: float, T: float, t_p: float) -> list[float]:
-    """Local times of the planning instants `k t_p` in `(start, start + T]`, and the end."""
+    """Local times of the planning instants `k t_p` in `(start, start + T]`, and the end.
+
+    An instant past the end by a rounding error is the end (a state read just past the end of
+    a cut quartic would have lost its acceleration)."""
     out = []
     k = 1
     while k * t_p <= start + T + 1e-9:
         if k * t_p > start + 1e-9:
-            out.append(k * t_p - start)
+            out.append(min(k * t_p - start, T))
         k += 1
     if not out or out[-1] < T - 1e-9:
         out.append(T)

@@ -71,6 +71,15 @@ class Segments:
         a = (a0 + s * (6 * c3 + s * (12 * c4))) * ((t <= tau1 + 1e-12) & (tau1 > 0))
         return p, v_s, a
 
+    def position_at(self, t: np.ndarray) -> np.ndarray:
+        """`p` at the segment-local times `t` (shape `[m]`, the same for every row): `[n, m]`,
+        the same numbers as `state_at`."""
+        p0, v0, a0, c3, c4, tau1 = (x[:, None] for x in
+                                    (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
+        s = np.minimum(t, tau1)
+        v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
+        return p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at the segment's end `T`."""
         s, c3, c4, a0, v0 = self.tau1, self.c3, self.c4, self.a0, self.v0
@@ -93,15 +102,11 @@ def brake_actions(p0: np.ndarray, v0: np.ndarray, a_min: float, T: float) -> Seg
                     np.minimum(v0 / -a_min, T), T)
 
 
-def feasible(seg: Segments, v_max: float, a_min: float, a_max: float,
-             tol: float = 1e-9) -> np.ndarray:
-    """Velocity in `[0, v_max]` and acceleration in `[a_min, a_max]` over the whole segment.
-
-    Exact: besides the ends, the interior extrema of `a` (where the jerk vanishes) and of `v`
-    (where `a` vanishes) are checked. The start state is the parent's end, checked already.
-    """
+def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`(v_lo, v_hi, a_lo, a_hi)` over `(0, T]`, exactly: besides the end, the interior
+    extrema of `a` (where the jerk vanishes) and of `v` (where `a` vanishes). The start state
+    is not included (it is the parent's end)."""
     a0, c3, c4, tau1, v0 = seg.a0, seg.c3, seg.c4, seg.tau1, seg.v0
-    lo_a, hi_a, lo_v, hi_v = a_min - tol, a_max + tol, -tol, v_max + tol
 
     def a_at(t: np.ndarray) -> np.ndarray:
         return a0 + t * (6 * c3 + t * (12 * c4))
@@ -110,16 +115,14 @@ def feasible(seg: Segments, v_max: float, a_min: float, a_max: float,
         return v0 + t * (a0 + t * (3 * c3 + t * (4 * c4)))
 
     def clamp(t: np.ndarray) -> np.ndarray:
-        """Candidate extremum times outside (0, tau1) fall back to the end (checked anyway)."""
+        """Candidate extremum times outside (0, tau1) fall back to the end (included anyway)."""
         return np.where((t > 0) & (t < tau1), t, tau1)
 
     a_end = a_at(tau1)
     v_end = v_at(tau1)
-    ok = (a_end >= lo_a) & (a_end <= hi_a) & (v_end >= lo_v) & (v_end <= hi_v)
     with np.errstate(divide="ignore", invalid="ignore"):
         # a(t) is quadratic: its vertex, where the jerk 6 c3 + 24 c4 t vanishes.
         a_star = a_at(clamp(np.where(c4 != 0, -c3 / (4 * c4), -1.0)))
-        ok &= (a_star >= lo_a) & (a_star <= hi_a)
         # v(t) is cubic: its extrema are the roots of a(t) = 12 c4 t² + 6 c3 t + a0.
         A, B = 12 * c4, 6 * c3
         disc = B * B - 4 * A * a0
@@ -128,10 +131,18 @@ def feasible(seg: Segments, v_max: float, a_min: float, a_max: float,
         lin = np.where(B != 0, -a0 / B, -1.0)
         r1 = np.where(quad, np.where(disc >= 0, (-B - sq) / (2 * A), -1.0), lin)
         r2 = np.where(quad & (disc >= 0), (-B + sq) / (2 * A), -1.0)
-    for r in (r1, r2):
-        vv = v_at(clamp(r))
-        ok &= (vv >= lo_v) & (vv <= hi_v)
-    return ok
+    v1, v2 = v_at(clamp(r1)), v_at(clamp(r2))
+    return (np.minimum(np.minimum(v1, v2), v_end), np.maximum(np.maximum(v1, v2), v_end),
+            np.minimum(a_star, a_end), np.maximum(a_star, a_end))
+
+
+def feasible(seg: Segments, v_max: float, a_min: float, a_max: float, tol: float = 1e-9,
+             ext: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+    """Velocity in `[0, v_max]` and acceleration in `[a_min, a_max]` over the whole segment
+    (exact, by its `extrema`, or `ext` if computed already; the start state is the parent's
+    end, checked already)."""
+    v_lo, v_hi, a_lo, a_hi = extrema(seg) if ext is None else ext
+    return (v_lo >= -tol) & (v_hi <= v_max + tol) & (a_lo >= a_min - tol) & (a_hi <= a_max + tol)
 
 
 def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,

@@ -28,6 +28,7 @@ import numpy as np
 from planner.config import PlannerConfig
 from planner.reach import (
     MARGIN,
+    ego_stop_position,
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
     other_lower,
@@ -36,11 +37,16 @@ from planner.segments import (
     Segments,
     brake_actions,
     cost,
+    extrema,
     feasible,
     quartic_actions,
     sample_targets,
 )
 from planner.visibility import Visibility
+
+# Room [m] a bound computed in another order of floating-point operations gets, so that what it
+# decides is what the instant-by-instant evaluation would decide.
+ROUNDING = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,13 +141,19 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
 
 
 def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) -> np.ndarray:
-    """No contact with the seen participants at constant velocity.
+    """No contact with the seen participants at constant velocity (`seg` feasible).
 
     The gap `d(t) = x + u t - p(t)` is sampled every `t_p / 2`. Between two samples either of
     two sound conditions suffices: the gap's dip below the line through the samples is at most
     `max|a_ego| Δt² / 8` (its second derivative is the ego's acceleration, within the limits
     once feasible); or, the ego never reversing, `p(t_{i+1}) ≤ x + u t_i` (exact for a
     standing participant, so a stopped ego close behind one still hopes).
+
+    Most candidates are decided by their end position alone, as the samples would decide them:
+    one ending (by `MARGIN`) behind where the participant is at the segment's start never
+    reaches it (the ego never reverses, the participant never does either); one ending ahead
+    of where the participant is at the segment's end fails at the last sample. Only the rest
+    is sampled.
     """
     ok = np.ones(len(seg), dtype=bool)
     if world.x.size == 0:
@@ -150,40 +162,90 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     tl = np.linspace(0.0, seg.T, m)
     lim = cfg.ego_limits
     dip = max(-lim.a_min, lim.a_max) * (tl[1] - tl[0]) ** 2 / 8.0
-    p, _, _ = seg.state_at(np.broadcast_to(tl, (len(seg), m)))
+    p_end = seg.end_state()[0]
+    open_ = np.zeros(len(seg), dtype=bool)
+    for x, u in zip(world.x, world.u, strict=True):
+        ahead = x + u * (start + tl) - cfg.min_gap
+        ok &= p_end <= ahead[-1]
+        open_ |= p_end + MARGIN > ahead[0]
+    rows = np.flatnonzero(ok & open_)
+    if rows.size == 0:
+        return ok
+    p = seg.take(rows).position_at(tl)
     for x, u in zip(world.x, world.u, strict=True):
         ahead = x + u * (start + tl) - cfg.min_gap
         d = ahead - p
         chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
         bracket = p[:, 1:] <= ahead[:-1]
-        ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
+        ok[rows] &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
     return ok
 
 
+def stop_bound(seg: Segments, v_hi: np.ndarray, a_hi: np.ndarray, cfg: PlannerConfig
+               ) -> np.ndarray:
+    """Where the fallback from any state of the (feasible) segment comes to rest, at the most:
+    from the end position (the ego never reverses) at the highest speed and acceleration
+    (`v_hi`, `a_hi` of `extrema`; the start counts too), as the stop position grows with each."""
+    lim = cfg.ego_limits
+    return ego_stop_position(seg.end_state()[0], np.maximum(v_hi, seg.v0),
+                             np.maximum(np.maximum(a_hi, seg.a0), 0.0), cfg.t_p, lim.v_max,
+                             lim.a_min)
+
+
 def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: World,
-                  cfg: PlannerConfig, vis: Visibility) -> tuple[np.ndarray, np.ndarray]:
-    """Prepare at every planning instant of the segment; returns `(ok, h at the end)`.
+                  cfg: PlannerConfig, vis: Visibility,
+                  peaks: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Prepare at every planning instant of the segment (`seg` feasible); returns
+    `(ok, h at the end)`.
 
     `h_parent` is the hidden bound the branch has reached at the segment's start (at least
-    `world.h0`)."""
+    `world.h0`); `peaks`, the segments' highest speed and acceleration (`extrema`), if known.
+    The fallback's stop position grows with the position, speed and acceleration it starts
+    from, so the one from the segment's end position, highest speed and highest acceleration
+    bounds them all: a candidate whose bound clears `h_parent` and every seen participant's
+    position at the segment's start (by a rounding allowance) passes at every instant, and one
+    that fails at the segment's end fails. Only the rest is checked instant by instant.
+    """
     lim = cfg.ego_limits
+    gap = cfg.min_gap + MARGIN
     local = planning_instants(start, seg.T, cfg.t_p)
-    n, m = len(seg), local.size
-    p, v, a = seg.state_at(np.broadcast_to(local, (n, m)))
-    # `h_parent` already includes h0 (the root's is h0; every node's only grows).
-    h = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), h_parent[:, None])
-    ok = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, h, lim.v_max, lim.a_min,
-                                         cfg.min_gap), axis=1)
+    m = local.size
+    pe, ve, ae = seg.end_state()
+    # `h_parent` already includes h0 (the root's is h0; every node's only grows). The ego never
+    # reverses, so with a monotone view the farthest one is from the segment's end.
+    monotone = getattr(vis, "monotone", False)
+    h = None if monotone else np.maximum(
+        np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), h_parent[:, None])
+    h_end = np.maximum(vis.fov_end(pe), h_parent) if h is None else h[:, -1]
+    stop_end = ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)
+    v_hi, a_hi = peaks if peaks is not None else extrema(seg)[1::2]
+    top = stop_bound(seg, v_hi, a_hi, cfg) + ROUNDING
+    ok = stop_end - ROUNDING <= h_end - gap
+    sure = top <= h_parent - gap
+    t_end = start + local[-1]
     for x, u in zip(world.x, world.u, strict=True):
-        rows = np.flatnonzero(ok)
-        if rows.size == 0:
+        ok &= stop_end - ROUNDING <= x + u * t_end + u * u / (-2.0 * cfg.env_limits.a_min) - gap
+        sure &= top <= x + u * start - gap
+    rows = np.flatnonzero(ok & ~sure)
+    if rows.size == 0:
+        return ok, h_end
+    p, v, a = seg.take(rows).state_at(np.broadcast_to(local, (rows.size, m)))
+    h_rows = h[rows] if h is not None else np.maximum(
+        np.maximum.accumulate(vis.fov_end(p), axis=1), h_parent[rows, None])
+    full = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, h_rows, lim.v_max, lim.a_min,
+                                           cfg.min_gap), axis=1)
+    t_abs = start + local
+    for x, u in zip(world.x, world.u, strict=True):
+        sub = np.flatnonzero(full)
+        if sub.size == 0:
             break
-        t_abs = start + local
         clear = fallback_clear_of_seen(
-            p[rows], v[rows], a[rows], cfg.t_p, x + u * t_abs, np.full(m, u),
+            p[sub], v[sub], a[sub], cfg.t_p, x + u * t_abs, np.full(m, u),
             lim.v_max, lim.a_min, cfg.env_limits.a_min, cfg.min_gap)
-        ok[rows] = np.all(clear, axis=1)
-    return ok, h[:, -1]
+        full[sub] = np.all(clear, axis=1)
+    ok[rows] = full
+    return ok, h_end
 
 
 def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
@@ -272,7 +334,8 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         seg = Segments(*(np.concatenate([getattr(quart, k), getattr(brake, k)])
                          for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
         parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
-        ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max)
+        _, v_hi, _, a_hi = ext = extrema(seg)
+        ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)
         if start == 0.0 and not (lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9
                                  and -1e-9 <= v0 <= lim.v_max + 1e-9):
             ok[: n_par * q] = False  # quartics would start outside the limits: only braking
@@ -284,7 +347,7 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         if checks.prepare:
             rows = np.flatnonzero(ok)
             ok_p, h_rows = check_prepare(seg.take(rows), start, par_h[parent[rows]], world,
-                                         cfg, vis)
+                                         cfg, vis, (v_hi[rows], a_hi[rows]))
             ok[rows] = ok_p
             h_end[rows] = h_rows
         if checks.first_level and start == 0.0:

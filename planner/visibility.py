@@ -1,7 +1,10 @@
 """Visibility models: where the field of view ends, as a function of the ego position.
 
 `fov_end(p)` is the absolute position beyond which nothing is seen; it accepts scalars and
-numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`.
+numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`. A model is
+`monotone` when `fov_end` never decreases as `p` grows: then the farthest view along a stretch
+the ego drives forward is the view from its end (the tree uses this to skip work; a model that
+is not monotone, or does not say, is evaluated along the whole stretch).
 """
 
 from __future__ import annotations
@@ -19,6 +22,9 @@ class Visibility(Protocol):
     kind: str
 
     def fov_end(self, p: Any) -> Any: ...
+
+    @property
+    def monotone(self) -> bool: ...
 
     def to_dict(self) -> dict[str, Any]: ...
 
@@ -46,6 +52,10 @@ class CrestVisibility:
         before = np.minimum(p + self.r_max, self.p_crest)
         return np.where(p < self.p_crest - self.r_crest, before, p + self.r_crest)
 
+    @property
+    def monotone(self) -> bool:
+        return True  # both branches grow with p and meet at p_crest (r_crest ≤ r_max)
+
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "crest", "r_max": self.r_max, "r_crest": self.r_crest,
                 "p_crest": self.p_crest}
@@ -63,6 +73,10 @@ class RangeVisibility:
 
     def fov_end(self, p: Any) -> Any:
         return p + self.r
+
+    @property
+    def monotone(self) -> bool:
+        return True
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "range", "r": self.r}
@@ -93,10 +107,15 @@ class TableVisibility:
         object.__setattr__(self, "points", tuple(clean))
         object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
         object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
+        object.__setattr__(self, "_monotone", bool(np.all(np.diff(self._fp) >= 0.0)))  # type: ignore[attr-defined]
 
     def fov_end(self, p: Any) -> Any:
         out = np.interp(p, self._xp, self._fp)  # type: ignore[attr-defined]
         return out if np.ndim(p) else float(out)
+
+    @property
+    def monotone(self) -> bool:
+        return self._monotone  # type: ignore[attr-defined]
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "table", "points": [list(q) for q in self.points]}

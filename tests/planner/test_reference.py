@@ -15,6 +15,7 @@ exactly that much:
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -25,7 +26,14 @@ from hypothesis import strategies as st
 from planner import reference as ref
 from planner.config import ENV_DEFAULT, Limits, PlannerConfig
 from planner.reach import ego_stop_position
-from planner.segments import Segments, quartic_actions, quartic_coefficients
+from planner.segments import (
+    Segments,
+    brake_actions,
+    extrema,
+    feasible,
+    quartic_actions,
+    quartic_coefficients,
+)
 from planner.tree import (
     CONTINGENCY,
     HOPE_ONLY,
@@ -35,6 +43,7 @@ from planner.tree import (
     check_hope,
     check_prepare,
     planning_instants,
+    stop_bound,
 )
 from planner.visibility import CrestVisibility, RangeVisibility, TableVisibility
 
@@ -353,3 +362,74 @@ def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(ch
                         qp_dt=0.1, v_des=5.0)
     world = World(np.array([]), np.array([]), float(CREST.fov_end(0.0)))
     compare(0.0, 14.999999999999998, 1.0, world, cfg, CREST, checks, discard_ambiguous=False)
+
+
+# The fast prepare check (decided by bounds where it can) against the reference -------------
+
+FALLING = TableVisibility(((0.0, 40.0), (20.0, 70.0), (40.0, 55.0), (60.0, 90.0)))
+
+
+def _prepare_batch(rng, cfg, level, p0, v0, n=16):
+    """Feasible sampled quartics from one parent state, and its brake action: the fast
+    segments and the reference's."""
+    lim = cfg.ego_limits
+    T = cfg.level_durations[level]
+    targets = [(a, v, t) for a, v, t in zip(rng.uniform(lim.a_min, lim.a_max, n),
+                                             rng.uniform(0.0, lim.v_max, n),
+                                             rng.uniform(0.2, 5.0, n), strict=True)
+               if ref.feasible(ref.quartic_segment(p0, v0, a, v, t, T), cfg, ref.Recorder())]
+    a0, v_f, t_f = (np.array([x[k] for x in targets]) for k in range(3))
+    one = np.ones(len(targets))
+    quart = quartic_actions(p0 * one, v0 * one, a0, v_f, t_f, T)
+    brake = brake_actions(np.array([p0]), np.array([v0]), lim.a_min, T)
+    segs = Segments(*(np.append(getattr(quart, k), getattr(brake, k))
+                      for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
+    refs = [ref.quartic_segment(p0, v0, *x, T) for x in targets]
+    return segs, [*refs, ref.brake_segment(p0, v0, lim.a_min, T)]
+
+
+@pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING],
+                         ids=["crest", "range", "table", "falling-table"])
+def test_fast_prepare_check_decides_like_the_reference(vis) -> None:
+    """Batches of feasible segments from parent states before, at and past the crest, at
+    every speed, with nothing, a standing or moving participants ahead: decided by bounds, by
+    the segment's end or instant by instant, each gets the reference's verdict and hidden
+    bound (unless the reference calls the verdict ambiguous)."""
+    cfg = PlannerConfig()
+    rng = np.random.default_rng(7)
+    verdicts = {True: 0, False: 0}
+    for level, p0, v0, seen in itertools.product(
+            range(1, cfg.levels), np.arange(0.0, 61.0, 7.5), (0.0, 6.0, 11.0, 15.0, 19.0),
+            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)])):
+        start = cfg.level_starts[level]
+        segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
+        world = World(np.array([p0 + cfg.min_gap + d for d, _ in seen]),
+                      np.array([u for _, u in seen]), float(vis.fov_end(p0)))
+        ok, h_end = check_prepare(segs, start, np.full(len(segs), world.h0), world, cfg, vis)
+        for i, r in enumerate(refs):
+            rec = ref.Recorder()
+            want, h_want = ref.prepare(r, start, world.h0, world, cfg, vis, rec)
+            assert h_end[i] == pytest.approx(h_want, abs=1e-9), (level, p0, v0, seen, i)
+            if not rec.ambiguities:
+                assert bool(ok[i]) == want, (level, p0, v0, seen, i)
+                verdicts[want] += 1
+    assert min(verdicts.values()) > 100  # both verdicts, often
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0),
+       st.floats(0.2, 5.0))
+def test_stop_bound_is_never_below_a_stop_along_the_segment(level, v0, a0, v_f, t_f) -> None:
+    """The bound that lets the prepare check skip a candidate's instants is above the
+    fallback's stop position from every state of the segment (densely sampled)."""
+    cfg = PlannerConfig()
+    lim = cfg.ego_limits
+    T = cfg.level_durations[level]
+    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
+    _, v_hi, _, a_hi = extrema(seg)
+    t = np.linspace(0.0, T, 241)
+    p, v, a = seg.state_at(t[None, :])
+    stops = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
+    assert stop_bound(seg, v_hi, a_hi, cfg)[0] >= stops.max() - 1e-9

@@ -110,3 +110,19 @@ def test_visibility_round_trips_through_its_dict(vis) -> None:
     assert back.to_dict() == vis.to_dict()
     p = np.linspace(-10.0, 100.0, 23)
     np.testing.assert_array_equal(back.fov_end(p), vis.fov_end(p))
+
+
+@pytest.mark.parametrize(("vis", "monotone"), [
+    (CrestVisibility(), True),
+    (CrestVisibility(r_max=15.0, r_crest=15.0), True),
+    (RangeVisibility(30.0), True),
+    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 60.0))), True),
+    (TableVisibility(((0.0, 40.0), (30.0, 80.0), (50.0, 60.0))), False),
+    (TableVisibility(((0.0, 40.0),)), True),
+])
+def test_monotone_says_whether_the_view_can_shrink_ahead(vis, monotone) -> None:
+    """`monotone` lets the tree take the view from a stretch's end as its farthest: it must
+    hold wherever it is claimed (checked densely) and be denied where the view shrinks."""
+    assert vis.monotone is monotone
+    p = np.linspace(-50.0, 150.0, 20001)
+    assert bool(np.all(np.diff(vis.fov_end(p)) >= 0.0)) is monotone
