@@ -48,6 +48,7 @@ from service.errors import InvalidInput, ServiceError, Unavailable
 log = logging.getLogger("hopeplan.workers")
 
 PLANNER_CACHE = 16
+READ_CHUNK = 1 << 16  # bytes the event loop reads from a worker at once (a PLAN is ~22 KB)
 _FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
 _BIG_FRAME = struct.Struct("!Q")
 
@@ -195,6 +196,9 @@ class _Worker:
         self.queue: deque[_Job] = deque()
         self.pinned = 0
         self.inbox = bytearray()  # bytes read by the event loop, not yet a whole message
+        # What the loop reads into: a buffer of its own, not a fresh (1 MiB) one per read,
+        # whose allocation cost 50 µs of a result's hand-off (measured in the service).
+        self.chunk = memoryview(bytearray(READ_CHUNK))
         self.reader: socket.socket | None = None  # the loop's handle on `conn`, when watched
 
     def send(self, msg: Any) -> None:
@@ -517,15 +521,15 @@ class PlanPool:
         if worker.reader is None:
             return
         try:
-            data = worker.reader.recv(1 << 20, socket.MSG_DONTWAIT)
+            size = worker.reader.recv_into(worker.chunk, 0, socket.MSG_DONTWAIT)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
-            data = b""
-        if not data:  # the worker is gone
+            size = 0
+        if not size:  # the worker is gone
             self._replace(worker)
             return
-        worker.inbox += data
+        worker.inbox += worker.chunk[:size]
         while True:
             try:
                 msg = take_message(worker.inbox)

@@ -28,7 +28,7 @@ from service.fallback import braking_plan
 from service.main import settings_from_args
 from service.schemas import ConfigIn
 from service.settings import Settings
-from service.workers import PlanPool, _Job, _Worker, send_whole, take_message
+from service.workers import READ_CHUNK, PlanPool, _Job, _Worker, send_whole, take_message
 
 
 def test_settings_read_hopeplan_environment_variables():
@@ -213,6 +213,7 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
     ours, theirs = socket.socketpair()
     worker = _Worker.__new__(_Worker)  # no process: this test writes its side
     worker.queue, worker.pinned, worker.inbox, worker.reader = deque(), 0, bytearray(), ours
+    worker.chunk = memoryview(bytearray(READ_CHUNK))
     job = _Job(7, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
     worker.busy = job
     pool._workers = [worker]
@@ -252,6 +253,7 @@ def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
     ours, theirs = socket.socketpair()
     worker = _Worker.__new__(_Worker)  # a worker whose side this test writes
     worker.queue, worker.pinned, worker.inbox, worker.reader = deque(), 0, bytearray(), ours
+    worker.chunk = memoryview(bytearray(READ_CHUNK))
     worker.conn = SimpleNamespace(close=lambda: None)
     worker.process = SimpleNamespace(pid=0, exitcode=None, terminate=lambda: None)
     job = _Job(3, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
