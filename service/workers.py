@@ -41,13 +41,14 @@ from typing import Any
 import numpy as np
 import orjson
 
-from planner import ConfigError, Observation, Planner
+from planner import ConfigError, EgoState, Observation, Planner, VehicleObs
 from service.convert import PlannerSpec
 from service.errors import InvalidInput, ServiceError, Unavailable
 
 log = logging.getLogger("hopeplan.workers")
 
 PLANNER_CACHE = 16
+SPEC_SLOTS = 64  # planner specs a worker keeps by key (the pool mirrors which, to send keys)
 READ_CHUNK = 1 << 16  # bytes the event loop reads from a worker at once (a PLAN is ~22 KB)
 _FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
 _BIG_FRAME = struct.Struct("!Q")
@@ -58,12 +59,49 @@ def encode(doc: dict[str, Any]) -> bytes:
     return orjson.dumps(doc)
 
 
+# The wire form of a plan job -------------------------------------------------------------------
+#
+# A job crosses to its worker as a pickle. Frozen dataclasses pickle through Python code, one
+# call per object, which cost 70-90 µs a job each way in the service (cold caches after a plan),
+# so a job carries plain values: the observation as tuples, and the planner spec by its key
+# once the worker has it. Both ends keep the same LRU of keys, updated in the same order (one
+# connection), so the pool knows which keys its worker holds.
+
+def remember(slots: OrderedDict[str, Any], key: str, value: Any = None) -> bool:
+    """Make `key` the most recent of `slots` (with `value`, if not None); True if it was there.
+    Beyond SPEC_SLOTS the oldest goes."""
+    known = key in slots
+    if value is not None or not known:
+        slots[key] = value
+    slots.move_to_end(key)
+    while len(slots) > SPEC_SLOTS:
+        slots.popitem(last=False)
+    return known
+
+
+def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, ...]:
+    """The job `body` as sent to a worker that holds the spec keys in `held` (once it is
+    sent, `remember` its key there)."""
+    if body[0] != "plan":
+        return body
+    _, sid, spec, obs, hidden_lower = body
+    e = obs.ego
+    plain = (obs.t, e.p, e.v, e.a, obs.fov_end, tuple((v.id, v.p, v.v) for v in obs.vehicles))
+    return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden_lower
+
+
+def _observation(plain: tuple[Any, ...]) -> Observation:
+    t, p, v, a, fov_end, vehicles = plain
+    return Observation(t, EgoState(p, v, a), tuple(VehicleObs(*x) for x in vehicles), fov_end)
+
+
 class _WorkerState:
     """What one worker holds: the planners of its sessions and a cache for stateless plans."""
 
     def __init__(self) -> None:
         self.sessions: dict[str, Planner] = {}
         self.cache: OrderedDict[str, Planner] = OrderedDict()
+        self.specs: OrderedDict[str, PlannerSpec] = OrderedDict()  # mirrored by the pool
 
     def _cached(self, spec: PlannerSpec) -> Planner:
         planner = self.cache.get(spec.key)
@@ -81,12 +119,17 @@ class _WorkerState:
         if kind == "close":
             self.sessions.pop(msg[1], None)
             return None
+        if kind == "plan":  # first, as the pool did when it sent this
+            remember(self.specs, msg[2], msg[3])
         try:
             if kind == "open":
                 _, sid, spec = msg
                 self.sessions[sid] = spec.build()
                 return True, b""
-            _, sid, spec, obs, hidden_lower = msg
+            _, sid, key, _, plain, hidden_lower = msg
+            spec, obs = self.specs[key], _observation(plain)
+            if spec is None:  # only if a message went missing, which replaces the worker
+                raise LookupError("the planner spec of this job is unknown to its worker")
             if sid is None:
                 planner = self._cached(spec)
             else:
@@ -199,11 +242,16 @@ class _Worker:
         # What the loop reads into: a buffer of its own, not a fresh (1 MiB) one per read,
         # whose allocation cost 50 µs of a result's hand-off (measured in the service).
         self.chunk = memoryview(bytearray(READ_CHUNK))
+        self.specs: OrderedDict[str, None] = OrderedDict()  # the keys the process holds
         self.reader: socket.socket | None = None  # the loop's handle on `conn`, when watched
 
-    def send(self, msg: Any) -> None:
-        with contextlib.suppress(OSError, ValueError):
+    def send(self, msg: Any) -> bool:
+        """Send `msg`; False if the worker is gone (it is replaced once that is read)."""
+        try:
             self.conn.send(msg)
+        except (OSError, ValueError):
+            return False
+        return True
 
 
 class PlanPool:
@@ -225,6 +273,7 @@ class PlanPool:
         self._threads: list[threading.Thread] = []
         self._inline: ThreadPoolExecutor | None = None
         self._inline_state = _WorkerState()
+        self._inline_specs: OrderedDict[str, None] = OrderedDict()
         self._wake_r: Connection | None = None
         self._wake_w: Connection | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -368,13 +417,18 @@ class PlanPool:
                 job = queue.popleft()
                 if not job.done:
                     w.busy = job
-                    w.send((job.job_id, job.body))
+                    body = wire_job(job.body, w.specs)
+                    if w.send((job.job_id, body)) and body[0] == "plan":
+                        remember(w.specs, body[2])
                     return
 
     def _run_inline(self, job: _Job) -> None:
         if job.done:
             return
-        reply = self._inline_state.handle(job.body)
+        body = wire_job(job.body, self._inline_specs)
+        if body[0] == "plan":
+            remember(self._inline_specs, body[2])
+        reply = self._inline_state.handle(body)
         if reply is not None:
             self._reply(job, *reply)
 

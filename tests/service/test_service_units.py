@@ -28,7 +28,18 @@ from service.fallback import braking_plan
 from service.main import settings_from_args
 from service.schemas import ConfigIn
 from service.settings import Settings
-from service.workers import READ_CHUNK, PlanPool, _Job, _Worker, send_whole, take_message
+from service.workers import (
+    READ_CHUNK,
+    SPEC_SLOTS,
+    PlanPool,
+    _Job,
+    _Worker,
+    _WorkerState,
+    remember,
+    send_whole,
+    take_message,
+    wire_job,
+)
 
 
 def test_settings_read_hopeplan_environment_variables():
@@ -384,3 +395,28 @@ def test_plan_routes_plan_nothing_for_a_client_gone_before_its_body_ends():
 def test_plan_routes_leave_everything_else_to_fastapi(path, method):
     service, passed_on, sent = _asgi(path, [], method)
     assert passed_on == [path] and service.asked == [] and sent == []
+
+
+def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
+    """The pool mirrors the specs its worker keeps: over more configurations than a worker
+    keeps, revisited, every job plans as one carrying its spec would, and a spec travels only
+    on a first sighting or after its worker has let it go."""
+    state, held = _WorkerState(), type(_WorkerState().specs)()
+    obs = Observation(0.5, EgoState(0.0, 9.0, 0.2), (VehicleObs("lead", 30.0, 4.0),), 48.0)
+    tiny = {"levels": 1, "bins": 1, "samples": 2}
+    specs = [planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
+             for i in range(SPEC_SLOTS + 6)]
+    last = len(specs) - 1
+    order = [*range(len(specs)), last, 0, 3, last - 1]
+    carried = []
+    for i in order:
+        body = wire_job(("plan", None, specs[i], obs, None), held)
+        carried.append(body[3] is not None)
+        remember(held, body[2])
+        ok, doc = state.handle(body)
+        assert ok, doc
+        want = specs[i].build().plan(obs)
+        assert orjson.loads(doc)["trajectory"]["p"] == want.trajectory.p.tolist()
+    # First sightings carry it; the newest seen again does not; the oldest two had gone.
+    assert carried == [True] * len(specs) + [False, True, True, False]
+    assert list(held) == list(state.specs)
