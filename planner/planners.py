@@ -66,8 +66,11 @@ class Trajectory:
         """`∫ j² dt` from the sampled accelerations (jumps included)."""
         return float(np.sum(self.j[:-1] ** 2) * self.dt)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"dt": self.dt, **{k: getattr(self, k).tolist() for k in ("t", "p", "v", "a", "j")}}
+    def to_dict(self, arrays: bool = False) -> dict[str, Any]:
+        """JSON-ready; with `arrays` the samples stay (contiguous) numpy arrays, for encoders
+        that write those directly."""
+        out = (np.ascontiguousarray if arrays else np.ndarray.tolist)
+        return {"dt": self.dt, **{k: out(getattr(self, k)) for k in ("t", "p", "v", "a", "j")}}
 
 
 @dataclass(slots=True)
@@ -83,14 +86,15 @@ class Plan:
         SmoothingStatus.DISABLED, "smoothing is off"))
     branch: Branch | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        """The PLAN document of the public contract (JSON-ready, finite numbers only)."""
+    def to_dict(self, arrays: bool = False) -> dict[str, Any]:
+        """The PLAN document of the public contract (JSON-ready, finite numbers only; with
+        `arrays`, the trajectory's samples as numpy arrays)."""
         lower = self.hidden_lower if np.isfinite(self.hidden_lower) else None
         return {
             "status": str(self.status),
             "t0": self.t0,
             "reason": self.reason,
-            "trajectory": self.trajectory.to_dict(),
+            "trajectory": self.trajectory.to_dict(arrays),
             "smoothing": self.smoothing,
             "hidden": {"lower": lower},
             "stats": {"plan_ms": self.plan_ms, "levels": self.levels},

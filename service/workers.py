@@ -55,8 +55,9 @@ _BIG_FRAME = struct.Struct("!Q")
 
 
 def encode(doc: dict[str, Any]) -> bytes:
-    """Compact JSON; floats in their shortest exact form."""
-    return orjson.dumps(doc)
+    """Compact JSON; floats in their shortest exact form (numpy arrays too, written as the
+    lists of their floats would be)."""
+    return orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 # The wire form of a plan job -------------------------------------------------------------------
@@ -149,7 +150,7 @@ def _plan_json(planner: Planner, obs: Observation, hidden_lower: float | None) -
     tr = plan.trajectory
     if not all(np.isfinite(x).all() for x in (tr.t, tr.p, tr.v, tr.a, tr.j)):
         raise ArithmeticError("the planner returned a non-finite trajectory")
-    return encode(plan.to_dict())
+    return encode(plan.to_dict(arrays=True))
 
 
 def _worker_main(conn: Connection, niceness: int) -> None:

@@ -21,10 +21,11 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import queue
 import re
 import threading
 from collections.abc import Callable, Iterable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from typing import Any
 
 import zenoh
@@ -75,8 +76,10 @@ class ZenohNode:
         self._token: zenoh.LivelinessToken | None = None
         # Replies and publications of finished plans leave from a thread of their own: the
         # futures resolve in the service's event loop, which a congested Zenoh peer (whose
-        # replies block) must not hold up.
-        self._replies = ThreadPoolExecutor(1, thread_name_prefix="hopeplan-zenoh-reply")
+        # replies block) must not hold up. A plain queue: handing over costs a C call.
+        self._outbox: queue.SimpleQueue[tuple[Callable[..., None], tuple[Any, ...]] | None] = \
+            queue.SimpleQueue()
+        self._replier: threading.Thread | None = None
 
     # Life cycle -----------------------------------------------------------------------------
 
@@ -84,6 +87,9 @@ class ZenohNode:
         s = self.settings
         connect = [e for e in s.zenoh_connect.split(",") if e]
         self._session = zenoh.open(zenoh_config([s.zenoh_listen], connect, s.zenoh_multicast))
+        self._replier = threading.Thread(target=self._send_replies, daemon=True,
+                                         name="hopeplan-zenoh-reply")
+        self._replier.start()
         p = self.prefix
         for key, handle, kind in (
                 (f"{p}/v1/plan", self._on_plan, "queryable"),
@@ -112,7 +118,9 @@ class ZenohNode:
                 entity.undeclare()
         for thread in self._threads:
             thread.join(5.0)
-        self._replies.shutdown(wait=True)
+        self._outbox.put(None)  # after what is queued
+        if self._replier is not None:
+            self._replier.join()
         self._session.close()
         for thread in self._threads:
             thread.join(1.0)
@@ -158,9 +166,16 @@ class ZenohNode:
         result.add_done_callback(lambda f: self._later(self._reply_future, query, key, f))
 
     def _later(self, fn: Callable[..., None], *args: Any) -> None:
-        """`fn(*args)` on the reply thread; nothing once the node has closed."""
-        with contextlib.suppress(RuntimeError):
-            self._replies.submit(fn, *args)
+        """`fn(*args)` on the reply thread (never run once the node has closed)."""
+        self._outbox.put((fn, args))
+
+    def _send_replies(self) -> None:
+        while (item := self._outbox.get()) is not None:
+            fn, args = item
+            try:
+                fn(*args)
+            except Exception:
+                log.exception("zenoh reply failed")
 
     def _reply_future(self, query: zenoh.Query, key: str, future: Future[Any]) -> None:
         try:

@@ -33,8 +33,10 @@ from service.workers import (
     SPEC_SLOTS,
     PlanPool,
     _Job,
+    _plan_json,
     _Worker,
     _WorkerState,
+    encode,
     remember,
     send_whole,
     take_message,
@@ -420,3 +422,19 @@ def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
     # First sightings carry it; the newest seen again does not; the oldest two had gone.
     assert carried == [True] * len(specs) + [False, True, True, False]
     assert list(held) == list(state.specs)
+
+
+def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
+    """The worker writes the trajectory's arrays directly: the bytes are those of the
+    document with lists (nominal, smoothed and braking-fallback plans)."""
+    obs = [Observation(0.0, EgoState(0.0, 14.0, 0.0)),
+           Observation(1.2, EgoState(16.8, 13.9, -0.4), (VehicleObs("car-7", 41.0, 9.5),), 50.0),
+           Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)]  # no branch: fallback
+    statuses = set()
+    for o in obs:
+        for planner in (Planner(smoothing=False), Planner(smoothing=True)):
+            plan = planner.plan(o)
+            statuses.add(str(plan.status))
+            assert encode(plan.to_dict(arrays=True)) == orjson.dumps(plan.to_dict())
+            assert orjson.loads(_plan_json(planner, o, None))["trajectory"]["dt"] == 0.02
+    assert statuses == {"nominal", "fallback"}
