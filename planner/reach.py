@@ -48,10 +48,11 @@ def hold_time(v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float) -> np.n
     """How long the held acceleration `a` lasts before the speed reaches 0 or `v_max` (at most
     `t_hold`); afterwards the speed stays at that bound. Free of floating-point warnings, also
     for tiny accelerations."""
-    room = np.where(a < 0, v, v_max - v)
+    # A speed already at (or a rounding error past) its bound has no room: it stays there.
+    room = np.maximum(np.where(a < 0, v, v_max - v), 0.0)
     rate = np.abs(a)
     # Below this rate the bound lies more than 1e9 s away: never within a hold.
-    moving = rate * 1e9 > np.maximum(room, 0.0)
+    moving = rate * 1e9 > room
     t = np.divide(room, rate, out=np.full(np.broadcast(room, rate).shape, np.inf),
                   where=moving)
     return np.clip(t, 0.0, t_hold)

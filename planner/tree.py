@@ -181,13 +181,14 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     return ok
 
 
-def stop_bound(seg: Segments, v_hi: np.ndarray, a_hi: np.ndarray, cfg: PlannerConfig
-               ) -> np.ndarray:
+def stop_bound(seg: Segments, p_end: np.ndarray, v_hi: np.ndarray, a_hi: np.ndarray,
+               cfg: PlannerConfig) -> np.ndarray:
     """Where the fallback from any state of the (feasible) segment comes to rest, at the most:
-    from the end position (the ego never reverses) at the highest speed and acceleration
-    (`v_hi`, `a_hi` of `extrema`; the start counts too), as the stop position grows with each."""
+    from its end position `p_end` (the ego never reverses) at the highest speed and
+    acceleration (`v_hi`, `a_hi` of `extrema`; the start counts too), as the stop position
+    grows with each."""
     lim = cfg.ego_limits
-    return ego_stop_position(seg.end_state()[0], np.maximum(v_hi, seg.v0),
+    return ego_stop_position(p_end, np.maximum(v_hi, seg.v0),
                              np.maximum(np.maximum(a_hi, seg.a0), 0.0), cfg.t_p, lim.v_max,
                              lim.a_min)
 
@@ -220,7 +221,7 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     h_end = np.maximum(vis.fov_end(pe), h_parent) if h is None else h[:, -1]
     stop_end = ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)
     v_hi, a_hi = peaks if peaks is not None else extrema(seg)[1::2]
-    top = stop_bound(seg, v_hi, a_hi, cfg) + ROUNDING
+    top = stop_bound(seg, pe, v_hi, a_hi, cfg) + ROUNDING
     ok = stop_end - ROUNDING <= h_end - gap
     sure = top <= h_parent - gap
     t_end = start + local[-1]

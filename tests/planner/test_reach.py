@@ -211,7 +211,14 @@ def test_fallback_clear_of_seen_agrees_with_the_exact_reference(case, gap) -> No
     assert bool(got[0]) == (exact >= gap + MARGIN)
 
 
-def test_tiny_acceleration_raises_no_floating_point_warning() -> None:
+@pytest.mark.parametrize("v", [0.0, EGO_V_MAX, EGO_V_MAX + 1e-9, EGO_V_MAX + 1.0],
+                         ids=["rest", "top", "a-rounding-past-top", "past-top"])
+@pytest.mark.parametrize("a", [1e-310, -1e-310, 2.2e-309])
+def test_tiny_acceleration_raises_no_floating_point_warning(v: float, a: float) -> None:
+    """Also at or past the speed limit (a root state may be), where the hold has no room."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        ego_stop_position(*arr(0.0, 0.0, 1e-310), T_P, EGO_V_MAX, EGO_A_MIN)
+        got = ego_stop_position(*arr(0.0, v, a), T_P, EGO_V_MAX, EGO_A_MIN)
+    v_held = min(v, EGO_V_MAX)  # the hold covers between v_held and v per second
+    brake = v_held**2 / (-2 * EGO_A_MIN)
+    assert v_held * T_P + brake - 1e-6 <= got[0] <= v * T_P + brake + 1e-6

@@ -432,4 +432,4 @@ def test_stop_bound_is_never_below_a_stop_along_the_segment(level, v0, a0, v_f, 
     t = np.linspace(0.0, T, 241)
     p, v, a = seg.state_at(t[None, :])
     stops = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-    assert stop_bound(seg, v_hi, a_hi, cfg)[0] >= stops.max() - 1e-9
+    assert stop_bound(seg, seg.end_state()[0], v_hi, a_hi, cfg)[0] >= stops.max() - 1e-9
