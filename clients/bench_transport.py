@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import itertools
-import json
 import os
 import socket
 import subprocess
@@ -126,7 +125,7 @@ def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
 def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
     """`/healthz` latency while `loaders` clients keep the planner busy."""
     stop = threading.Event()
-    body = json.dumps({"observation": OBS}).encode()
+    body = orjson.dumps({"observation": OBS})
 
     def load() -> None:
         with httpx.Client(base_url=url, timeout=30.0) as http:
@@ -182,7 +181,7 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
         key = str(sample.key_expr)
         if not key.startswith(f"{head}{tag}-"):
             return
-        doc = json.loads(sample.payload.to_bytes())
+        doc = orjson.loads(sample.payload.to_bytes())
         k = round(doc["t0"] * RATE_HZ)
         with lock:
             got[(key[len(head):-len("/plan")], k)] = now
@@ -260,11 +259,11 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         report(f"  sessions at {RATE_HZ:g} Hz (Zenoh pub/sub), p99 ≤ {P99_LIMIT_MS:g} ms:")
         states = closed_loop_states()  # one closed loop's observations, for every ladder
         report("    default configuration:")
-        ladder = [1, 2, 4, 6, 8, 12, 16, 24, 32] if not quick else [1, 2, 4, 8]
+        ladder = [1, 2, 4, 8, 16, 24, 32, 40, 50, 64] if not quick else [1, 2, 4, 8]
         out["sessions_default"], out["sessions_default_rows"] = max_sessions(
             z, {}, True, ladder, seconds, states, report)
         report(f"    light configuration {LIGHT}, no smoothing:")
-        ladder = [8, 16, 32, 50, 64, 96, 128] if not quick else [8, 16, 32, 50]
+        ladder = [8, 16, 32, 50, 64, 96, 128, 160, 192] if not quick else [8, 16, 32, 50]
         out["sessions_light"], out["sessions_light_rows"] = max_sessions(
             z, LIGHT, False, ladder, seconds, states, report)
     gap = out["rest"]["plan_p50"]
