@@ -86,6 +86,11 @@ def ego_stop_position(p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float
     return p + t_a * (v + 0.5 * a * t_a) + v_h * (t_hold - t_a + v_h / (-2.0 * a_min))
 
 
+def other_rest(x: np.ndarray, u: np.ndarray, a_min_env: float) -> np.ndarray:
+    """Where a participant observed at `(x, u)` comes to rest braking at `a_min_env`."""
+    return x + u * u / (-2.0 * a_min_env)
+
+
 def other_lower(x: np.ndarray, u: np.ndarray, tau: np.ndarray, a_min_env: float) -> np.ndarray:
     """Lowest reachable rear position at `tau` after observing `(x, u)` (brake to rest)."""
     s = np.minimum(tau, u / -a_min_env)
@@ -180,7 +185,7 @@ def fallback_clear_of_seen(
     shape = np.broadcast_shapes(p_stop.shape, np.shape(x), np.shape(u))
     p_stop, x_b, u_b = (np.broadcast_to(z, shape) for z in (p_stop, x, u))
     clear = p_stop <= x_b - need
-    open_ = ~clear & (p_stop <= x_b + u_b * u_b / (-2.0 * a_min_env) - need)
+    open_ = ~clear & (p_stop <= other_rest(x_b, u_b, a_min_env) - need)
     if not open_.any():
         return clear
     pb, vb, ab = (np.broadcast_to(z, shape)[open_] for z in (p, v, a))

@@ -383,6 +383,7 @@ def instants(start: float, T: float, t_p: float) -> list[float]:
         k += 1
     if not out or out[-1] < T - 1e-9:
         out.append(T)
+    out[-1] = T  # within rounding of the end: the end
     return out
 
 

@@ -32,6 +32,7 @@ from planner.reach import (
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
     other_lower,
+    other_rest,
 )
 from planner.segments import (
     Segments,
@@ -43,10 +44,6 @@ from planner.segments import (
     sample_targets,
 )
 from planner.visibility import Visibility
-
-# Room [m] a bound computed in another order of floating-point operations gets, so that what it
-# decides is what the instant-by-instant evaluation would decide.
-ROUNDING = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +134,9 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
     local = np.minimum(ks * t_p - start, duration)
     if local.size == 0 or local[-1] < duration - 1e-9:
         local = np.append(local, duration)  # the segment's end is always checked
+    # An instant within rounding of the end is the end, exactly: checks that use the
+    # segment's end state for its last instant then see that very state.
+    local[-1] = duration
     return local
 
 
@@ -205,8 +205,9 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     The fallback's stop position grows with the position, speed and acceleration it starts
     from, so the one from the segment's end position, highest speed and highest acceleration
     bounds them all: a candidate whose bound clears `h_parent` and every seen participant's
-    position at the segment's start (by a rounding allowance) passes at every instant, and one
-    that fails at the segment's end fails. Only the rest is checked instant by instant.
+    position at the segment's start passes at every instant, and one that fails at the
+    segment's end (behind the hidden bound, or past where a seen participant braking from there
+    comes to rest) fails. Only the rest is checked instant by instant.
     """
     lim = cfg.ego_limits
     gap = cfg.min_gap + MARGIN
@@ -221,12 +222,14 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     h_end = np.maximum(vis.fov_end(pe), h_parent) if h is None else h[:, -1]
     stop_end = ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)
     v_hi, a_hi = peaks if peaks is not None else extrema(seg)[1::2]
-    top = stop_bound(seg, pe, v_hi, a_hi, cfg) + ROUNDING
-    ok = stop_end - ROUNDING <= h_end - gap
+    # The bounds get `MARGIN` of room, so that (computed in another order of floating-point
+    # operations) they decide as the instant-by-instant evaluation would.
+    top = stop_bound(seg, pe, v_hi, a_hi, cfg) + MARGIN
+    ok = stop_end - MARGIN <= h_end - gap
     sure = top <= h_parent - gap
     t_end = start + local[-1]
     for x, u in zip(world.x, world.u, strict=True):
-        ok &= stop_end - ROUNDING <= x + u * t_end + u * u / (-2.0 * cfg.env_limits.a_min) - gap
+        ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, cfg.env_limits.a_min) - gap
         sure &= top <= x + u * start - gap
     rows = np.flatnonzero(ok & ~sure)
     if rows.size == 0:

@@ -19,12 +19,11 @@ from planner.errors import checked_number as _num
 
 
 class Visibility(Protocol):
+    """What the planner asks of a model; `monotone` (see above) is optional."""
+
     kind: str
 
     def fov_end(self, p: Any) -> Any: ...
-
-    @property
-    def monotone(self) -> bool: ...
 
     def to_dict(self) -> dict[str, Any]: ...
 
@@ -107,7 +106,8 @@ class TableVisibility:
         object.__setattr__(self, "points", tuple(clean))
         object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
         object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
-        object.__setattr__(self, "_monotone", bool(np.all(np.diff(self._fp) >= 0.0)))  # type: ignore[attr-defined]
+        rising = bool(np.all(np.diff(self._fp) >= 0.0))  # type: ignore[attr-defined]
+        object.__setattr__(self, "_monotone", rising)
 
     def fov_end(self, p: Any) -> Any:
         out = np.interp(p, self._xp, self._fp)  # type: ignore[attr-defined]

@@ -388,27 +388,34 @@ def _prepare_batch(rng, cfg, level, p0, v0, n=16):
     return segs, [*refs, ref.brake_segment(p0, v0, lim.a_min, T)]
 
 
+@pytest.mark.parametrize("cfg", [PlannerConfig(), PlannerConfig(horizon=1.0, levels=5)],
+                         ids=["paper", "short-levels"])
 @pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING],
                          ids=["crest", "range", "table", "falling-table"])
-def test_fast_prepare_check_decides_like_the_reference(vis) -> None:
-    """Batches of feasible segments from parent states before, at and past the crest, at
-    every speed, with nothing, a standing or moving participants ahead: decided by bounds, by
-    the segment's end or instant by instant, each gets the reference's verdict and hidden
-    bound (unless the reference calls the verdict ambiguous)."""
-    cfg = PlannerConfig()
+def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
+    """Batches of feasible segments from parent states (within the limits, as below the root)
+    before, at and past the crest, at every speed, with nothing, a standing or moving
+    participants ahead, and hidden bounds at and beyond the view: decided by bounds, by the
+    segment's end or instant by instant, each gets the reference's verdict (unless the
+    reference calls it ambiguous) and its hidden bound, never beyond the one its planning
+    instants give. (With short levels the last instant falls within rounding of the end.)"""
     rng = np.random.default_rng(7)
     verdicts = {True: 0, False: 0}
-    for level, p0, v0, seen in itertools.product(
-            range(1, cfg.levels), np.arange(0.0, 61.0, 7.5), (0.0, 6.0, 11.0, 15.0, 19.0),
-            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)])):
+    for level, p0, v0, seen, h_extra in itertools.product(
+            range(1, cfg.levels), np.arange(0.0, 61.0, 10.0), (0.0, 8.0, 13.0, 15.0),
+            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)]), (0.0, 2.0)):
         start = cfg.level_starts[level]
         segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
         world = World(np.array([p0 + cfg.min_gap + d for d, _ in seen]),
                       np.array([u for _, u in seen]), float(vis.fov_end(p0)))
-        ok, h_end = check_prepare(segs, start, np.full(len(segs), world.h0), world, cfg, vis)
+        h_parent = np.full(len(segs), world.h0 + h_extra)
+        ok, h_end = check_prepare(segs, start, h_parent, world, cfg, vis)
+        local = planning_instants(start, segs.T, cfg.t_p)
+        h_seen = np.maximum(np.max(vis.fov_end(segs.position_at(local)), axis=1), h_parent)
+        assert np.all(h_end <= h_seen)
         for i, r in enumerate(refs):
             rec = ref.Recorder()
-            want, h_want = ref.prepare(r, start, world.h0, world, cfg, vis, rec)
+            want, h_want = ref.prepare(r, start, h_parent[i], world, cfg, vis, rec)
             assert h_end[i] == pytest.approx(h_want, abs=1e-9), (level, p0, v0, seen, i)
             if not rec.ambiguities:
                 assert bool(ok[i]) == want, (level, p0, v0, seen, i)
