@@ -66,18 +66,20 @@ def encode(doc: dict[str, Any]) -> bytes:
 # call per object, which cost 70-90 µs a job each way in the service (cold caches after a plan),
 # so a job carries plain values: the observation as tuples, and the planner spec by its key
 # once the worker has it. Both ends keep the same LRU of keys, updated in the same order (one
-# connection), so the pool knows which keys its worker holds.
+# connection), so the pool knows which keys its worker holds. Should they ever disagree, the
+# worker answers SPEC_UNKNOWN and the pool forgets what it thought and sends the job again.
 
-def remember(slots: OrderedDict[str, Any], key: str, value: Any = None) -> bool:
-    """Make `key` the most recent of `slots` (with `value`, if not None); True if it was there.
-    Beyond SPEC_SLOTS the oldest goes."""
-    known = key in slots
-    if value is not None or not known:
+SPEC_UNKNOWN = ("spec", "the job's planner spec is unknown to its worker")
+
+
+def remember(slots: OrderedDict[str, Any], key: str, value: Any = None) -> None:
+    """Make `key` the most recent of `slots` (with `value`, if not None); beyond SPEC_SLOTS
+    the oldest goes."""
+    if value is not None or key not in slots:
         slots[key] = value
     slots.move_to_end(key)
     while len(slots) > SPEC_SLOTS:
         slots.popitem(last=False)
-    return known
 
 
 def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, ...]:
@@ -121,6 +123,8 @@ class _WorkerState:
             self.sessions.pop(msg[1], None)
             return None
         if kind == "plan":  # first, as the pool did when it sent this
+            if msg[3] is None and msg[2] not in self.specs:
+                return False, SPEC_UNKNOWN
             remember(self.specs, msg[2], msg[3])
         try:
             if kind == "open":
@@ -129,8 +133,6 @@ class _WorkerState:
                 return True, b""
             _, sid, key, _, plain, hidden_lower = msg
             spec, obs = self.specs[key], _observation(plain)
-            if spec is None:  # only if a message went missing, which replaces the worker
-                raise LookupError("the planner spec of this job is unknown to its worker")
             if sid is None:
                 planner = self._cached(spec)
             else:
@@ -426,7 +428,7 @@ class PlanPool:
     def _run_inline(self, job: _Job) -> None:
         if job.done:
             return
-        body = wire_job(job.body, self._inline_specs)
+        body = wire_job(job.body, self._inline_specs)  # the workers' path, to plan the same
         if body[0] == "plan":
             remember(self._inline_specs, body[2])
         reply = self._inline_state.handle(body)
@@ -510,6 +512,13 @@ class PlanPool:
         with self._lock:
             job = worker.busy
             worker.busy = None
+            if job is not None and job.job_id == job_id and not ok and \
+                    tuple(payload) == SPEC_UNKNOWN:
+                log.warning("planning worker %s lacked a planner spec: sending it again",
+                            worker.process.pid)
+                worker.specs.clear()  # what it holds now is at most what it is sent from here
+                worker.queue.appendleft(job)
+                job = None
             if not self._closed:
                 self._pump(worker)
         if job is not None and job.job_id == job_id:

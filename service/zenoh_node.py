@@ -80,6 +80,8 @@ class ZenohNode:
         self._outbox: queue.SimpleQueue[tuple[Callable[..., None], tuple[Any, ...]] | None] = \
             queue.SimpleQueue()
         self._replier: threading.Thread | None = None
+        self._closing = False
+        self._closing_lock = threading.Lock()
 
     # Life cycle -----------------------------------------------------------------------------
 
@@ -118,9 +120,11 @@ class ZenohNode:
                 entity.undeclare()
         for thread in self._threads:
             thread.join(5.0)
-        self._outbox.put(None)  # after what is queued
+        with self._closing_lock:  # nothing is queued after the end mark
+            self._closing = True
+            self._outbox.put(None)
         if self._replier is not None:
-            self._replier.join()
+            self._replier.join(5.0)  # a reply stuck on a congested peer does not hold us
         self._session.close()
         for thread in self._threads:
             thread.join(1.0)
@@ -166,8 +170,15 @@ class ZenohNode:
         result.add_done_callback(lambda f: self._later(self._reply_future, query, key, f))
 
     def _later(self, fn: Callable[..., None], *args: Any) -> None:
-        """`fn(*args)` on the reply thread (never run once the node has closed)."""
-        self._outbox.put((fn, args))
+        """`fn(*args)` on the reply thread; once the node is closing, a query among `args` is
+        dropped instead, so that its querier hears at once that no reply comes."""
+        with self._closing_lock:
+            if not self._closing:
+                self._outbox.put((fn, args))
+                return
+        for arg in args:
+            if isinstance(arg, zenoh.Query):
+                arg.drop()
 
     def _send_replies(self) -> None:
         while (item := self._outbox.get()) is not None:

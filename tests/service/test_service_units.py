@@ -438,3 +438,47 @@ def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
             assert encode(plan.to_dict(arrays=True)) == orjson.dumps(plan.to_dict())
             assert orjson.loads(_plan_json(planner, o, None))["trajectory"]["dt"] == 0.02
     assert statuses == {"nominal", "fallback"}
+
+
+def _tiny_specs(n: int) -> list:
+    tiny = {"levels": 1, "bins": 1, "samples": 2}
+    return [planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
+            for i in range(n)]
+
+
+@pytest.mark.parametrize("workers", [0, 1], ids=["inline", "one-worker"])
+def test_pools_plan_every_configuration_over_more_than_a_worker_keeps(workers):
+    """Through the pool's own path (send, then remember), more configurations than a worker
+    keeps, revisited, each plan the document an in-process planner of that configuration
+    gives."""
+    obs = Observation(0.5, EgoState(0.0, 9.0, 0.2), (VehicleObs("lead", 30.0, 4.0),), 48.0)
+    specs = _tiny_specs(SPEC_SLOTS + 4)
+    pool = PlanPool(workers)
+    pool.start()
+    try:
+        for i in [*range(len(specs)), 0, len(specs) - 1, 2]:
+            doc = orjson.loads(pool.plan(specs[i], obs, None, 30.0, lambda r: b"late").result(30))
+            want = specs[i].build().plan(obs)
+            assert doc["status"] == "nominal"
+            assert doc["trajectory"]["p"] == want.trajectory.p.tolist()
+        held = pool._workers[0].specs if workers else pool._inline_specs
+        assert list(held)[-3:] == [specs[0].key, specs[-1].key, specs[2].key]
+        assert len(held) == SPEC_SLOTS
+    finally:
+        pool.close()
+
+
+def test_a_worker_lacking_a_spec_gets_the_job_again_with_it():
+    """Should the pool ever believe its worker holds a spec it does not, the worker says so
+    and the pool sends the job again, with the spec: the plan is served, not the fallback."""
+    obs = Observation(0.0, EgoState(0.0, 9.0, 0.0))
+    spec = _tiny_specs(1)[0]
+    pool = PlanPool(1)
+    pool.start()
+    try:
+        pool._workers[0].specs[spec.key] = None  # a mirror gone wrong
+        doc = orjson.loads(pool.plan(spec, obs, None, 30.0, lambda r: b'"fallback"').result(30))
+        assert doc["status"] == "nominal"
+        assert list(pool._workers[0].specs) == [spec.key]
+    finally:
+        pool.close()
