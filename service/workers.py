@@ -516,7 +516,7 @@ class PlanPool:
                     tuple(payload) == SPEC_UNKNOWN:
                 log.warning("planning worker %s lacked a planner spec: sending it again",
                             worker.process.pid)
-                worker.specs.clear()  # what it holds now is at most what it is sent from here
+                worker.specs.clear()  # so each spec goes again once; the worker keeps it then
                 worker.queue.appendleft(job)
                 job = None
             if not self._closed:
