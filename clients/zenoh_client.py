@@ -24,6 +24,7 @@ __all__ = ["ZenohClient", "ZenohTransport", "open_peer", "wait_alive"]
 
 Doc = dict[str, Any]
 JSON = zenoh.Encoding.APPLICATION_JSON
+_KEY_SYNTAX = set("/*$?#")  # what would make a session id address other keys than its own
 
 
 def open_peer(connect: str) -> zenoh.Session:
@@ -101,23 +102,30 @@ class ZenohClient:
         body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
         if visibility is not None:
             body["visibility"] = visibility
-        sid = session_id or uuid.uuid4().hex
-        return self.request(f"{self.prefix}/v1/sessions/{sid}", _encode(body))
+        return self.request(self._session_key(session_id or uuid.uuid4().hex), _encode(body))
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
         """One OBS → one PLAN (the queryable on the session's plan key)."""
-        return self.request(f"{self.prefix}/v1/sessions/{session_id}/plan", _encode(observation))
+        return self.request(self._session_key(session_id, "/plan"), _encode(observation))
 
     def session(self, session_id: str) -> Doc:
-        return self.request(f"{self.prefix}/v1/sessions/{session_id}")
+        return self.request(self._session_key(session_id))
 
     def delete_session(self, session_id: str) -> None:
-        self.request(f"{self.prefix}/v1/sessions/{session_id}?op=delete")
+        self.request(self._session_key(session_id, "?op=delete"))
+
+    def _session_key(self, session_id: str, suffix: str = "") -> str:
+        """The key (selector) of a session's resource; raises ValueError for an id that would
+        address other keys (one with '/', a wildcard, '$', '?' or '#', or none at all). The
+        service decides which of the others it accepts."""
+        if not isinstance(session_id, str) or not session_id or _KEY_SYNTAX & set(session_id):
+            raise ValueError(f"session_id: {session_id!r} is not a single key chunk")
+        return f"{self.prefix}/v1/sessions/{session_id}{suffix}"
 
     def publish_observation(self, session_id: str, observation: Doc) -> None:
         """Publish OBS; the PLAN follows on the session's plan key (see `subscribe_plans`)."""
-        self.zenoh.put(f"{self.prefix}/v1/sessions/{session_id}/observation",
-                         _encode(observation), encoding=JSON)
+        self.zenoh.put(self._session_key(session_id, "/observation"), _encode(observation),
+                       encoding=JSON)
 
     def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]) -> Any:
         """Calls `callback(PLAN)` for each plan published for `session_id` ('*' for all);
@@ -125,8 +133,9 @@ class ZenohClient:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(orjson.loads(sample.payload.to_bytes()))
 
-        return self.zenoh.declare_subscriber(
-            f"{self.prefix}/v1/sessions/{session_id}/plan", on_sample)
+        key = f"{self.prefix}/v1/sessions/*/plan" if session_id == "*" else \
+            self._session_key(session_id, "/plan")
+        return self.zenoh.declare_subscriber(key, on_sample)
 
 
 def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:
