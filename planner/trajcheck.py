@@ -20,6 +20,7 @@ and gets the same conditions here, evaluated exactly:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -143,10 +144,18 @@ def hope_clear(prof: JerkProfile, x: float, u: float, gap: float) -> bool:
 
 
 def prepare_instants(cfg: PlannerConfig) -> np.ndarray:
-    """Relative times of the tree's prepare checks: every planning instant of every level."""
-    out = [start + planning_instants(start, dur, cfg.t_p)
-           for start, dur in zip(cfg.level_starts, cfg.level_durations, strict=True)]
-    return np.unique(np.round(np.concatenate(out), 12))
+    """Relative times of the tree's prepare checks: every planning instant of every level
+    (read-only; computed once per layout of levels)."""
+    return _instants(cfg.level_starts, cfg.level_durations, cfg.t_p)
+
+
+@functools.lru_cache(maxsize=64)
+def _instants(starts: tuple[float, ...], durations: tuple[float, ...], t_p: float) -> np.ndarray:
+    out = [start + planning_instants(start, dur, t_p)
+           for start, dur in zip(starts, durations, strict=True)]
+    times = np.unique(np.round(np.concatenate(out), 12))
+    times.setflags(write=False)
+    return times
 
 
 def hidden_bounds(p_inst: np.ndarray, h0: float, vis: Visibility) -> np.ndarray:

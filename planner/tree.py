@@ -108,20 +108,15 @@ def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarr
     read as the other level)."""
     if joints not in ("left", "right"):
         raise ValueError(f"joints: must be 'left' or 'right', got {joints!r}")
-    p, v, a = np.empty_like(times), np.empty_like(times), np.empty_like(times)
+    # Each time's level, at once: past the start of level k (by the joint rule), level k.
     tol = 1e-9 if joints == "left" else -1e-9
-    ends = [s + seg.T for seg, s in zip(segments, starts, strict=True)]
-    for k, (seg, s) in enumerate(zip(segments, starts, strict=True)):
-        lo = -np.inf if k == 0 else s + tol
-        hi = np.inf if k == len(segments) - 1 else ends[k] + tol
-        mask = (times > lo) & (times <= hi) if joints == "left" else \
-            (times >= lo) & (times < hi)
-        if not mask.any():
-            continue
-        local = np.clip(times[mask] - s, 0.0, seg.T)
-        pp, vv, aa = seg.state_at(local[None, :])
-        p[mask], v[mask], a[mask] = pp[0], vv[0], aa[0]
-    return p, v, a
+    level = np.searchsorted(np.asarray(starts[1:], dtype=float) + tol, times,
+                            side="left" if joints == "left" else "right")
+    one = Segments(*(np.concatenate([getattr(seg, k) for seg in segments])[level]
+                     for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=0.0)
+    duration = np.array([seg.T for seg in segments])[level]
+    local = np.clip(times - np.asarray(starts, dtype=float)[level], 0.0, duration)
+    return one.state_at(local)
 
 
 def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:

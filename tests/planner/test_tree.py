@@ -112,6 +112,27 @@ def test_branch_samples_left_or_right_limits_at_a_joint():
     assert np.allclose(a_right, cfg.ego_limits.a_min)
 
 
+@pytest.mark.parametrize("joints", ["left", "right"])
+def test_branch_samples_each_time_from_its_own_level(joints):
+    """Sampled at once, every time (joints a rounding error either side, before the start and
+    past the horizon too) reads the segment of its level, exactly as that segment alone."""
+    cfg = PlannerConfig()
+    obs = Observation(0.0, EgoState(0.0, 12.0, 0.5), (VehicleObs("lead", 40.0, 8.0),))
+    branch = Planner(cfg, smoothing=False).plan(obs).branch
+    starts = branch.starts
+    offsets = (-2e-9, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 2e-9)  # ±1e-9: on the rule's edge
+    joint_times = [s + d for s in starts[1:] for d in offsets]
+    t = np.sort(np.concatenate([np.linspace(-0.5, cfg.horizon + 0.5, 301), joint_times]))
+    got = branch.sample(t, joints)
+    tol = 1e-9 if joints == "left" else -1e-9
+    for i, ti in enumerate(t):
+        k = sum(ti > s + tol if joints == "left" else ti >= s + tol for s in starts[1:])
+        seg = branch.segments[k]
+        local = np.array([[min(max(ti - starts[k], 0.0), seg.T)]])
+        want = [float(x[0, 0]) for x in seg.state_at(local)]
+        assert [float(x[i]) for x in got] == want, (ti, k)
+
+
 def _prune_by_hand(v_end: list[float], cost: list[float], bins: int) -> list[int]:
     """Per bin of `[min v, max v]` the cheapest candidate, the first of equally cheap ones."""
     lo, hi = min(v_end), max(v_end)
