@@ -373,17 +373,17 @@ def hope(seg: RefSegment, start: float, world: World, cfg: PlannerConfig,
 def instants(start: float, T: float, t_p: float) -> list[float]:
     """Local times of the planning instants `k t_p` in `(start, start + T]`, and the end.
 
-    An instant past the end by a rounding error is the end (a state read just past the end of
-    a cut quartic would have lost its acceleration)."""
+    An instant within rounding of the end is the end (a state read just past the end of a cut
+    quartic would have lost its acceleration)."""
     out = []
     k = 1
     while k * t_p <= start + T + 1e-9:
         if k * t_p > start + 1e-9:
-            out.append(min(k * t_p - start, T))
+            out.append(k * t_p - start)
         k += 1
     if not out or out[-1] < T - 1e-9:
         out.append(T)
-    out[-1] = T  # within rounding of the end: the end
+    out[-1] = T
     return out
 
 

@@ -61,24 +61,27 @@ class Segments:
 
     def state_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at segment-local time `t` (shape `[n]` or `[n, m]`), left limits."""
-        col = (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
-        p0, v0, a0, c3, c4, tau1 = (col(x) for x in
-                                    (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
-        s = np.minimum(t, tau1)
-        v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
-        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+        p, v_s, s, (a0, c3, c4, tau1) = self._advance(t)
         # An action of zero length (braking at standstill) applies no acceleration at all.
         a = (a0 + s * (6 * c3 + s * (12 * c4))) * ((t <= tau1 + 1e-12) & (tau1 > 0))
         return p, v_s, a
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
         """`p` at the segment-local times `t` (shape `[m]`, the same for every row): `[n, m]`,
-        the same numbers as `state_at`."""
-        p0, v0, a0, c3, c4, tau1 = (x[:, None] for x in
+        `state_at`'s numbers without the acceleration."""
+        return self._advance(np.broadcast_to(t, (len(self), np.size(t))))[0]
+
+    def _advance(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                               tuple[np.ndarray, ...]]:
+        """`(p, v, s, (a0, c3, c4, tau1))` at local times `t` (`[n]` or `[n, m]`), with
+        `s = min(t, tau1)` and the coefficients shaped to broadcast against `t`."""
+        col = (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
+        p0, v0, a0, c3, c4, tau1 = (col(x) for x in
                                     (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
         s = np.minimum(t, tau1)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
-        return p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+        return p, v_s, s, (a0, c3, c4, tau1)
 
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at the segment's end `T`."""

@@ -123,14 +123,12 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
     """Segment-local times of the planning instants in `(start, start + duration]`."""
     first = math.floor(start / t_p + 1e-9) + 1
     last = math.floor((start + duration) / t_p + 1e-9)
-    ks = np.arange(first, last + 1)
-    # Clipped: `k t_p - start` may exceed the duration by a rounding error, and a state just
-    # past the end of a braking segment would read as standing still with zero acceleration.
-    local = np.minimum(ks * t_p - start, duration)
+    local = np.arange(first, last + 1) * t_p - start
     if local.size == 0 or local[-1] < duration - 1e-9:
         local = np.append(local, duration)  # the segment's end is always checked
-    # An instant within rounding of the end is the end, exactly: checks that use the
-    # segment's end state for its last instant then see that very state.
+    # An instant within rounding of the end (before or past it) is the end, exactly: a state
+    # read just past the end of a braking segment would stand still with zero acceleration,
+    # and checks that use the segment's end state for its last instant see that very state.
     local[-1] = duration
     return local
 
@@ -158,17 +156,16 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     lim = cfg.ego_limits
     dip = max(-lim.a_min, lim.a_max) * (tl[1] - tl[0]) ** 2 / 8.0
     p_end = seg.end_state()[0]
+    aheads = [x + u * (start + tl) - cfg.min_gap for x, u in zip(world.x, world.u, strict=True)]
     open_ = np.zeros(len(seg), dtype=bool)
-    for x, u in zip(world.x, world.u, strict=True):
-        ahead = x + u * (start + tl) - cfg.min_gap
+    for ahead in aheads:
         ok &= p_end <= ahead[-1]
         open_ |= p_end + MARGIN > ahead[0]
     rows = np.flatnonzero(ok & open_)
     if rows.size == 0:
         return ok
     p = seg.take(rows).position_at(tl)
-    for x, u in zip(world.x, world.u, strict=True):
-        ahead = x + u * (start + tl) - cfg.min_gap
+    for ahead in aheads:
         d = ahead - p
         chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
         bracket = p[:, 1:] <= ahead[:-1]
