@@ -84,13 +84,19 @@ def remember(slots: OrderedDict[str, Any], key: str, value: Any = None) -> None:
 
 def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, ...]:
     """The job `body` as sent to a worker that holds the spec keys in `held` (once it is
-    sent, `remember` its key there)."""
+    sent, `delivered` records that)."""
     if body[0] != "plan":
         return body
     _, sid, spec, obs, hidden_lower = body
     e = obs.ego
     plain = (obs.t, e.p, e.v, e.a, obs.fov_end, tuple((v.id, v.p, v.v) for v in obs.vehicles))
     return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden_lower
+
+
+def delivered(wired: tuple[Any, ...], held: OrderedDict[str, Any]) -> None:
+    """A `wire_job` message reached its worker: its spec key is now held there."""
+    if wired[0] == "plan":
+        remember(held, wired[2])
 
 
 def _observation(plain: tuple[Any, ...]) -> Observation:
@@ -421,16 +427,15 @@ class PlanPool:
                 if not job.done:
                     w.busy = job
                     body = wire_job(job.body, w.specs)
-                    if w.send((job.job_id, body)) and body[0] == "plan":
-                        remember(w.specs, body[2])
+                    if w.send((job.job_id, body)):
+                        delivered(body, w.specs)
                     return
 
     def _run_inline(self, job: _Job) -> None:
         if job.done:
             return
         body = wire_job(job.body, self._inline_specs)  # the workers' path, to plan the same
-        if body[0] == "plan":
-            remember(self._inline_specs, body[2])
+        delivered(body, self._inline_specs)
         reply = self._inline_state.handle(body)
         if reply is not None:
             self._reply(job, *reply)
@@ -557,13 +562,17 @@ class PlanPool:
         loop.call_soon_threadsafe(run)  # RuntimeError if the loop is closed
         done.result(timeout=timeout)
 
-    def _watch_all(self) -> None:
-        def watch() -> None:
+    def _for_each_worker_in_loop(self, fn: Callable[[_Worker], None], timeout: float) -> None:
+        """`fn(worker)` for every worker, in the loop's thread (see `_in_loop`)."""
+        def each() -> None:
             for w in self._workers:
-                self._watch(w)
+                fn(w)
 
+        self._in_loop(each, timeout)
+
+    def _watch_all(self) -> None:
         try:
-            self._in_loop(watch, 30.0)
+            self._for_each_worker_in_loop(self._watch, 30.0)
         except TimeoutError:
             raise RuntimeError("the event loop did not take the planning workers (is it "
                                "running?)") from None
@@ -621,12 +630,8 @@ class PlanPool:
 
     def _unwatch_all(self) -> None:
         """Stop the loop reading the workers (waits for the loop up to 5 s)."""
-        def unwatch() -> None:
-            for w in self._workers:
-                self._unwatch(w)
-
         try:
-            self._in_loop(unwatch, 5.0)
+            self._for_each_worker_in_loop(self._unwatch, 5.0)
         except RuntimeError:  # the loop is closed: it reads nothing
             pass
         except TimeoutError:

@@ -36,8 +36,8 @@ from service.workers import (
     _plan_json,
     _Worker,
     _WorkerState,
+    delivered,
     encode,
-    remember,
     send_whole,
     take_message,
     wire_job,
@@ -414,7 +414,7 @@ def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
     for i in order:
         body = wire_job(("plan", None, specs[i], obs, None), held)
         carried.append(body[3] is not None)
-        remember(held, body[2])
+        delivered(body, held)
         ok, doc = state.handle(body)
         assert ok, doc
         want = specs[i].build().plan(obs)
@@ -448,7 +448,7 @@ def _tiny_specs(n: int) -> list:
 
 @pytest.mark.parametrize("workers", [0, 1], ids=["inline", "one-worker"])
 def test_pools_plan_every_configuration_over_more_than_a_worker_keeps(workers):
-    """Through the pool's own path (send, then remember), more configurations than a worker
+    """Through the pool's own path (send, then mark delivered), more configurations than a worker
     keeps, revisited, each plan the document an in-process planner of that configuration
     gives."""
     obs = Observation(0.5, EgoState(0.0, 9.0, 0.2), (VehicleObs("lead", 30.0, 4.0),), 48.0)
