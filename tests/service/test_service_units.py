@@ -432,11 +432,17 @@ def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
            Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)]  # no branch: fallback
     statuses = set()
     for o in obs:
-        for planner in (Planner(smoothing=False), Planner(smoothing=True)):
-            plan = planner.plan(o)
+        for smoothing in (False, True):
+            plan = Planner(smoothing=smoothing).plan(o)
             statuses.add(str(plan.status))
             assert encode(plan.to_dict(arrays=True)) == orjson.dumps(plan.to_dict())
-            assert orjson.loads(_plan_json(planner, o, None))["trajectory"]["dt"] == 0.02
+            # What a worker sends: the same document (fresh planners plan alike), timings aside.
+            sent = orjson.loads(_plan_json(Planner(smoothing=smoothing), o, None))
+            want = plan.to_dict()
+            for doc in (sent, want):
+                doc["stats"].pop("plan_ms")
+                doc["smoothing"].pop("solve_ms", None)
+            assert sent == want
     assert statuses == {"nominal", "fallback"}
 
 
