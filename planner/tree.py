@@ -200,6 +200,15 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     position at the segment's start passes at every instant, and one that fails at the
     segment's end (behind the hidden bound, or past where a seen participant braking from there
     comes to rest) fails. Only the rest is checked instant by instant.
+
+    With a view whose range ahead never grows (`Visibility.range_nonincreasing`), the bound
+    need only clear the hidden bound of the segment's end instead of `h_parent`: the room
+    ahead of the ego that an instant's hidden bound leaves, `h - p`, is never less than at the
+    end. (The running maximum `h` either takes no new view after the instant, and `p` only
+    grows; or it takes a later view `fov_end(p_k)`, whose room `fov_end(p_k) - p_k` is at most
+    the instant's own view's, which `h` includes.) The stop from an instant's position at the
+    highest speed and acceleration lies the same distance ahead of that position as `top`
+    lies ahead of the end.
     """
     lim = cfg.ego_limits
     gap = cfg.min_gap + MARGIN
@@ -218,7 +227,7 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     # operations) they decide as the instant-by-instant evaluation would.
     top = stop_bound(seg, pe, v_hi, a_hi, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
-    sure = top <= h_parent - gap
+    sure = top <= (h_end if getattr(vis, "range_nonincreasing", False) else h_parent) - gap
     t_end = start + local[-1]
     for x, u in zip(world.x, world.u, strict=True):
         ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, cfg.env_limits.a_min) - gap

@@ -3,8 +3,10 @@
 `fov_end(p)` is the absolute position beyond which nothing is seen; it accepts scalars and
 numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`. A model is
 `monotone` when `fov_end` never decreases as `p` grows: then the farthest view along a stretch
-the ego drives forward is the view from its end (the tree uses this to skip work; a model that
-is not monotone, or does not say, is evaluated along the whole stretch).
+the ego drives forward is the view from its end. It is `range_nonincreasing` when the range
+ahead, `fov_end(p) - p`, never grows as `p` grows (the view never reaches farther ahead of the
+ego as it drives on): then of a stretch, the view from its end leaves the least room ahead.
+The tree uses both to skip work; a model that does not say is taken to have neither.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from planner.errors import checked_number as _num
 
 
 class Visibility(Protocol):
-    """What the planner asks of a model; `monotone` (see above) is optional."""
+    """What the planner asks of a model; `monotone` and `range_nonincreasing` (see above) are
+    optional."""
 
     kind: str
 
@@ -55,6 +58,10 @@ class CrestVisibility:
     def monotone(self) -> bool:
         return True  # both branches grow with p and meet at p_crest (r_crest ≤ r_max)
 
+    @property
+    def range_nonincreasing(self) -> bool:
+        return True  # the range is min(r_max, p_crest - p), then r_crest: it only shrinks
+
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "crest", "r_max": self.r_max, "r_crest": self.r_crest,
                 "p_crest": self.p_crest}
@@ -75,6 +82,10 @@ class RangeVisibility:
 
     @property
     def monotone(self) -> bool:
+        return True
+
+    @property
+    def range_nonincreasing(self) -> bool:
         return True
 
     def to_dict(self) -> dict[str, Any]:
@@ -106,8 +117,11 @@ class TableVisibility:
         object.__setattr__(self, "points", tuple(clean))
         object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
         object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
-        rising = bool(np.all(np.diff(self._fp) >= 0.0))  # type: ignore[attr-defined]
-        object.__setattr__(self, "_monotone", rising)
+        dp, df = np.diff(self._xp), np.diff(self._fp)  # type: ignore[attr-defined]
+        object.__setattr__(self, "_monotone", bool(np.all(df >= 0.0)))
+        # Beyond the ends fov_end is held, so the range shrinks there; between points it never
+        # grows where fov_end rises no faster than p (slopes at most 1).
+        object.__setattr__(self, "_range_nonincreasing", bool(np.all(df <= dp)))
 
     def fov_end(self, p: Any) -> Any:
         out = np.interp(p, self._xp, self._fp)  # type: ignore[attr-defined]
@@ -116,6 +130,10 @@ class TableVisibility:
     @property
     def monotone(self) -> bool:
         return self._monotone  # type: ignore[attr-defined]
+
+    @property
+    def range_nonincreasing(self) -> bool:
+        return self._range_nonincreasing  # type: ignore[attr-defined]
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "table", "points": [list(q) for q in self.points]}

@@ -367,6 +367,9 @@ def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(ch
 # The fast prepare check (decided by bounds where it can) against the reference -------------
 
 FALLING = TableVisibility(((0.0, 40.0), (20.0, 70.0), (40.0, 55.0), (60.0, 90.0)))
+# A view that shrinks somewhere but never reaches farther ahead (slopes ≤ 1): of a stretch, its
+# end leaves the least room ahead, though its farthest view need not be the end's.
+NARROWING = TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0), (60.0, 70.0)))
 
 
 def _prepare_batch(rng, cfg, level, p0, v0, n=16):
@@ -390,8 +393,8 @@ def _prepare_batch(rng, cfg, level, p0, v0, n=16):
 
 @pytest.mark.parametrize("cfg", [PlannerConfig(), PlannerConfig(horizon=1.0, levels=5)],
                          ids=["paper", "short-levels"])
-@pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING],
-                         ids=["crest", "range", "table", "falling-table"])
+@pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING, NARROWING],
+                         ids=["crest", "range", "table", "falling-table", "narrowing-table"])
 def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     """Batches of feasible segments from parent states (within the limits, as below the root)
     before, at and past the crest, at every speed, with nothing, a standing or moving

@@ -126,3 +126,23 @@ def test_monotone_says_whether_the_view_can_shrink_ahead(vis, monotone) -> None:
     assert vis.monotone is monotone
     p = np.linspace(-50.0, 150.0, 20001)
     assert bool(np.all(np.diff(vis.fov_end(p)) >= 0.0)) is monotone
+
+
+@pytest.mark.parametrize(("vis", "narrowing"), [
+    (CrestVisibility(), True),
+    (CrestVisibility(r_max=15.0, r_crest=15.0), True),
+    (CrestVisibility(r_max=60.0, r_crest=5.0, p_crest=-20.0), True),
+    (RangeVisibility(30.0), True),
+    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.0))), True),  # a slope of 1
+    (TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0))), True),  # shrinks, slope ≤ 1
+    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.5))), False),
+    (TableVisibility(((0.0, 40.0),)), True),
+])
+def test_range_nonincreasing_says_whether_the_view_can_reach_farther_ahead(vis,
+                                                                          narrowing) -> None:
+    """`range_nonincreasing` lets the tree take a stretch's end as where the view leaves the
+    least room ahead: `fov_end(p) - p` must never grow wherever it is claimed (checked
+    densely, to rounding) and must grow somewhere where it is denied."""
+    assert vis.range_nonincreasing is narrowing
+    p = np.linspace(-50.0, 150.0, 20001)
+    assert bool(np.all(np.diff(vis.fov_end(p) - p) <= 1e-9)) is narrowing
