@@ -185,6 +185,13 @@ def stop_bound(seg: Segments, p_end: np.ndarray, v_hi: np.ndarray, a_hi: np.ndar
                              lim.a_min)
 
 
+def lead_bound(seg: Segments, p_end: np.ndarray, v_top: np.ndarray, u: float) -> np.ndarray:
+    """The most `p(t) - u t` reaches over the (feasible) segment, local `t` in `[0, T]`, for a
+    speed `v_top` the ego never exceeds on it: at most its end position (`p` never falls), and
+    at most its start position plus `(v_top - u)⁺ T`."""
+    return np.minimum(p_end, seg.p0 + np.maximum(v_top - u, 0.0) * seg.T)
+
+
 def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: World,
                   cfg: PlannerConfig, vis: Visibility,
                   peaks: tuple[np.ndarray, np.ndarray] | None = None
@@ -209,6 +216,11 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     the instant's own view's, which `h` includes.) The stop from an instant's position at the
     highest speed and acceleration lies the same distance ahead of that position as `top`
     lies ahead of the end.
+
+    Against a seen participant the bound must clear where it is at the segment's start. An
+    instant's position is at most the end's, and at most the start's plus the highest speed
+    times the time since; against a participant moving at `u`, the second gains `u` per
+    second of that time: the bound takes the nearer of the two.
     """
     lim = cfg.ego_limits
     gap = cfg.min_gap + MARGIN
@@ -229,9 +241,10 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     ok = stop_end - MARGIN <= h_end - gap
     sure = top <= (h_end if getattr(vis, "range_nonincreasing", False) else h_parent) - gap
     t_end = start + local[-1]
+    v_top, ahead = np.maximum(v_hi, seg.v0), top - pe
     for x, u in zip(world.x, world.u, strict=True):
         ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, cfg.env_limits.a_min) - gap
-        sure &= top <= x + u * start - gap
+        sure &= lead_bound(seg, pe, v_top, u) + ahead <= x + u * start - gap
     rows = np.flatnonzero(ok & ~sure)
     if rows.size == 0:
         return ok, h_end

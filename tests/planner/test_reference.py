@@ -42,6 +42,7 @@ from planner.tree import (
     check_first_level,
     check_hope,
     check_prepare,
+    lead_bound,
     planning_instants,
     stop_bound,
 )
@@ -398,15 +399,16 @@ def _prepare_batch(rng, cfg, level, p0, v0, n=16):
 def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     """Batches of feasible segments from parent states (within the limits, as below the root)
     before, at and past the crest, at every speed, with nothing, a standing or moving
-    participants ahead, and hidden bounds at and beyond the view: decided by bounds, by the
-    segment's end or instant by instant, each gets the reference's verdict (unless the
-    reference calls it ambiguous) and its hidden bound, never beyond the one its planning
-    instants give. (With short levels the last instant falls within rounding of the end.)"""
+    participants ahead (one close and faster than the ego), and hidden bounds at and beyond
+    the view: decided by bounds, by the segment's end or instant by instant, each gets the
+    reference's verdict (unless the reference calls it ambiguous) and its hidden bound, never
+    beyond the one its planning instants give. (With short levels the last instant falls
+    within rounding of the end.)"""
     rng = np.random.default_rng(7)
     verdicts = {True: 0, False: 0}
     for level, p0, v0, seen, h_extra in itertools.product(
             range(1, cfg.levels), np.arange(0.0, 61.0, 10.0), (0.0, 8.0, 13.0, 15.0),
-            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)]), (0.0, 2.0)):
+            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)], [(4.0, 14.0)]), (0.0, 2.0)):
         start = cfg.level_starts[level]
         segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
         world = World(np.array([p0 + cfg.min_gap + d for d, _ in seen]),
@@ -424,6 +426,27 @@ def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
                 assert bool(ok[i]) == want, (level, p0, v0, seen, i)
                 verdicts[want] += 1
     assert min(verdicts.values()) > 100  # both verdicts, often
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0),
+       st.floats(0.2, 5.0), st.floats(0.0, 20.0))
+def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f, t_f,
+                                                               u) -> None:
+    """The bound that lets the prepare check skip a candidate's instants against a seen
+    participant moving at `u` is above `p(t) - u t` at every time of the segment (densely
+    sampled), for the highest speed `extrema` and the start give."""
+    cfg = PlannerConfig()
+    lim = cfg.ego_limits
+    T = cfg.level_durations[level]
+    seg = quartic_actions(np.array([3.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
+    _, v_hi, _, _ = extrema(seg)
+    t = np.linspace(0.0, T, 241)
+    lead = seg.position_at(t)[0] - u * t
+    bound = lead_bound(seg, seg.end_state()[0], np.maximum(v_hi, seg.v0), u)[0]
+    assert bound >= lead.max() - 1e-9
 
 
 @settings(max_examples=300, deadline=None)
