@@ -17,6 +17,7 @@ All functions take numpy arrays that broadcast against each other.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -183,7 +184,7 @@ def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v
     """
     n_vel = samples // 2
     n_grid = max(n_vel // 2, 1)
-    grid = np.linspace(0.0, v_max, n_grid)
+    grid = _linspace(0.0, v_max, n_grid)
     v0c, a0c = v0[:, None], a0[:, None]
     v_f = np.concatenate([np.broadcast_to(grid[:-1], (len(v0), n_grid - 1)), v0c], axis=1) \
         if n_grid > 1 else v0c
@@ -196,6 +197,15 @@ def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v
     vel_v = np.concatenate([v_f, v_f], axis=1)[:, :n_vel]
     vel_t = np.concatenate([firm, gentle], axis=1)[:, :n_vel]
     n_des = samples - vel_v.shape[1]
-    des_t = np.broadcast_to(np.linspace(t_min, t_max, n_des), (len(v0), n_des))
+    des_t = np.broadcast_to(_linspace(t_min, t_max, n_des), (len(v0), n_des))
     des_v = np.full((len(v0), n_des), v_des)
     return np.concatenate([vel_v, des_v], axis=1), np.concatenate([vel_t, des_t], axis=1)
+
+
+@lru_cache(maxsize=64)
+def _linspace(lo: float, hi: float, n: int) -> np.ndarray:
+    """`np.linspace(lo, hi, n)`, made once per arguments (every level of every plan asks for
+    the same few), read-only."""
+    out = np.linspace(lo, hi, n)
+    out.flags.writeable = False
+    return out
