@@ -75,8 +75,11 @@ class ZenohNode:
         self._threads: list[threading.Thread] = []
         self._token: zenoh.LivelinessToken | None = None
         # Replies and publications of finished plans leave from a thread of their own: the
-        # futures resolve in the service's event loop, which a congested Zenoh peer (whose
-        # replies block) must not hold up. A plain queue: handing over costs a C call.
+        # futures resolve in the service's event loop, which a congested Zenoh peer must not
+        # hold up. A reply takes its query's congestion control: with the default (drop) it
+        # never waits, but a querier that asked to block and stops reading blocks it (5 s a
+        # reply, measured; the GIL is free meanwhile). A plain queue: handing over costs a C
+        # call (about 20 µs a reply, measured).
         self._outbox: queue.SimpleQueue[tuple[Callable[..., None], tuple[Any, ...]] | None] = \
             queue.SimpleQueue()
         self._replier: threading.Thread | None = None
