@@ -217,10 +217,11 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     highest speed and acceleration lies the same distance ahead of that position as `top`
     lies ahead of the end.
 
-    Against a seen participant the bound must clear where it is at the segment's start. An
+    Against a seen participant, the stop from each instant must lie behind where the
+    participant is at that instant (it only moves on from there, in every evolution). An
     instant's position is at most the end's, and at most the start's plus the highest speed
-    times the time since; against a participant moving at `u`, the second gains `u` per
-    second of that time: the bound takes the nearer of the two.
+    times the time since, while the participant gains `u` per second: `lead_bound` takes the
+    nearer of the two.
     """
     lim = cfg.ego_limits
     gap = cfg.min_gap + MARGIN
