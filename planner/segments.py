@@ -111,12 +111,14 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     extrema of `a` (where the jerk vanishes) and of `v` (where `a` vanishes). The start state
     is not included (it is the parent's end)."""
     a0, c3, c4, tau1, v0 = seg.a0, seg.c3, seg.c4, seg.tau1, seg.v0
+    # a(t) = a0 + B t + A t² and v(t) = v0 + a0 t + C3 t² + C4 t³ (each factor made once).
+    A, B, C3, C4 = 12 * c4, 6 * c3, 3 * c3, 4 * c4
 
     def a_at(t: np.ndarray) -> np.ndarray:
-        return a0 + t * (6 * c3 + t * (12 * c4))
+        return a0 + t * (B + t * A)
 
     def v_at(t: np.ndarray) -> np.ndarray:
-        return v0 + t * (a0 + t * (3 * c3 + t * (4 * c4)))
+        return v0 + t * (a0 + t * (C3 + t * C4))
 
     def clamp(t: np.ndarray) -> np.ndarray:
         """Candidate extremum times outside (0, tau1) fall back to the end (included anyway)."""
@@ -125,10 +127,9 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     a_end = a_at(tau1)
     v_end = v_at(tau1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # a(t) is quadratic: its vertex, where the jerk 6 c3 + 24 c4 t vanishes.
-        a_star = a_at(clamp(np.where(c4 != 0, -c3 / (4 * c4), -1.0)))
-        # v(t) is cubic: its extrema are the roots of a(t) = 12 c4 t² + 6 c3 t + a0.
-        A, B = 12 * c4, 6 * c3
+        # a(t) is quadratic: its vertex, where the jerk B + 2 A t vanishes.
+        a_star = a_at(clamp(np.where(c4 != 0, -c3 / C4, -1.0)))
+        # v(t) is cubic: its extrema are the roots of a(t).
         disc = B * B - 4 * A * a0
         sq = np.sqrt(np.maximum(disc, 0.0))
         quad = np.abs(A) > 1e-12
