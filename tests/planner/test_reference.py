@@ -96,6 +96,11 @@ def compare(p0, v0, a0, world, cfg, vis, checks, discard_ambiguous: bool = True)
 
 
 TABLE = TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 60.0), (70.0, 80.0)))
+# A view that shrinks and reaches farther ahead in places (neither monotone nor of a range that
+# never grows), and one that shrinks but never reaches farther ahead (slopes ≤ 1): of a
+# stretch, its end leaves the least room ahead, though its farthest view need not be the end's.
+FALLING = TableVisibility(((0.0, 40.0), (20.0, 70.0), (40.0, 55.0), (60.0, 90.0)))
+NARROWING = TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0), (60.0, 70.0)))
 
 
 @st.composite
@@ -119,7 +124,7 @@ def tree_cases(draw):
     n_seen = draw(st.integers(0, 2))
     x = [p0 + cfg.min_gap + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
     u = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_seen)]
-    vis = draw(st.sampled_from([CREST, RangeVisibility(30.0), TABLE]))
+    vis = draw(st.sampled_from([CREST, RangeVisibility(30.0), TABLE, FALLING, NARROWING]))
     h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0))
     checks = draw(st.sampled_from([CONTINGENCY, HOPE_ONLY]))
     return p0, v0, a0, World(np.array(x), np.array(u), h0), cfg, vis, checks
@@ -367,10 +372,6 @@ def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(ch
 
 # The fast prepare check (decided by bounds where it can) against the reference -------------
 
-FALLING = TableVisibility(((0.0, 40.0), (20.0, 70.0), (40.0, 55.0), (60.0, 90.0)))
-# A view that shrinks somewhere but never reaches farther ahead (slopes ≤ 1): of a stretch, its
-# end leaves the least room ahead, though its farthest view need not be the end's.
-NARROWING = TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0), (60.0, 70.0)))
 
 
 def _prepare_batch(rng, cfg, level, p0, v0, n=16):
