@@ -259,7 +259,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         report(f"  sessions at {RATE_HZ:g} Hz (Zenoh pub/sub), p99 ≤ {P99_LIMIT_MS:g} ms:")
         states = closed_loop_states()  # one closed loop's observations, for every ladder
         report("    default configuration:")
-        ladder = [1, 2, 4, 8, 16, 24, 32, 40, 50, 64] if not quick else [1, 2, 4, 8]
+        ladder = [1, 2, 4, 8, 16, 24, 32, 40, 50, 56, 64, 72] if not quick else [1, 2, 4, 8]
         out["sessions_default"], out["sessions_default_rows"] = max_sessions(
             z, {}, True, ladder, seconds, states, report)
         report(f"    light configuration {LIGHT}, no smoothing:")
