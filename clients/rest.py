@@ -103,14 +103,18 @@ class _Connection:
     closed the connection at that very moment, or died) raises `ServiceError` with status 0.
     """
 
-    def __init__(self, url: str, timeout: float) -> None:
+    def __init__(self, url: str, timeout: float, tls: ssl.SSLContext | None = None) -> None:
         parts = urllib.parse.urlsplit(url)
         if parts.scheme not in ("http", "https") or not parts.hostname:
             raise ValueError(f"not an http(s) URL: {url!r}")
+        if tls is not None and parts.scheme != "https":
+            raise ValueError(f"ssl_context: given for {url!r}, which is not an https URL")
         self.url = url
         self._base = parts.path.rstrip("/")
         self._host = parts.hostname
         self._https = parts.scheme == "https"
+        # Made once: a default context loads the system's certificates, every time.
+        self._tls = (tls or ssl.create_default_context()) if self._https else None
         self._port = parts.port or (443 if self._https else 80)
         host = parts.netloc.rsplit("@", 1)[-1]
         if not host.isascii():  # an internationalised name travels in its ASCII form
@@ -127,8 +131,12 @@ class _Connection:
     def _open(self) -> socket.socket:
         sock = socket.create_connection((self._host, self._port), timeout=self._timeout)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        if self._https:
-            sock = ssl.create_default_context().wrap_socket(sock, server_hostname=self._host)
+        if self._tls is not None:
+            try:
+                sock = self._tls.wrap_socket(sock, server_hostname=self._host)
+            except BaseException:
+                sock.close()
+                raise
         self._sock = sock
         return sock
 
@@ -269,12 +277,15 @@ class RestClient:
     """`hopeplan serve`'s REST API (CONTRACTS.md), one keep-alive connection.
 
     A refused request raises `ServiceError` with the HTTP status; no answer at all (connection
-    refused or reset, timeout) raises it with status 0 and field `url`.
+    refused or reset, timeout, a certificate that does not verify) raises it with status 0 and
+    field `url`. An https URL is verified against the system's certificates, or against
+    `ssl_context` (e.g. `ssl.create_default_context(cafile=...)` for a private authority).
     """
 
-    def __init__(self, url: str, timeout: float = 10.0) -> None:
+    def __init__(self, url: str, timeout: float = 10.0,
+                 ssl_context: ssl.SSLContext | None = None) -> None:
         self.url = url.rstrip("/")
-        self._http = _Connection(self.url, timeout)
+        self._http = _Connection(self.url, timeout, ssl_context)
 
     def __enter__(self) -> RestClient:
         return self

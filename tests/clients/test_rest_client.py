@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import socket
+import ssl
 import threading
 from collections.abc import Iterator
 
 import pytest
+import trustme
 
 from clients.rest import RestClient, ServiceError
 
@@ -15,11 +17,14 @@ class OneShotServer:
     """Answers one request per connection, then closes it without saying so (as a server
     does whose keep-alive timer ran out while the client was idle)."""
 
-    def __init__(self) -> None:
+    def __init__(self, tls: ssl.SSLContext | None = None) -> None:
         self.sock = socket.socket()
         self.sock.bind(("127.0.0.1", 0))
         self.sock.listen()
-        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
+        scheme = "https" if tls is not None else "http"
+        self.url = f"{scheme}://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.tls = tls
+        self.tls_versions: list[str | None] = []  # of the connections that shook hands
         self.connections = 0
         self.closed = threading.Semaphore(0)
         self.thread = threading.Thread(target=self._serve, daemon=True)
@@ -32,6 +37,14 @@ class OneShotServer:
             except OSError:
                 return
             self.connections += 1
+            if self.tls is not None:
+                try:
+                    conn = self.tls.wrap_socket(conn, server_side=True)
+                except (ssl.SSLError, OSError):  # the client refused the certificate
+                    conn.close()
+                    self.closed.release()
+                    continue
+                self.tls_versions.append(conn.version())
             with conn:
                 data = b""
                 while b"\r\n\r\n" not in data:
@@ -61,6 +74,57 @@ def test_a_connection_closed_while_idle_is_reopened(server):
             assert client.healthz() == {"status": "ok", "version": "test"}
             assert server.closed.acquire(timeout=5.0)  # the server has closed it, silently
     assert server.connections == 3
+
+
+def _tls_server(ca: trustme.CA, *hosts: str) -> OneShotServer:
+    context = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+    ca.issue_cert(*hosts).configure_cert(context)
+    return OneShotServer(context)
+
+
+def _trusting(ca: trustme.CA) -> ssl.SSLContext:
+    context = ssl.create_default_context()
+    ca.configure_trust(context)
+    return context
+
+
+def test_https_speaks_tls_verified_against_the_given_authority():
+    ca = trustme.CA()
+    server = _tls_server(ca, "127.0.0.1")
+    try:
+        with RestClient(server.url, ssl_context=_trusting(ca)) as client:
+            for _ in range(2):  # the second on a new connection: the server closed the first
+                assert client.healthz() == {"status": "ok", "version": "test"}
+                assert server.closed.acquire(timeout=5.0)
+        assert server.connections == 2
+        assert all(v is not None and v.startswith("TLS") for v in server.tls_versions)
+        assert len(server.tls_versions) == 2
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize(("hosts", "trusted", "why"), [
+    (("127.0.0.1",), False, "CERTIFICATE_VERIFY_FAILED"),  # a private authority, not given
+    (("localhost",), True, "127.0.0.1"),  # trusted, but for another host
+])
+def test_https_refuses_a_certificate_it_cannot_verify(hosts, trusted, why):
+    ca = trustme.CA()
+    server = _tls_server(ca, *hosts)
+    try:
+        with RestClient(server.url, ssl_context=_trusting(ca) if trusted else None) as client, \
+                pytest.raises(ServiceError) as err:
+            client.healthz()
+        assert err.value.status == 0 and err.value.field == "url"
+        assert why in str(err.value)
+        assert server.closed.acquire(timeout=5.0)
+        assert server.tls_versions == []  # no request went out
+    finally:
+        server.close()
+
+
+def test_an_ssl_context_for_a_plain_http_url_is_refused():
+    with pytest.raises(ValueError, match="ssl_context"):
+        RestClient("http://127.0.0.1:8000", ssl_context=ssl.create_default_context())
 
 
 def test_no_answer_raises_service_error_with_status_0():
