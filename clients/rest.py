@@ -278,8 +278,9 @@ class RestClient:
 
     A refused request raises `ServiceError` with the HTTP status; no answer at all (connection
     refused or reset, timeout, a certificate that does not verify) raises it with status 0 and
-    field `url`. An https URL is verified against the system's certificates, or against
-    `ssl_context` (e.g. `ssl.create_default_context(cafile=...)` for a private authority).
+    field `url`. An https URL's certificate and host name are verified against the system's
+    certificates, or as `ssl_context` says (e.g. `ssl.create_default_context(cafile=...)` for
+    a private authority; a context that verifies nothing is taken as given).
     """
 
     def __init__(self, url: str, timeout: float = 10.0,

@@ -105,7 +105,7 @@ def test_https_speaks_tls_verified_against_the_given_authority():
 
 @pytest.mark.parametrize(("hosts", "trusted", "why"), [
     (("127.0.0.1",), False, "CERTIFICATE_VERIFY_FAILED"),  # a private authority, not given
-    (("localhost",), True, "127.0.0.1"),  # trusted, but for another host
+    (("localhost",), True, "IP address mismatch"),  # trusted, but for another host
 ])
 def test_https_refuses_a_certificate_it_cannot_verify(hosts, trusted, why):
     ca = trustme.CA()
