@@ -429,6 +429,18 @@ def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     assert min(verdicts.values()) > 100  # both verdicts, often
 
 
+def _sampled_quartic(level, p0, v0, a0, v_f, t_f):
+    """A quartic of the paper's configuration at `level` from `(p0, v0, a0)` to `(v_f, 0)` at
+    `t_f` (an infeasible one skips the example): `(cfg, seg, extrema, 241 times over it)`."""
+    cfg = PlannerConfig()
+    lim = cfg.ego_limits
+    T = cfg.level_durations[level]
+    seg = quartic_actions(np.array([p0]), np.array([v0]), np.array([a0]), np.array([v_f]),
+                          np.array([t_f]), T)
+    assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
+    return cfg, seg, extrema(seg), np.linspace(0.0, T, 241)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0),
        st.floats(0.2, 5.0), st.floats(0.0, 20.0))
@@ -437,14 +449,7 @@ def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f
     """The bound that lets the prepare check skip a candidate's instants against a seen
     participant moving at `u` is above `p(t) - u t` at every time of the segment (densely
     sampled), for the highest speed `extrema` and the start give."""
-    cfg = PlannerConfig()
-    lim = cfg.ego_limits
-    T = cfg.level_durations[level]
-    seg = quartic_actions(np.array([3.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
-    assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
-    _, v_hi, _, _ = extrema(seg)
-    t = np.linspace(0.0, T, 241)
+    _, seg, (_, v_hi, _, _), t = _sampled_quartic(level, 3.0, v0, a0, v_f, t_f)
     lead = seg.position_at(t)[0] - u * t
     bound = lead_bound(seg, seg.end_state()[0], np.maximum(v_hi, seg.v0), u)[0]
     assert bound >= lead.max() - 1e-9
@@ -456,14 +461,8 @@ def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f
 def test_stop_bound_is_never_below_a_stop_along_the_segment(level, v0, a0, v_f, t_f) -> None:
     """The bound that lets the prepare check skip a candidate's instants is above the
     fallback's stop position from every state of the segment (densely sampled)."""
-    cfg = PlannerConfig()
+    cfg, seg, (_, v_hi, _, a_hi), t = _sampled_quartic(level, 0.0, v0, a0, v_f, t_f)
     lim = cfg.ego_limits
-    T = cfg.level_durations[level]
-    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
-    assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
-    _, v_hi, _, a_hi = extrema(seg)
-    t = np.linspace(0.0, T, 241)
     p, v, a = seg.state_at(t[None, :])
     stops = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
     assert stop_bound(seg, seg.end_state()[0], v_hi, a_hi, cfg)[0] >= stops.max() - 1e-9
