@@ -173,16 +173,21 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     return ok
 
 
-def stop_bound(seg: Segments, p_end: np.ndarray, v_hi: np.ndarray, a_hi: np.ndarray,
+def peak_state(seg: Segments, v_hi: np.ndarray, a_hi: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The highest speed and acceleration over the (feasible) segment, its start included:
+    `extrema`'s `v_hi`, `a_hi` or the start's; the acceleration at least 0 (the one held after
+    the quartic)."""
+    return np.maximum(v_hi, seg.v0), np.maximum(np.maximum(a_hi, seg.a0), 0.0)
+
+
+def stop_bound(p_end: np.ndarray, v_top: np.ndarray, a_top: np.ndarray,
                cfg: PlannerConfig) -> np.ndarray:
-    """Where the fallback from any state of the (feasible) segment comes to rest, at the most:
-    from its end position `p_end` (the ego never reverses) at the highest speed and
-    acceleration (`v_hi`, `a_hi` of `extrema`; the start counts too), as the stop position
-    grows with each."""
+    """Where the fallback from any state of the segment comes to rest, at the most: from its
+    end position `p_end` (the ego never reverses) at its `peak_state` `(v_top, a_top)`, as the
+    stop position grows with each."""
     lim = cfg.ego_limits
-    return ego_stop_position(p_end, np.maximum(v_hi, seg.v0),
-                             np.maximum(np.maximum(a_hi, seg.a0), 0.0), cfg.t_p, lim.v_max,
-                             lim.a_min)
+    return ego_stop_position(p_end, v_top, a_top, cfg.t_p, lim.v_max, lim.a_min)
 
 
 def lead_bound(seg: Segments, p_end: np.ndarray, v_top: np.ndarray, u: float) -> np.ndarray:
@@ -238,11 +243,12 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     v_hi, a_hi = peaks if peaks is not None else extrema(seg)[1::2]
     # The bounds get `MARGIN` of room, so that (computed in another order of floating-point
     # operations) they decide as the instant-by-instant evaluation would.
-    top = stop_bound(seg, pe, v_hi, a_hi, cfg) + MARGIN
+    v_top, a_top = peak_state(seg, v_hi, a_hi)
+    top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
     sure = top <= (h_end if getattr(vis, "range_nonincreasing", False) else h_parent) - gap
     t_end = start + local[-1]
-    v_top, ahead = np.maximum(v_hi, seg.v0), top - pe
+    ahead = top - pe
     for x, u in zip(world.x, world.u, strict=True):
         ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, cfg.env_limits.a_min) - gap
         sure &= lead_bound(seg, pe, v_top, u) + ahead <= x + u * start - gap

@@ -43,6 +43,7 @@ from planner.tree import (
     check_hope,
     check_prepare,
     lead_bound,
+    peak_state,
     planning_instants,
     stop_bound,
 )
@@ -448,10 +449,11 @@ def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f
                                                                u) -> None:
     """The bound that lets the prepare check skip a candidate's instants against a seen
     participant moving at `u` is above `p(t) - u t` at every time of the segment (densely
-    sampled), for the highest speed `extrema` and the start give."""
-    _, seg, (_, v_hi, _, _), t = _sampled_quartic(level, 3.0, v0, a0, v_f, t_f)
+    sampled), for the highest speed `peak_state` gives."""
+    _, seg, (_, v_hi, _, a_hi), t = _sampled_quartic(level, 3.0, v0, a0, v_f, t_f)
     lead = seg.position_at(t)[0] - u * t
-    bound = lead_bound(seg, seg.end_state()[0], np.maximum(v_hi, seg.v0), u)[0]
+    v_top, _ = peak_state(seg, v_hi, a_hi)
+    bound = lead_bound(seg, seg.end_state()[0], v_top, u)[0]
     assert bound >= lead.max() - 1e-9
 
 
@@ -465,4 +467,5 @@ def test_stop_bound_is_never_below_a_stop_along_the_segment(level, v0, a0, v_f, 
     lim = cfg.ego_limits
     p, v, a = seg.state_at(t[None, :])
     stops = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-    assert stop_bound(seg, seg.end_state()[0], v_hi, a_hi, cfg)[0] >= stops.max() - 1e-9
+    top = stop_bound(seg.end_state()[0], *peak_state(seg, v_hi, a_hi), cfg)[0]
+    assert top >= stops.max() - 1e-9
