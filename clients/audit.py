@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 TOL = 1e-9
+KINEMATIC_TOL = 2e-3  # [m] per step; a frozen step at 1 m/s and dt 0.02 s is 20 mm off
 
 
 def _brake(x: float, u: float, a: float, tau: np.ndarray) -> np.ndarray:
@@ -49,3 +50,20 @@ def audit_trace(trace: dict[str, Any], step: float = 1e-3) -> list[str]:
                 problems.append(f"t={t[k]:.2f}: braking would reach {vid} braking at "
                                 f"{a_env} (gap {worst:.4f} m)")
     return problems
+
+
+def kinematic_error(trace: dict[str, Any]) -> float:
+    """The largest difference [m] between a step's displacement and what the ego's speeds and
+    accelerations at its two ends imply, `(v_k + v_k+1) dt / 2 + (a_k - a_k+1) dt² / 12` (exact
+    for a cubic `p`; a jump of the acceleration by `Δa` at a sample adds up to `Δa dt² / 3`).
+
+    A trace whose ego stands still for a step while its speed says it moves, or jumps, shows
+    here: this is the check that the simulator (or a bridge) follows the plans it reports.
+    """
+    ego = trace["ego"]
+    t, p, v, a = (np.asarray(ego[k], dtype=float) for k in ("t", "p", "v", "a"))
+    if t.size < 2:
+        return 0.0
+    dt = np.diff(t)
+    implied = 0.5 * (v[:-1] + v[1:]) * dt + (a[:-1] - a[1:]) * dt * dt / 12.0
+    return float(np.max(np.abs(np.diff(p) - implied)))

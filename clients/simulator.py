@@ -1,9 +1,11 @@
 """The closed-loop simulator: replan every t_p, follow the plan exactly, move the others.
 
-Observations are cut by the visibility model (`x ≤ fov_end(p_ego)` is seen). The ego follows
-each plan's trajectory samples between replans and starts the next plan from the plan's state
-at `t0 + t_p`. Other vehicles follow their piecewise-constant acceleration commands, clipped
-to the environment's limits, velocity kept in `[0, v_max]`. The run stops at a collision.
+Observations are cut by the visibility model (`x ≤ fov_end(p_ego)` is seen). At every step
+the ego is first moved to where the plan it follows has brought it by then (its sample at that
+time), and only then observed; so the next plan starts from the previous plan's state at
+`t0 + t_p`, and no step is lost at a replan (`clients.audit.kinematic_error` checks this).
+Other vehicles follow their piecewise-constant acceleration commands, clipped to the
+environment's limits, velocity kept in `[0, v_max]`. The run stops at a collision.
 """
 
 from __future__ import annotations
@@ -29,6 +31,17 @@ def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[floa
         s = max((v_max - v) / a, 0.0)
         return p + v * s + 0.5 * a * s * s + v_max * (dt - s), v_max
     return p + v * dt + 0.5 * a * dt * dt, min(max(v_new, 0.0), v_max)
+
+
+def _plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
+    """The served trajectory's state `tau` seconds after its start: its sample there, or
+    (between samples) interpolated."""
+    k = round(tau / tr["dt"])
+    if abs(k * tr["dt"] - tau) < 1e-9 and k < len(tr["p"]):
+        return tr["p"][k], tr["v"][k], tr["a"][k]
+    tt = np.asarray(tr["t"]) - tr["t"][0]
+    return (float(np.interp(tau, tt, tr["p"])), float(np.interp(tau, tt, tr["v"])),
+            float(np.interp(tau, tt, tr["a"])))
 
 
 def simulate(
@@ -58,10 +71,14 @@ def simulate(
     step = 0
     plan: dict[str, Any] | None = None
     try:
-        while step <= n_steps:
+        while True:
             t = step * dt
+            if plan is not None:  # where the plan being followed has brought the ego by now
+                ego_p, ego_v, ego_a = _plan_state(plan["trajectory"], t - plan["t0"])
             fov = float(vis.fov_end(ego_p))
-            if step % steps_per_cycle == 0 and step < n_steps:
+            if collision_t is None and any(ego_p > x - cfg.min_gap for x, _ in veh.values()):
+                collision_t = t  # the run ends here: nothing is planned from a collision
+            if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:
                 obs = {"t": t, "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
                        "vehicles": [{"id": k, "p": s[0], "v": s[1]} for k, s in veh.items()
                                     if s[0] <= fov],
@@ -76,16 +93,8 @@ def simulate(
                     cycles[-1]["observation"] = obs
                 if progress:
                     progress(t / scenario.duration)
-            assert plan is not None
-            tr = plan["trajectory"]
-            k = round((t - plan["t0"]) / tr["dt"])
-            if abs(k * tr["dt"] - (t - plan["t0"])) < 1e-9:
-                ego_p, ego_v, ego_a = tr["p"][k], tr["v"][k], tr["a"][k]
-            else:
-                tt = np.asarray(tr["t"])
-                ego_p = float(np.interp(t, tt, tr["p"]))
-                ego_v = float(np.interp(t, tt, tr["v"]))
-                ego_a = float(np.interp(t, tt, tr["a"]))
+                # The new plan starts where the ego is; from now on it applies its acceleration.
+                ego_a = plan["trajectory"]["a"][0]
             rows["t"].append(t)
             rows["p"].append(ego_p)
             rows["v"].append(ego_v)
@@ -95,8 +104,6 @@ def simulate(
                 vrows[key]["p"].append(x)
                 vrows[key]["v"].append(u)
                 vrows[key]["seen"].append(bool(x <= fov))
-                if ego_p > x - cfg.min_gap and collision_t is None:
-                    collision_t = t
             if collision_t is not None or step == n_steps:
                 break
             for key, state in veh.items():

@@ -5,8 +5,9 @@ the crest that may stop at any time; seen leads that brake at the environment's 
 moment (some fast enough to disappear over the crest first). Only safe starts are kept: braking
 at t = 0 must be safe against everything the ego can know of.
 
-Properties checked on every run: no collision, and braking now is safe at every cycle start
-(`clients.audit`). `python -m clients.sweep --runs 2000` is the large sweep.
+Properties checked on every run: no collision, braking now is safe at every cycle start
+(`clients.audit`), and the trace is kinematically consistent (the ego follows its plans).
+`python -m clients.sweep --runs 2000` is the large sweep.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clients.audit import audit_trace
+from clients.audit import KINEMATIC_TOL, audit_trace, kinematic_error
 from clients.scenario import Scenario, scenario_from_dict
 from clients.simulator import simulate
 from planner import PlannerConfig, visibility_from_dict
@@ -91,6 +92,9 @@ def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[
     problems = audit_trace(trace)
     if trace["summary"]["collision"]:
         problems.append(f"collision at t={trace['summary']['collision_t']:.2f}")
+    err = kinematic_error(trace)
+    if err > KINEMATIC_TOL:
+        problems.append(f"the trace is not kinematically consistent: a step is {err:.4f} m off")
     return problems
 
 

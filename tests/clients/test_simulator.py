@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from clients.scenario import scenario_from_dict
+from clients.audit import KINEMATIC_TOL, kinematic_error
+from clients.scenario import load_scenario, scenario_from_dict
 from clients.simulator import advance, simulate
 from clients.transport import observation_from_dict
 from planner import ConfigError
@@ -68,3 +70,22 @@ def test_in_process_observation_missing_a_field_names_it(doc, field):
     with pytest.raises(ConfigError) as err:
         observation_from_dict(doc)
     assert err.value.field == field
+
+
+@pytest.mark.parametrize("planner", ["hope_only", "safety_filter", "contingency"])
+@pytest.mark.parametrize("name", ["crest-free", "crest-hidden"])
+def test_the_ego_moves_every_step_as_its_speeds_say(name, planner):
+    """No frozen step at a replan: the displacement of every step is what its speeds and
+    accelerations imply (to 2 mm), and the ego advances whenever it is moving."""
+    tr = simulate(load_scenario(name), planner)
+    assert kinematic_error(tr) <= KINEMATIC_TOL
+    p, v = np.asarray(tr["ego"]["p"]), np.asarray(tr["ego"]["v"])
+    moving = np.minimum(v[:-1], v[1:]) > 0.1  # at least 0.1 m/s over the whole step
+    assert np.all(np.diff(p)[moving] > 0.5 * 0.1 * 0.02)
+
+
+def test_kinematic_check_flags_a_frozen_step():
+    tr = simulate(load_scenario("crest-free"), "contingency", smoothing=False)
+    ego = tr["ego"]
+    ego["p"][11] = ego["p"][10]  # the ego "waits" one step at 14 m/s
+    assert kinematic_error(tr) > 0.2
