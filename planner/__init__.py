@@ -13,7 +13,7 @@ from planner.planners import (
     braking_plan,
 )
 from planner.state import EgoState, Observation, VehicleObs
-from planner.tracker import HiddenTracker
+from planner.tracker import Belief, BeliefWarning, HiddenTracker, TrackedBound
 from planner.visibility import (
     CrestVisibility,
     RangeVisibility,
@@ -26,6 +26,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ENV_DEFAULT",
+    "Belief",
+    "BeliefWarning",
     "ConfigError",
     "CrestVisibility",
     "EgoState",
@@ -42,6 +44,7 @@ __all__ = [
     "SmoothingError",
     "Status",
     "TableVisibility",
+    "TrackedBound",
     "Trajectory",
     "Variant",
     "VehicleObs",

@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from planner.config import PlannerConfig
+from planner.config import Limits, PlannerConfig
 from planner.errors import ConfigError
 from planner.segments import brake_actions
 from planner.smoothing import Smoother, SmoothingStatus, not_applied
 from planner.state import Observation
-from planner.tracker import HiddenTracker
+from planner.tracker import Belief, BeliefWarning, HiddenTracker, TrackedBound
 from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
 from planner.tree import check_first_level as _first_level
 from planner.visibility import DEFAULT_VISIBILITY, Visibility
@@ -85,10 +85,14 @@ class Plan:
     smoothing: dict[str, Any] = field(default_factory=lambda: not_applied(
         SmoothingStatus.DISABLED, "smoothing is off"))
     branch: Branch | None = None
+    tracked: tuple[TrackedBound, ...] = ()
+    warnings: tuple[BeliefWarning, ...] = ()
 
     def to_dict(self, arrays: bool = False) -> dict[str, Any]:
         """The PLAN document of the public contract (JSON-ready, finite numbers only; with
-        `arrays`, the trajectory's samples as numpy arrays)."""
+        `arrays`, the trajectory's samples as numpy arrays). `hidden.lower` is the lowest
+        position any participant the ego does not see may occupy; `hidden.tracked` lists those
+        it saw before."""
         lower = self.hidden_lower if np.isfinite(self.hidden_lower) else None
         return {
             "status": str(self.status),
@@ -96,7 +100,8 @@ class Plan:
             "reason": self.reason,
             "trajectory": self.trajectory.to_dict(arrays),
             "smoothing": self.smoothing,
-            "hidden": {"lower": lower},
+            "hidden": {"lower": lower, "tracked": [b.to_dict() for b in self.tracked]},
+            "warnings": [w.to_dict() for w in self.warnings],
             "stats": {"plan_ms": self.plan_ms, "levels": self.levels},
         }
 
@@ -148,23 +153,34 @@ class Planner:
     def fov_end(self, obs: Observation) -> float:
         return observed_fov_end(obs, self.visibility)
 
-    def world(self, obs: Observation, hidden_lower: float) -> World:
+    def world(self, obs: Observation, hidden_lower: float,
+              tracked: tuple[TrackedBound, ...] = ()) -> World:
         x = np.array([v.p for v in obs.vehicles], dtype=float)
         u = np.array([v.v for v in obs.vehicles], dtype=float)
-        return World(x, u, float(hidden_lower))
+        return World(x, u, float(hidden_lower), np.array([b.p_min for b in tracked], dtype=float),
+                     np.array([b.v_min for b in tracked], dtype=float))
 
-    def plan(self, obs: Observation, hidden_lower: float | None = None) -> Plan:
-        """Plan from an observation; without `hidden_lower` the hidden set starts at fov_end."""
+    def plan(self, obs: Observation, hidden_lower: float | None = None,
+             belief: Belief | None = None) -> Plan:
+        """Plan from an observation and what is believed of the participants not seen: a
+        session's `belief` (`SessionTracker.observe`), else `hidden_lower`, the lower end of
+        the hidden set (without it, the set starts at the view's end)."""
         t_start = time.perf_counter()
-        if hidden_lower is None:  # a view ending behind the ego leaves nothing seen ahead
+        tracked: tuple[TrackedBound, ...] = ()
+        notes: list[BeliefWarning] = []
+        if belief is not None:
+            h0, tracked, notes = belief.lower, belief.tracked, list(belief.warnings)
+        elif hidden_lower is None:  # a view ending behind the ego leaves nothing seen ahead
             h0 = max(self.fov_end(obs), obs.ego.p)
         else:
             h0 = float(hidden_lower)
             if h0 < obs.ego.p:
                 raise ConfigError("hidden_lower", f"must not lie behind the ego front "
                                                   f"({h0} < ego.p = {obs.ego.p})")
-        world = self.world(obs, h0)
+        world = self.world(obs, h0, tracked)
+        nearest = min([h0, *(b.p_min for b in tracked)])
         cfg, ego = self.config, obs.ego
+        notes += self._ego_notes(obs)
         checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
         result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, self.visibility, checks)
         status, reason, branch = Status.NOMINAL, "", result.branch
@@ -187,9 +203,14 @@ class Planner:
         elif self._smoother is not None:
             smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
         if branch is None:
-            plan = braking_plan(cfg, obs, h0, status, reason, t_start)
+            if not self.braking_is_safe(obs, world):
+                notes.append(BeliefWarning(
+                    "unsafe_state", "braking now at ego_limits.a_min may not stay clear of "
+                    "every participant that can be where the ego cannot see or brake hard "
+                    "ahead: the state is unsafe already"))
+            plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]
-            plan.smoothing = smoothing
+            plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
             return plan
         if profile is not None:  # checked within 1e-9 of the limits; served within them
             p, v, a = profile.state_at(self._times)
@@ -198,45 +219,68 @@ class Planner:
             p, v, a = branch.sample(self._times)
         traj = Trajectory.from_samples(cfg.dt_out, obs.t + self._times, p, v, a)
         plan_ms = (time.perf_counter() - t_start) * 1e3
-        return Plan(status, obs.t, traj, h0, plan_ms, [s.to_dict() for s in result.levels],
-                    reason, smoothing=smoothing, branch=branch)
+        return Plan(status, obs.t, traj, nearest, plan_ms, [s.to_dict() for s in result.levels],
+                    reason, smoothing=smoothing, branch=branch, tracked=tracked,
+                    warnings=tuple(notes))
+
+    def braking_is_safe(self, obs: Observation, world: World) -> bool:
+        """Whether braking now at `a_min` stays clear of every evolution of the world (the
+        first-level check of the brake action; no other motion can be safer)."""
+        cfg, ego = self.config, obs.ego
+        T = cfg.level_durations[0]
+        brake = brake_actions(np.array([ego.p]), np.array([min(ego.v, cfg.ego_limits.v_max)]),
+                              cfg.ego_limits.a_min, T)
+        return bool(_first_level(brake, world, cfg)[0])
+
+    def _ego_notes(self, obs: Observation) -> list[BeliefWarning]:
+        lim, ego = self.config.ego_limits, obs.ego
+        out = []
+        if ego.v > lim.v_max + 1e-9:
+            out.append(BeliefWarning("ego_outside_limits", f"ego.v = {ego.v} m/s exceeds "
+                                     f"ego_limits.v_max = {lim.v_max} m/s: only braking is "
+                                     "planned"))
+        if not lim.a_min - 1e-9 <= ego.a <= lim.a_max + 1e-9:
+            out.append(BeliefWarning("ego_outside_limits", f"ego.a = {ego.a} m/s² is outside "
+                                     f"ego_limits [{lim.a_min}, {lim.a_max}] m/s²: only braking "
+                                     "is planned"))
+        return out
 
 
 class SessionTracker:
-    """What a session keeps between observations: their time order and the hidden set.
+    """What a session keeps between observations: their time order and the belief about the
+    participants the ego does not see (`planner.tracker`).
 
-    `observe` advances the tracker to an observation and returns the hidden set's lower bound
-    to plan with; an observation that is not later than the previous one is refused
-    (`ConfigError` on field `t`) and changes nothing.
+    `observe` advances the tracker to an observation and returns the belief to plan with; an
+    observation that is not later than the previous one is refused (`ConfigError` on field
+    `t`) and changes nothing.
     """
 
-    def __init__(self, visibility: Visibility, env_v_max: float,
+    def __init__(self, visibility: Visibility, env: Limits,
                  entries: tuple[float, ...] = ()) -> None:
         self.visibility = visibility
-        self.env_v_max = env_v_max
+        self.env = env
         self.entries = entries
         self.tracker: HiddenTracker | None = None
         self.last_t: float | None = None
 
-    def observe(self, obs: Observation) -> float:
+    def observe(self, obs: Observation) -> Belief:
         if self.last_t is not None and not obs.t > self.last_t:
             raise ConfigError("t", f"must increase: {obs.t} after {self.last_t}")
         fov = observed_fov_end(obs, self.visibility)
         if self.tracker is None:
-            self.tracker = HiddenTracker(self.env_v_max, [(obs.ego.p, np.inf)], self.entries,
-                                         t=obs.t)
-        self.tracker.update(obs.t, (obs.ego.p, fov), [v.p for v in obs.vehicles],
-                            ahead_of=obs.ego.p)
+            self.tracker = HiddenTracker(self.env, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
+        belief = self.tracker.update(obs.t, (obs.ego.p, fov),
+                                     [(v.id, v.p, v.v) for v in obs.vehicles], ahead_of=obs.ego.p)
         self.last_t = obs.t
-        return self.tracker.lower
+        return belief
 
 
 class PlanningSession(SessionTracker):
     """A planner plus the hidden-participant tracker it keeps between observations."""
 
     def __init__(self, planner: Planner, entries: tuple[float, ...] = ()) -> None:
-        super().__init__(planner.visibility, planner.config.env_limits.v_max, entries)
+        super().__init__(planner.visibility, planner.config.env_limits, entries)
         self.planner = planner
 
     def step(self, obs: Observation) -> Plan:
-        return self.planner.plan(obs, hidden_lower=self.observe(obs))
+        return self.planner.plan(obs, belief=self.observe(obs))

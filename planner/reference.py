@@ -14,8 +14,10 @@ the planner's specification rather than from the fast code:
   the degree-6 integrand up to rounding) and jumps in acceleration cost `Δa² / dt_out`;
 - hope is checked exactly (not sampled) against constant-velocity predictions;
 - prepare is checked at every planning instant inside the segment, from the state there, with
-  the hidden bound `h = max(h0, h_parent, running max of fov_end(p))` over those instants;
-- first-level safety checks the whole trace (first segment, then braking) exactly;
+  the hidden bound `h = max(h0, g)`, `g` the running max of `fov_end(p)` over the branch's
+  instants, and tracked participants braking from their state now but never below `g`;
+- first-level safety checks the whole trace (first segment, then braking) exactly, against
+  seen and tracked participants braking from their state now and hidden ones standing;
 - pruning keeps the cheapest valid candidate per bin of end velocity over the range reached.
 
 Decisions whose deciding number lies within `AMBIGUITY` of its threshold, cost near-ties
@@ -392,33 +394,44 @@ def stop_position(p: float, v: float, a: float, t_hold: float, cfg: PlannerConfi
     return fallback_trace(p, v, a, t_hold, lim.v_max, lim.a_min)[-1].c[0]
 
 
-def prepare(seg: RefSegment, start: float, h_parent: float, world: World, cfg: PlannerConfig,
+def prepare(seg: RefSegment, start: float, g_parent: float, world: World, cfg: PlannerConfig,
             vis: Visibility, rec: Recorder) -> tuple[bool, float]:
-    """From every planning instant: hold one cycle, brake; clear of the hoped-for world."""
+    """From every planning instant: hold one cycle, brake; clear of the hoped-for world.
+
+    `g` is the farthest view end along the branch so far: hidden participants stand at
+    `max(h0, g)`, tracked ones brake on from their state now, but never lower than `g`.
+    Returns the verdict and `g` at the segment's end."""
     lim, env = cfg.ego_limits, cfg.env_limits
-    h = max(h_parent, world.h0)
+    g = g_parent
     ok = True
     for t in instants(start, seg.T, cfg.t_p):
         p, v, a = seg.state(t)
-        h = max(h, float(vis.fov_end(p)))
+        g = max(g, float(vis.fov_end(p)))
         stop = stop_position(p, v, a, cfg.t_p, cfg)
-        ok = rec.at_least(h - cfg.min_gap - MARGIN, stop, "prepare hidden") and ok
+        ok = rec.at_least(max(g, world.h0) - cfg.min_gap - MARGIN, stop, "prepare hidden") and ok
         ego = fallback_trace(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-        for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
-            lead = brake_trace(0.0, x + u * (start + t), u, env.a_min)
-            gap = min_gap(lead, ego, 0.0, math.inf)
+        leads = [(x + u * (start + t), u)
+                 for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+        for x, u in zip(world.tracked_x.tolist(), world.tracked_v.tolist(), strict=True):
+            x_t = trace_at(brake_trace(0.0, x, u, env.a_min), start + t)
+            leads.append((max(x_t, g), max(u + env.a_min * (start + t), 0.0)))
+        for x, u in leads:
+            gap = min_gap(brake_trace(0.0, x, u, env.a_min), ego, 0.0, math.inf)
             ok = rec.at_least(gap, cfg.min_gap + MARGIN, "prepare seen") and ok
-    return ok, h
+    return ok, g
 
 
 def first_level(seg: RefSegment, world: World, cfg: PlannerConfig, rec: Recorder) -> bool:
-    """The first segment, then braking at once, against every evolution from now (exact)."""
+    """The first segment, then braking at once, against every evolution from now (exact):
+    seen and tracked participants braking from their state now, hidden ones standing."""
     lim, env = cfg.ego_limits, cfg.env_limits
     p, v, _ = seg.end()
     ego = seg.trace() + brake_trace(seg.T, p, min(v, lim.v_max), lim.a_min)
     stop = ego[-1].c[0]
     ok = rec.at_least(world.h0 - cfg.min_gap - MARGIN, stop, "first-level hidden")
-    for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
+    leads = zip([*world.x.tolist(), *world.tracked_x.tolist()],
+                [*world.u.tolist(), *world.tracked_v.tolist()], strict=True)
+    for x, u in leads:
         gap = min_gap(brake_trace(0.0, x, u, env.a_min), ego, 0.0, math.inf)
         ok = rec.at_least(gap, cfg.min_gap + MARGIN, "first-level seen") and ok
     return ok
@@ -432,7 +445,7 @@ class Node:
     seg: RefSegment | None
     parent: Node | None
     cost: float
-    h: float
+    g: float  # the farthest view end along the branch
     end: tuple[float, float, float]
 
     def chain(self) -> list[RefSegment]:
@@ -512,7 +525,7 @@ def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerCo
     """
     lim = cfg.ego_limits
     rec = Recorder(bands)
-    parents = [Node(None, None, 0.0, world.h0, (float(p0), float(v0), float(a0)))]
+    parents = [Node(None, None, 0.0, -math.inf, (float(p0), float(v0), float(a0)))]
     stats: list[LevelStats] = []
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
         proposals: list[tuple[Node, RefSegment]] = []
@@ -534,15 +547,15 @@ def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerCo
             if not hope(seg, start, world, cfg, rec):
                 continue
             n_hope += 1
-            h = world.h0
+            g = -math.inf
             if checks.prepare:
-                ok, h = prepare(seg, start, par.h, world, cfg, vis, rec)
+                ok, g = prepare(seg, start, par.g, world, cfg, vis, rec)
                 if not ok:
                     continue
             if checks.first_level and start == 0.0 and not first_level(seg, world, cfg, rec):
                 continue
             cum = par.cost + segment_cost(seg, par.end[2], cfg)
-            valid.append(Node(seg, par, cum, h, seg.end()))
+            valid.append(Node(seg, par, cum, g, seg.end()))
         kept = _prune(valid, cfg.bins, rec)
         stats.append(LevelStats(len(proposals), n_feas, n_hope, len(valid), len(kept)))
         if not kept:

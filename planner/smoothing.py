@@ -464,14 +464,15 @@ class Smoother:
         k1 = self.k1
         if self.first_level:
             T0 = self.t[k1]
-            for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+            xs, us = world.braking_from_now()
+            for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 during = tk <= T0 + 1e-9
                 low = other_lower(np.float64(x), np.float64(uu),
                                   np.maximum(tk - cfg.dt_out, 0.0), env.a_min)
                 p_hi = np.where(during, np.minimum(p_hi, low - gap - MARGIN - eps), p_hi)
             pe, ve = ref.p[k1], ref.v[k1]
             slack = world.h0 - gap - MARGIN - (pe + ve * ve / (2 * brake))
-            for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
+            for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 s_ = min(T0, uu / -env.a_min)
                 x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
                 u_t = max(uu + env.a_min * T0, 0.0)
@@ -552,9 +553,12 @@ class Smoother:
         r = np.where(moving, r_move, r)
         da_lo = np.where(moving, -da_floor, -np.inf)
         ti = self.t[k]
-        for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
-            X = x + uu * ti
-            U = np.full_like(ti, uu)
+        # Seen participants at their predicted states; tracked ones braking since now (not
+        # raised to the branch's view: a budget may be smaller than the check allows).
+        lows = [(x + uu * ti, np.full_like(ti, uu))
+                for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+        lows += list(zip(*world.tracked_at(ti, env.a_min), strict=True))
+        for X, U in lows:
             ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
             bs, rs = _split(gmin - gap - MARGIN, c, tp, brake)
@@ -808,6 +812,12 @@ class Smoother:
         ref = self.reference(ego, branch)
         q = self.linear_cost(ref)
         lo, hi = self.bounds(ref, world)
+        crossed = np.flatnonzero(lo > hi)
+        if crossed.size:  # no point meets them; OSQP would refuse them (and print so)
+            self._last = None
+            kind, i = self._tags[int(crossed[0])]
+            return SmoothingResult(None, SmoothingStatus.INFEASIBLE, 0.0,
+                                   f"bounds cross (lower above upper) in row {kind}[{i}]")
         try:
             sol, working = self._solve_working_set(q, lo, hi, t0, ego, ref)
         except Exception as exc:  # a solver error is a failed solve: serve the branch

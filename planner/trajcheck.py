@@ -11,8 +11,9 @@ and gets the same conditions here, evaluated exactly:
   stronger than the tree's sampled check;
 - prepare: at every planning instant of the tree's levels, the fallback (hold `a` for one
   cycle, brake at `a_min`) stays clear of the hoped-for world — seen participants braking from
-  their predicted states, hidden ones at `h = max(h0, running max of fov_end(p))` over those
-  instants — with the closed forms of `planner.reach`;
+  their predicted states, hidden ones at `h = max(h0, g)` with `g` the running max of
+  `fov_end(p)` over those instants, tracked ones braking since now and raised to `g` — with the
+  closed forms of `planner.reach`;
 - first-level safety: the first level's part followed by braking now stays clear of every
   evolution from the current observation (the same sound `dt_out`-grid rule during the part as
   the tree, the braking trace exactly).
@@ -158,9 +159,10 @@ def _instants(starts: tuple[float, ...], durations: tuple[float, ...], t_p: floa
     return times
 
 
-def hidden_bounds(p_inst: np.ndarray, h0: float, vis: Visibility) -> np.ndarray:
-    """`h = max(h0, running max of fov_end(p))` over the planning instants (seeing nothing)."""
-    return np.maximum(np.maximum.accumulate(np.asarray(vis.fov_end(p_inst), dtype=float)), h0)
+def view_bounds(p_inst: np.ndarray, vis: Visibility) -> np.ndarray:
+    """The running max of `fov_end(p)` over the planning instants: how far the ego will have
+    seen by each (nothing, in the hoped-for world)."""
+    return np.maximum.accumulate(np.asarray(vis.fov_end(p_inst), dtype=float))
 
 
 def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig,
@@ -169,15 +171,20 @@ def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig,
     lim, env = cfg.ego_limits, cfg.env_limits
     ti = prepare_instants(cfg)
     p, v, a = prof.state_at(ti)
-    h = hidden_bounds(p, world.h0, vis)
-    ok = fallback_clear_of_hidden(p, v, a, cfg.t_p, h, lim.v_max, lim.a_min, cfg.min_gap)
+    g = view_bounds(p, vis)
+    ok = fallback_clear_of_hidden(p, v, a, cfg.t_p, np.maximum(g, world.h0), lim.v_max,
+                                  lim.a_min, cfg.min_gap)
     if not ok.all():
         return f"prepare (hidden) fails at t = {ti[np.argmin(ok)]:.2f} s"
-    for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
-        ok = fallback_clear_of_seen(p, v, a, cfg.t_p, x + u * ti, np.full_like(ti, u),
-                                    lim.v_max, lim.a_min, env.a_min, cfg.min_gap)
+    x_tr, v_tr = world.tracked_at(ti, env.a_min)
+    lows = [(x + u * ti, np.full_like(ti, u), "seen")
+            for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+    lows += [(np.maximum(x, g), u, "tracked") for x, u in zip(x_tr, v_tr, strict=True)]
+    for x, u, kind in lows:
+        ok = fallback_clear_of_seen(p, v, a, cfg.t_p, x, u, lim.v_max, lim.a_min, env.a_min,
+                                    cfg.min_gap)
         if not ok.all():
-            return f"prepare (seen) fails at t = {ti[np.argmin(ok)]:.2f} s"
+            return f"prepare ({kind}) fails at t = {ti[np.argmin(ok)]:.2f} s"
     return ""
 
 

@@ -46,13 +46,39 @@ from planner.segments import (
 from planner.visibility import Visibility
 
 
+def _none() -> np.ndarray:
+    return np.zeros(0)
+
+
 @dataclass(frozen=True, slots=True)
 class World:
-    """What the tree plans against, at the tree's root time (relative time 0)."""
+    """What the tree plans against, at the tree's root time (relative time 0).
+
+    Tracked participants (seen before, hidden now: `planner.tracker`) are at `tracked_x` or
+    beyond with a speed of at least `tracked_v`; their lowest positions later brake on from
+    there. Hope ignores them, as it ignores every hidden participant; the fallback checks count
+    them: first-level safety as seen participants braking from `(tracked_x, tracked_v)`, prepare
+    at their braking state raised to the farthest view end the branch has had by then (in the
+    hoped-for world, having seen nothing there).
+    """
 
     x: np.ndarray  # seen participants' rear positions [m]
     u: np.ndarray  # their velocities [m/s]
-    h0: float  # lower end of the hidden set now [m] (inf: nothing can hide)
+    h0: float  # lower end of the untracked hidden set now [m] (inf: nothing can hide)
+    tracked_x: np.ndarray = field(default_factory=_none)  # [m]
+    tracked_v: np.ndarray = field(default_factory=_none)  # [m/s]
+
+    def braking_from_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and speeds of every participant whose worst case is to brake from now:
+        the seen ones and the tracked ones."""
+        return (np.concatenate([self.x, self.tracked_x]),
+                np.concatenate([self.u, self.tracked_v]))
+
+    def tracked_at(self, tau: np.ndarray, a_min: float) -> tuple[np.ndarray, np.ndarray]:
+        """The tracked participants' lowest positions and speeds at relative times `tau`
+        (`[tracked, times]`), braking at `a_min` since now."""
+        x, v = self.tracked_x[:, None], self.tracked_v[:, None]
+        return other_lower(x, v, tau, a_min), np.maximum(v + a_min * tau, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,24 +223,28 @@ def lead_bound(seg: Segments, p_end: np.ndarray, v_top: np.ndarray, u: float) ->
     return np.minimum(p_end, seg.p0 + np.maximum(v_top - u, 0.0) * seg.T)
 
 
-def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: World,
+def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: World,
                   cfg: PlannerConfig, vis: Visibility,
                   peaks: tuple[np.ndarray, np.ndarray] | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Prepare at every planning instant of the segment (`seg` feasible); returns
-    `(ok, h at the end)`.
+    `(ok, g at the end)`.
 
-    `h_parent` is the hidden bound the branch has reached at the segment's start (at least
-    `world.h0`); `peaks`, the segments' highest speed and acceleration (`extrema`), if known.
+    `g_parent` is the farthest view end the branch has had by the segment's start (`-inf` at
+    the root: the view now is in the belief already); in the hoped-for world nothing was seen
+    up to there, so an instant's hidden bound is `h = max(h0, g)` and a tracked participant is
+    at least at `g` too. `peaks` are the segments' highest speed and acceleration (`extrema`),
+    if known.
+
     The fallback's stop position grows with the position, speed and acceleration it starts
     from, so the one from the segment's end position, highest speed and highest acceleration
-    bounds them all: a candidate whose bound clears `h_parent` and every seen participant's
-    position at the segment's start passes at every instant, and one that fails at the
-    segment's end (behind the hidden bound, or past where a seen participant braking from there
+    bounds them all: a candidate whose bound clears the hidden bound at the segment's start and
+    every participant's position there passes at every instant, and one that fails at the
+    segment's end (behind the hidden bound, or past where a participant braking from there
     comes to rest) fails. Only the rest is checked instant by instant.
 
     With a view whose range ahead never grows (`Visibility.range_nonincreasing`), the bound
-    need only clear the hidden bound of the segment's end instead of `h_parent`: the room
+    need only clear the hidden bound of the segment's end instead of its start's: the room
     ahead of the ego that an instant's hidden bound leaves, `h - p`, is never less than at the
     end. (The running maximum `h` either takes no new view after the instant, and `p` only
     grows; or it takes a later view `fov_end(p_k)`, whose room `fov_end(p_k) - p_k` is at most
@@ -226,19 +256,21 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     participant is at that instant (it only moves on from there, in every evolution). An
     instant's position is at most the end's, and at most the start's plus the highest speed
     times the time since, while the participant gains `u` per second: `lead_bound` takes the
-    nearer of the two.
+    nearer of the two. A tracked participant is never lower than where it can be at the
+    segment's start.
     """
-    lim = cfg.ego_limits
+    lim, env = cfg.ego_limits, cfg.env_limits
     gap = cfg.min_gap + MARGIN
     local = planning_instants(start, seg.T, cfg.t_p)
     m = local.size
     pe, ve, ae = seg.end_state()
-    # `h_parent` already includes h0 (the root's is h0; every node's only grows). The ego never
-    # reverses, so with a monotone view the farthest one is from the segment's end.
+    # The ego never reverses, so with a monotone view the farthest one is from the segment's
+    # end.
     monotone = getattr(vis, "monotone", False)
-    h = None if monotone else np.maximum(
-        np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), h_parent[:, None])
-    h_end = np.maximum(vis.fov_end(pe), h_parent) if h is None else h[:, -1]
+    g = None if monotone else np.maximum(
+        np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), g_parent[:, None])
+    g_end = np.maximum(vis.fov_end(pe), g_parent) if g is None else g[:, -1]
+    h_end = np.maximum(g_end, world.h0)
     stop_end = ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)
     v_hi, a_hi = peaks if peaks is not None else extrema(seg)[1::2]
     # The bounds get `MARGIN` of room, so that (computed in another order of floating-point
@@ -246,31 +278,46 @@ def check_prepare(seg: Segments, start: float, h_parent: np.ndarray, world: Worl
     v_top, a_top = peak_state(seg, v_hi, a_hi)
     top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
-    sure = top <= (h_end if getattr(vis, "range_nonincreasing", False) else h_parent) - gap
+    sure = top <= (h_end if getattr(vis, "range_nonincreasing", False)
+                   else np.maximum(g_parent, world.h0)) - gap
     t_end = start + local[-1]
     ahead = top - pe
     for x, u in zip(world.x, world.u, strict=True):
-        ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, cfg.env_limits.a_min) - gap
+        ok &= stop_end - MARGIN <= other_rest(x + u * t_end, u, env.a_min) - gap
         sure &= lead_bound(seg, pe, v_top, u) + ahead <= x + u * start - gap
+    x_tr, v_tr = world.tracked_at(np.array([start, t_end]), env.a_min)
+    for (x_start, x_end), (_, v_end) in zip(x_tr, v_tr, strict=True):
+        ok &= stop_end - MARGIN <= other_rest(np.maximum(x_end, g_end), v_end, env.a_min) - gap
+        sure &= top <= x_start - gap
     rows = np.flatnonzero(ok & ~sure)
     if rows.size == 0:
-        return ok, h_end
+        return ok, g_end
     p, v, a = seg.take(rows).state_at(np.broadcast_to(local, (rows.size, m)))
-    h_rows = h[rows] if h is not None else np.maximum(
-        np.maximum.accumulate(vis.fov_end(p), axis=1), h_parent[rows, None])
-    full = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, h_rows, lim.v_max, lim.a_min,
-                                           cfg.min_gap), axis=1)
+    g_rows = g[rows] if g is not None else np.maximum(
+        np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
+    full = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, np.maximum(g_rows, world.h0),
+                                           lim.v_max, lim.a_min, cfg.min_gap), axis=1)
     t_abs = start + local
-    for x, u in zip(world.x, world.u, strict=True):
-        sub = np.flatnonzero(full)
-        if sub.size == 0:
-            break
-        clear = fallback_clear_of_seen(
-            p[sub], v[sub], a[sub], cfg.t_p, x + u * t_abs, np.full(m, u),
-            lim.v_max, lim.a_min, cfg.env_limits.a_min, cfg.min_gap)
-        full[sub] = np.all(clear, axis=1)
+    for x, u in zip(world.x, world.u, strict=True):  # at its predicted state
+        _narrow(full, p, v, a, x + u * t_abs, np.full(m, u), cfg)
+    x_tr, v_tr = world.tracked_at(t_abs, env.a_min)
+    for x, u in zip(x_tr, v_tr, strict=True):  # braking since now, raised to the branch's view
+        _narrow(full, p, v, a, np.maximum(x, g_rows), u, cfg)
     ok[rows] = full
-    return ok, h_end
+    return ok, g_end
+
+
+def _narrow(full: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray, x: np.ndarray,
+            u: np.ndarray, cfg: PlannerConfig) -> None:
+    """Clear `full` (rows) where the fallback from some instant (columns of `p, v, a`) meets a
+    participant braking from `x` (per instant, or per row and instant) at speed `u`."""
+    sub = np.flatnonzero(full)
+    if sub.size:
+        lim = cfg.ego_limits
+        clear = fallback_clear_of_seen(p[sub], v[sub], a[sub], cfg.t_p,
+                                       x[sub] if x.ndim == 2 else x, u, lim.v_max, lim.a_min,
+                                       cfg.env_limits.a_min, cfg.min_gap)
+        full[sub] = np.all(clear, axis=1)
 
 
 def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
@@ -285,6 +332,7 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
                       cfg: PlannerConfig) -> np.ndarray:
     """First-level safety of any ego motion over `[0, T]` (rows: candidates), given its
     `positions(times)` (`[n, m]`) and its state `end` at `T`; the tree and the smoother share it.
+    Seen and tracked participants alike may brake from their state now (`World.braking_from_now`).
 
     During the first level the gap `x_low(t) - p(t)` is sampled every `dt_out`; an interval is
     clear by either of two sound conditions: the ego position and the participant's lower
@@ -297,13 +345,14 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
     pe, ve, ae = end
     ok = fallback_clear_of_hidden(pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max,
                                   lim.a_min, cfg.min_gap)
-    if world.x.size == 0:
+    xs, us = world.braking_from_now()
+    if xs.size == 0:
         return ok
     m = max(2, round(T / cfg.dt_out) + 1)
     tl = np.linspace(0.0, T, m)
     p = positions(tl)
     dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
-    for x, u in zip(world.x, world.u, strict=True):
+    for x, u in zip(xs, us, strict=True):
         low = other_lower(np.float64(x), np.float64(u), tl, env.a_min) - cfg.min_gap - MARGIN
         d = low - p
         chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
@@ -345,7 +394,7 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
     par_v = np.array([v0], dtype=float)
     par_a = np.array([a0], dtype=float)
     par_cost = np.zeros(1)
-    par_h = np.array([world.h0], dtype=float)
+    par_g = np.array([-np.inf])  # the farthest view end along each branch (see check_prepare)
     history: list[tuple[Segments, np.ndarray]] = []  # kept segments and their parents
     stats: list[LevelStats] = []
     t_max = cfg.horizon
@@ -368,13 +417,13 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         rows = np.flatnonzero(ok)
         ok[rows] = check_hope(seg.take(rows), start, world, cfg)
         n_hope = int(ok.sum())
-        h_end = np.full(len(seg), world.h0)
+        g_end = np.full(len(seg), -np.inf)
         if checks.prepare:
             rows = np.flatnonzero(ok)
-            ok_p, h_rows = check_prepare(seg.take(rows), start, par_h[parent[rows]], world,
+            ok_p, g_rows = check_prepare(seg.take(rows), start, par_g[parent[rows]], world,
                                          cfg, vis, (v_hi[rows], a_hi[rows]))
             ok[rows] = ok_p
-            h_end[rows] = h_rows
+            g_end[rows] = g_rows
         if checks.first_level and start == 0.0:
             rows = np.flatnonzero(ok)
             ok[rows] = check_first_level(seg.take(rows), world, cfg)
@@ -390,7 +439,7 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
             return TreeResult(None, stats)
         history.append((valid.take(keep), parent[rows[keep]]))
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
-        par_cost, par_h = cum[keep], h_end[rows[keep]]
+        par_cost, par_g = cum[keep], g_end[rows[keep]]
     best = int(np.argmin(par_cost))
     chain: list[Segments] = []
     node = best

@@ -13,7 +13,7 @@ from collections import OrderedDict
 from concurrent.futures import Future
 from typing import Any
 
-from planner import Observation
+from planner import Belief, Observation
 from service.convert import PlannerSpec, observation, planner_spec
 from service.errors import ServiceError
 from service.fallback import braking_plan
@@ -73,7 +73,7 @@ class PlanningService:
         """One observation of a session: 404 unknown, 422 invalid, 409 not newer."""
         session = self.sessions.get(sid)
         job = session.advance(observation(obs_in))
-        return self._submit(session.spec, job.obs, job.hidden_lower, job.hidden_lower,
+        return self._submit(session.spec, job.obs, job.belief, job.belief,
                             (session.id, session.worker))
 
     def session_info(self, sid: str) -> dict[str, Any]:
@@ -82,16 +82,17 @@ class PlanningService:
     def delete_session(self, sid: str) -> None:
         self.sessions.delete(sid)
 
-    def _submit(self, spec: PlannerSpec, obs: Observation, hidden_lower: float | None,
-                fallback_lower: float, session: tuple[str, int] | None = None) -> Future[bytes]:
+    def _submit(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
+                fallback_hidden: float | Belief, session: tuple[str, int] | None = None
+                ) -> Future[bytes]:
         start = time.perf_counter()
 
         def fallback(reason: str) -> bytes:
             elapsed = (time.perf_counter() - start) * 1e3
-            return encode(braking_plan(spec.config, obs, fallback_lower,
+            return encode(braking_plan(spec.config, obs, fallback_hidden,
                                        f"{reason}; braking at a_min", elapsed))
 
-        return self.pool.plan(spec, obs, hidden_lower, self.deadline_s, fallback, session)
+        return self.pool.plan(spec, obs, hidden, self.deadline_s, fallback, session)
 
 
 _SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}

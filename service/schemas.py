@@ -170,8 +170,26 @@ class TrajectoryOut(BaseModel):
     j: list[float]
 
 
+class TrackedOut(BaseModel):
+    """A participant seen before and hidden now: where it may be (`planner.tracker`)."""
+
+    id: str
+    p_min: float = Field(description="it is here or beyond [m]")
+    v_min: float = Field(description="at this speed or faster [m/s]")
+    p_max: float = Field(description="and not beyond here [m]")
+    t_seen: float = Field(description="when it was last seen [s]")
+
+
 class HiddenOut(BaseModel):
-    lower: float | None = Field(description="null when nothing can hide")
+    lower: float | None = Field(description="lowest position any participant the ego does not "
+                                            "see may occupy [m]; null when nothing can hide")
+    tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
+
+
+class WarningOut(BaseModel):
+    code: Literal["speed_above_limit", "implausible_motion", "unexpected_participant",
+                  "ego_outside_limits", "unsafe_state"]
+    message: str
 
 
 class StatsOut(BaseModel):
@@ -188,6 +206,7 @@ class PlanOut(BaseModel):
     trajectory: TrajectoryOut
     smoothing: dict[str, Any]
     hidden: HiddenOut
+    warnings: list[WarningOut] = Field(description="what the observation or state did not fit")
     stats: StatsOut
 
 
@@ -200,8 +219,11 @@ class SessionOut(BaseModel):
 
 
 class HiddenSetOut(BaseModel):
-    lower: float | None = Field(description="null: nothing can hide (or nothing tracked yet)")
-    intervals: list[list[float | None]] = Field(description="[lo, hi]; hi null for infinity")
+    lower: float | None = Field(description="lower end of the untracked set; null: nothing can "
+                                            "hide there (or nothing tracked yet)")
+    intervals: list[list[float | None]] = Field(description="the untracked set: [lo, hi]; hi "
+                                                            "null for infinity")
+    tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
     t: float | None
 
 

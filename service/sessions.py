@@ -2,7 +2,7 @@
 
 Each session keeps a `planner.SessionTracker`: it advances the tracker (and checks that `t`
 increases) exactly as `planner.PlanningSession` does in-process, and the plan itself is computed
-by a worker from `(spec, observation, hidden_lower)`.
+by a worker from `(spec, observation, belief)`.
 """
 
 from __future__ import annotations
@@ -15,17 +15,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from planner import ConfigError, Observation, SessionTracker
+from planner import Belief, ConfigError, Observation, SessionTracker
 from service.convert import PlannerSpec
 from service.errors import Conflict, NotFound, Unavailable
 
 
 @dataclass(frozen=True, slots=True)
 class PlanJob:
-    """What a worker plans: the observation and the hidden set's lower bound [m]."""
+    """What a worker plans: the observation and the belief about what is not seen."""
 
     obs: Observation
-    hidden_lower: float
+    belief: Belief
 
 
 class ServiceSession:
@@ -33,7 +33,7 @@ class ServiceSession:
         self.id = sid
         self.spec = spec
         self.worker = worker
-        self._session = SessionTracker(spec.visibility, spec.config.env_limits.v_max)
+        self._session = SessionTracker(spec.visibility, spec.config.env_limits)
         self._lock = threading.Lock()
         self.last_used = time.monotonic()
 
@@ -55,7 +55,7 @@ class ServiceSession:
                 raw = tracker.to_dict()
                 hidden = {"lower": _finite(raw["lower"]),
                           "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
-                          "t": raw["t"]}
+                          "tracked": raw["tracked"], "t": raw["t"]}
             return {"id": self.id, **self.spec.describe(), "t": self._session.last_t,
                     "hidden": hidden,
                     "expires_in": max(0.0, ttl - (time.monotonic() - self.last_used))}

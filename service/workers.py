@@ -41,7 +41,16 @@ from typing import Any
 import numpy as np
 import orjson
 
-from planner import ConfigError, EgoState, Observation, Planner, VehicleObs
+from planner import (
+    Belief,
+    BeliefWarning,
+    ConfigError,
+    EgoState,
+    Observation,
+    Planner,
+    TrackedBound,
+    VehicleObs,
+)
 from service.convert import PlannerSpec
 from service.errors import InvalidInput, ServiceError, Unavailable
 
@@ -87,10 +96,14 @@ def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, .
     sent, `delivered` records that)."""
     if body[0] != "plan":
         return body
-    _, sid, spec, obs, hidden_lower = body
+    _, sid, spec, obs, hidden = body
     e = obs.ego
     plain = (obs.t, e.p, e.v, e.a, obs.fov_end, tuple((v.id, v.p, v.v) for v in obs.vehicles))
-    return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden_lower
+    if isinstance(hidden, Belief):  # plain values too (see above)
+        hidden = (hidden.lower, tuple((b.id, b.p_min, b.v_min, b.p_max, b.t_seen)
+                                      for b in hidden.tracked),
+                  tuple((w.code, w.message) for w in hidden.warnings))
+    return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden
 
 
 def delivered(wired: tuple[Any, ...], held: OrderedDict[str, Any]) -> None:
@@ -102,6 +115,15 @@ def delivered(wired: tuple[Any, ...], held: OrderedDict[str, Any]) -> None:
 def _observation(plain: tuple[Any, ...]) -> Observation:
     t, p, v, a, fov_end, vehicles = plain
     return Observation(t, EgoState(p, v, a), tuple(VehicleObs(*x) for x in vehicles), fov_end)
+
+
+def _hidden(plain: Any) -> float | Belief | None:
+    """A job's hidden part from its wire form: None, a lower bound, or a session's belief."""
+    if not isinstance(plain, tuple):
+        return plain
+    lower, tracked, warnings = plain
+    return Belief(lower, tuple(TrackedBound(*b) for b in tracked),
+                  tuple(BeliefWarning(*w) for w in warnings))
 
 
 class _WorkerState:
@@ -137,7 +159,7 @@ class _WorkerState:
                 _, sid, spec = msg
                 self.sessions[sid] = spec.build()
                 return True, b""
-            _, sid, key, _, plain, hidden_lower = msg
+            _, sid, key, _, plain, hidden = msg
             spec, obs = self.specs[key], _observation(plain)
             if sid is None:
                 planner = self._cached(spec)
@@ -145,16 +167,17 @@ class _WorkerState:
                 planner = self.sessions.get(sid)
                 if planner is None:  # e.g. this worker replaced a failed one
                     planner = self.sessions[sid] = spec.build()
-            return True, _plan_json(planner, obs, hidden_lower)
+            return True, _plan_json(planner, obs, _hidden(hidden))
         except ConfigError as exc:
             return False, (exc.field, exc.reason)
         except Exception as exc:  # reported to the caller, who serves the fallback
             return False, ("", f"{type(exc).__name__}: {exc}")
 
 
-def _plan_json(planner: Planner, obs: Observation, hidden_lower: float | None) -> bytes:
+def _plan_json(planner: Planner, obs: Observation, hidden: float | Belief | None) -> bytes:
     """The PLAN document as JSON; a non-finite trajectory is an error (the caller falls back)."""
-    plan = planner.plan(obs, hidden_lower=hidden_lower)
+    plan = (planner.plan(obs, belief=hidden) if isinstance(hidden, Belief)
+            else planner.plan(obs, hidden_lower=hidden))
     tr = plan.trajectory
     if not all(np.isfinite(x).all() for x in (tr.t, tr.p, tr.v, tr.a, tr.j)):
         raise ArithmeticError("the planner returned a non-finite trajectory")
@@ -384,13 +407,13 @@ class PlanPool:
 
     # Plans ----------------------------------------------------------------------------------
 
-    def plan(self, spec: PlannerSpec, obs: Observation, hidden_lower: float | None,
+    def plan(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
              timeout: float, fallback: Callable[[str], bytes],
              session: tuple[str, int] | None = None) -> Future[bytes]:
         """Plan `obs` (for `session` = (id, worker), on its worker with its planner); the future
         resolves within `timeout` seconds, to `fallback(reason)` if the plan is late."""
         sid, worker = session if session is not None else (None, None)
-        return self._submit(("plan", sid, spec, obs, hidden_lower), timeout, fallback, worker)
+        return self._submit(("plan", sid, spec, obs, hidden), timeout, fallback, worker)
 
     def _submit(self, body: tuple[Any, ...], timeout: float,
                 fallback: Callable[[str], bytes] | None, worker: int | None) -> Future[Any]:

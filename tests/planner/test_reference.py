@@ -126,9 +126,16 @@ def tree_cases(draw):
     x = [p0 + cfg.min_gap + draw(st.floats(1.0, 40.0)) for _ in range(n_seen)]
     u = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_seen)]
     vis = draw(st.sampled_from([CREST, RangeVisibility(30.0), TABLE, FALLING, NARROWING]))
-    h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0))
+    # Tracked participants (seen before, hidden now) beyond the view, some braking to rest;
+    # with them the view may have shrunk: the untracked set starts farther out.
+    n_tracked = draw(st.integers(0, 2))
+    h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0) if n_tracked == 0
+                                       else st.sampled_from([0.0, 40.0]))
+    tx = [float(vis.fov_end(p0)) + draw(st.floats(0.0, 20.0)) for _ in range(n_tracked)]
+    tv = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_tracked)]
     checks = draw(st.sampled_from([CONTINGENCY, HOPE_ONLY]))
-    return p0, v0, a0, World(np.array(x), np.array(u), h0), cfg, vis, checks
+    world = World(np.array(x), np.array(u), h0, np.array(tx), np.array(tv))
+    return p0, v0, a0, world, cfg, vis, checks
 
 
 @settings(max_examples=60, deadline=None, derandomize=True,
@@ -401,33 +408,88 @@ def _prepare_batch(rng, cfg, level, p0, v0, n=16):
 def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     """Batches of feasible segments from parent states (within the limits, as below the root)
     before, at and past the crest, at every speed, with nothing, a standing or moving
-    participants ahead (one close and faster than the ego), and hidden bounds at and beyond
-    the view: decided by bounds, by the segment's end or instant by instant, each gets the
-    reference's verdict (unless the reference calls it ambiguous) and its hidden bound, never
-    beyond the one its planning instants give. (With short levels the last instant falls
-    within rounding of the end.)"""
+    participants ahead (one close and faster than the ego), tracked ones (hidden now, just
+    beyond the view's end, with the untracked set far beyond: a view that shrank) and hidden
+    bounds at and beyond the view: decided by bounds, by the segment's end or instant by
+    instant, each gets the reference's verdict (unless the reference calls it ambiguous) and
+    its view bound `g`, never beyond the one its planning instants give. (With short levels
+    the last instant falls within rounding of the end.)"""
     rng = np.random.default_rng(7)
     verdicts = {True: 0, False: 0}
-    for level, p0, v0, seen, h_extra in itertools.product(
+    for level, p0, v0, (seen, tracked), h_extra in itertools.product(
             range(1, cfg.levels), np.arange(0.0, 61.0, 10.0), (0.0, 8.0, 13.0, 15.0),
-            ([], [(12.0, 0.0)], [(6.0, 9.0), (30.0, 3.0)], [(4.0, 14.0)]), (0.0, 2.0)):
+            (([], []), ([(12.0, 0.0)], []), ([(6.0, 9.0), (30.0, 3.0)], []), ([(4.0, 14.0)], []),
+             ([(25.0, 4.0)], [(1.0, 6.0), (4.0, 0.5)])), (0.0, 2.0)):
         start = cfg.level_starts[level]
         segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
+        fov = float(vis.fov_end(p0))
+        # With tracked participants the view has shrunk: the untracked set starts 40 m
+        # beyond it, and the branch has seen up to the view's end (plus `h_extra`).
         world = World(np.array([p0 + cfg.min_gap + d for d, _ in seen]),
-                      np.array([u for _, u in seen]), float(vis.fov_end(p0)))
-        h_parent = np.full(len(segs), world.h0 + h_extra)
-        ok, h_end = check_prepare(segs, start, h_parent, world, cfg, vis)
+                      np.array([u for _, u in seen]), fov + (40.0 if tracked else 0.0),
+                      np.array([fov + d for d, _ in tracked]),
+                      np.array([u for _, u in tracked]))
+        g_parent = np.full(len(segs), fov + h_extra)
+        ok, g_end = check_prepare(segs, start, g_parent, world, cfg, vis)
         local = planning_instants(start, segs.T, cfg.t_p)
-        h_seen = np.maximum(np.max(vis.fov_end(segs.position_at(local)), axis=1), h_parent)
-        assert np.all(h_end <= h_seen)
+        g_seen = np.maximum(np.max(vis.fov_end(segs.position_at(local)), axis=1), g_parent)
+        assert np.all(g_end <= g_seen)
         for i, r in enumerate(refs):
             rec = ref.Recorder()
-            want, h_want = ref.prepare(r, start, h_parent[i], world, cfg, vis, rec)
-            assert h_end[i] == pytest.approx(h_want, abs=1e-9), (level, p0, v0, seen, i)
+            want, g_want = ref.prepare(r, start, g_parent[i], world, cfg, vis, rec)
+            assert g_end[i] == pytest.approx(g_want, abs=1e-9), (level, p0, v0, seen, i)
             if not rec.ambiguities:
                 assert bool(ok[i]) == want, (level, p0, v0, seen, i)
                 verdicts[want] += 1
     assert min(verdicts.values()) > 100  # both verdicts, often
+
+
+@pytest.mark.parametrize("vis", [RangeVisibility(6.0),
+                                 TableVisibility(((0.0, 14.0), (12.0, 14.5), (13.0, 30.0),
+                                                  (26.0, 31.0), (27.0, 57.0), (50.0, 58.0),
+                                                  (51.0, 80.0)))],
+                         ids=["short-range", "occluder-plateaus"])
+def test_fast_checks_decide_like_the_reference_against_tracked_participants(vis) -> None:
+    """A vehicle seen before and hidden now behind a view that shrank (the untracked set lies
+    40 m beyond the view), standing or slow where the candidates' fallbacks come to rest:
+    prepare (by bounds or instant by instant) and first-level safety give the reference's
+    verdicts, and the tracked vehicle decides many of them."""
+    cfg = PlannerConfig()
+    lim = cfg.ego_limits
+    rng = np.random.default_rng(11)
+    binding = {"prepare": 0, "first level": 0}
+    for level, p0, v0 in itertools.product(range(cfg.levels), (0.0, 20.0, 45.0),
+                                           (5.0, 10.0, 14.0)):
+        start = cfg.level_starts[level]
+        segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
+        local = planning_instants(start, segs.T, cfg.t_p)
+        p, v, a = segs.state_at(np.broadcast_to(local, (len(segs), local.size)))
+        stops = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min).max(axis=1)
+        fov = float(vis.fov_end(p0))
+        free = World(np.zeros(0), np.zeros(0), fov + 40.0)
+        g0 = np.full(len(segs), -math.inf)
+        ok_free = check_prepare(segs, start, g0, free, cfg, vis)[0]
+        first_free = check_first_level(segs, free, cfg)
+        for q, u in ((0.3, 0.0), (0.6, 0.0), (0.5, 3.0)):
+            x = float(np.quantile(stops, q)) + cfg.min_gap
+            if x <= fov:
+                continue  # it would have been seen
+            world = World(np.zeros(0), np.zeros(0), fov + 40.0, np.array([x]), np.array([u]))
+            ok = check_prepare(segs, start, g0, world, cfg, vis)[0]
+            first = check_first_level(segs, world, cfg) if level == 0 else None
+            for i, r in enumerate(refs):
+                rec = ref.Recorder()
+                want = ref.prepare(r, start, -math.inf, world, cfg, vis, rec)[0]
+                if not rec.ambiguities:
+                    assert bool(ok[i]) == want, (level, p0, v0, q, u, i)
+                    binding["prepare"] += bool(ok_free[i]) and not want
+                if first is not None:
+                    rec = ref.Recorder()
+                    want = ref.first_level(r, world, cfg, rec)
+                    if not rec.ambiguities:
+                        assert bool(first[i]) == want, (p0, v0, q, u, i)
+                        binding["first level"] += bool(first_free[i]) and not want
+    assert binding["prepare"] > 50 and binding["first level"] > 5, binding
 
 
 def _sampled_quartic(level, p0, v0, a0, v_f, t_f):

@@ -1,4 +1,4 @@
-"""The hidden-participant tracker never loses a participant it cannot see."""
+"""The tracker's belief contains every participant the ego does not see (planner.tracker)."""
 
 from __future__ import annotations
 
@@ -9,33 +9,59 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.config import ENV_DEFAULT, Limits
 from planner.errors import ConfigError
-from planner.tracker import MAX_INTERVALS, HiddenTracker
+from planner.tracker import (
+    MAX_INTERVALS,
+    POSITION_SLACK,
+    TIME_SLACK,
+    HiddenTracker,
+    brake_lower,
+    reach_upper,
+)
 from planner.visibility import CrestVisibility, TableVisibility
 
 INF = math.inf
 TOL = 1e-9
+ENV = ENV_DEFAULT
 
 
 def covered(tracker: HiddenTracker, x: float) -> bool:
     return any(iv.lo - TOL <= x <= iv.hi + TOL for iv in tracker.intervals)
 
 
-def assert_window_cut_out(tracker: HiddenTracker, lo: float, hi: float) -> None:
-    for iv in tracker.intervals:  # a closed [a, b] meets the open (lo, hi) iff a < hi, b > lo
-        assert not (iv.lo < hi and iv.hi > lo and lo < hi), f"{iv} meets the visible ({lo}, {hi})"
+def contains(tracker: HiddenTracker, vid: str, x: float, v: float,
+             late: tuple[float, float] = (0.0, 0.0)) -> bool:
+    """`vid` at `(x, v)` lies in the belief: in the untracked set, or in its own reachable set
+    (`late`: how far behind `p_min`, `v_min` a stamp error may put it)."""
+    if covered(tracker, x):
+        return True
+    for b in tracker.belief().tracked:
+        if b.id == vid:
+            return (b.p_min - late[0] - TOL <= x <= b.p_max + TOL
+                    and v >= b.v_min - late[1] - 1e-9)
+    return False
 
 
-def assert_lower(tracker: HiddenTracker) -> None:
-    expected = min((iv.lo for iv in tracker.intervals), default=INF)
-    assert tracker.lower == expected
+def step(x: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, float]:
+    """Exact constant-acceleration motion with the speed kept in `[0, v_max]`."""
+    if a < 0 and v + a * dt < 0:
+        s = v / -a
+        return x + v * s + 0.5 * a * s * s, 0.0
+    if a > 0 and v + a * dt > v_max:
+        s = max((v_max - v) / a, 0.0)
+        return x + v * s + 0.5 * a * s * s + v_max * (dt - s), v_max
+    return x + v * dt + 0.5 * a * dt * dt, min(max(v + a * dt, 0.0), v_max)
 
 
 @st.composite
-def worlds(draw, table: bool = False):
-    """Steps of (dt, visible window), hidden and seen vehicles, entries and late arrivals."""
-    v_max = draw(st.floats(1.0, 20.0))
-    n = draw(st.integers(1, 20))
+def worlds(draw, table: bool = False, jitter: bool = False):
+    """Limits, steps of (dt, visible window), vehicles with their accelerations per step
+    (braking, accelerating, stopping, within the limits), entries and late arrivals; views
+    that drop and rise (arbitrary windows, or a non-monotone table view from a moving ego)."""
+    env = Limits(v_max=draw(st.floats(1.0, 25.0)), a_min=draw(st.floats(-10.0, -0.5)),
+                 a_max=draw(st.floats(0.5, 5.0)))
+    n = draw(st.integers(1, 25))
     dts = [0.0] + [draw(st.floats(0.01, 1.0)) for _ in range(n)]
     if table:
         ps = sorted(set(draw(st.lists(st.floats(-20.0, 200.0), min_size=1, max_size=6))))
@@ -49,7 +75,7 @@ def worlds(draw, table: bool = False):
         for _ in dts:
             lo = draw(st.floats(-10.0, 120.0))
             windows.append((lo, lo + draw(st.floats(0.0, 80.0))))
-    starts = draw(st.lists(st.floats(0.0, 150.0), max_size=6))
+    starts = draw(st.lists(st.tuples(st.floats(0.0, 150.0), st.floats(0.0, 1.0)), max_size=6))
     entries = tuple(draw(st.lists(st.floats(0.0, 150.0), max_size=2)))
     # Late arrivals: (entry index, step in which they appear, fraction of that step gone).
     arrivals = []
@@ -57,83 +83,204 @@ def worlds(draw, table: bool = False):
         for _ in range(draw(st.integers(0, 3))):
             arrivals.append((draw(st.integers(0, len(entries) - 1)), draw(st.integers(1, n)),
                              draw(st.floats(0.0, 1.0))))
-    n_vehicles = len(starts) + len(arrivals)
-    speeds = [[draw(st.floats(0.0, 1.0)) * v_max for _ in dts] for _ in range(n_vehicles)]
-    return v_max, dts, windows, starts, entries, arrivals, speeds
+    accel = st.one_of(st.just(env.a_min), st.just(env.a_max), st.just(0.0),
+                      st.floats(env.a_min, env.a_max))
+    accels = [[draw(accel) for _ in dts] for _ in range(len(starts) + len(arrivals))]
+    stamps = [draw(st.floats(-TIME_SLACK, TIME_SLACK)) if jitter else 0.0 for _ in dts]
+    return env, dts, windows, starts, entries, arrivals, accels, stamps
 
 
-def replay(v_max, dts, windows, starts, entries, arrivals, speeds) -> None:
-    tracker = HiddenTracker(v_max, [(0.0, INF)], entries, t=0.0)
-    xs: list[float | None] = list(starts) + [None] * len(arrivals)
+def replay(env, dts, windows, starts, entries, arrivals, accels, stamps) -> None:
+    tracker = HiddenTracker(env, [(0.0, INF)], entries, t=stamps[0])
+    state: list[tuple[float, float] | None] = [(x, f * env.v_max) for x, f in starts]
+    state += [None] * len(arrivals)
     t = 0.0
     for k, (dt, (lo, hi)) in enumerate(zip(dts, windows, strict=True)):
         t += dt
-        for i in range(len(xs)):
-            if xs[i] is not None:
-                xs[i] += speeds[i][k] * dt
-        for j, (e, step, frac) in enumerate(arrivals):
-            if step == k:  # appears at the entry `frac` of the way into this step
-                xs[len(starts) + j] = entries[e] + speeds[len(starts) + j][k] * dt * (1 - frac)
+        for i, s in enumerate(state):
+            if s is not None:
+                state[i] = step(*s, accels[i][k], dt, env.v_max)
+        for j, (e, when, frac) in enumerate(arrivals):
+            if when == k:  # appears at the entry `frac` of the way into this step
+                state[len(starts) + j] = step(entries[e], 0.0, accels[len(starts) + j][k],
+                                              dt * (1 - frac), env.v_max)
         # The visible region is [p, fov_end(p)] (visibility.py), both ends seen.
-        seen = [x for x in xs if x is not None and lo <= x <= hi]
-        tracker.update(t, (lo, hi), seen)
-        for x in xs:
-            if x is not None and not lo <= x <= hi:
-                assert covered(tracker, x), f"lost a hidden vehicle at {x} (step {k})"
-        assert_window_cut_out(tracker, lo, hi)
-        assert_lower(tracker)
+        seen = [(f"v{i}", s[0], s[1]) for i, s in enumerate(state)
+                if s is not None and lo <= s[0] <= hi]
+        belief = tracker.update(t + stamps[k], (lo, hi), seen)
+        assert belief.warnings == (), belief.warnings  # every vehicle obeys the limits
+        late = (2.0 * TIME_SLACK * env.v_max, -2.0 * TIME_SLACK * env.a_min) if any(stamps) \
+            else (0.0, 0.0)
+        for i, s in enumerate(state):
+            if s is not None and not lo <= s[0] <= hi:
+                assert contains(tracker, f"v{i}", *s, late), \
+                    f"lost v{i} at {s} (step {k}): {tracker.to_dict()}"
+        for iv in tracker.intervals:  # the visible region is cut out, but for the slack
+            assert not (lo < iv.lo < hi - POSITION_SLACK or lo < iv.hi < hi - POSITION_SLACK
+                    or iv.lo <= lo < hi - POSITION_SLACK <= iv.hi), (iv, lo, hi)
+        assert tracker.lower == min((iv.lo for iv in tracker.intervals), default=INF)
+        assert belief.nearest <= tracker.lower
 
 
-@settings(max_examples=150, deadline=None)
+SETTINGS = settings(max_examples=250, deadline=None, derandomize=True)
+
+
+@SETTINGS
 @given(worlds())
-def test_tracker_never_loses_a_hidden_vehicle_under_arbitrary_windows(world) -> None:
+def test_belief_contains_every_unseen_vehicle_under_arbitrary_windows(world) -> None:
     replay(*world)
 
 
-@settings(max_examples=100, deadline=None)
+@SETTINGS
 @given(worlds(table=True))
-def test_tracker_never_loses_a_hidden_vehicle_behind_a_non_monotone_table_view(world) -> None:
+def test_belief_contains_every_unseen_vehicle_behind_a_view_that_drops_and_rises(world) -> None:
     replay(*world)
 
 
-# Specific behaviour ------------------------------------------------------------------------
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(worlds(table=True, jitter=True))
+def test_belief_contains_every_unseen_vehicle_with_time_stamps_off_by_the_slack(world) -> None:
+    """A stamp off by up to TIME_SLACK: the upper bounds and the untracked set still contain
+    every vehicle; the lower bounds within `v_max · 2 TIME_SLACK` and `|a_min| · 2 TIME_SLACK`
+    (the stated margin)."""
+    replay(*world)
+
+
+# A vehicle that leaves the view ----------------------------------------------------------------
+
+
+def test_a_vehicle_lost_by_a_rounding_error_at_the_view_edge_stays_in_the_belief() -> None:
+    """Issue case 1: a lead at v_max reaches the occluder's plateau exactly (10 + 20 · 0.2 is
+    14.000000000000004): its reachable set is kept, from its braking bound to v_max's reach."""
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 60.0), [("lead", 10.0, 20.0)], ahead_of=0.0)
+    belief = tracker.update(0.2, (2.4, 14.0), [], ahead_of=2.4)
+    (lead,) = belief.tracked
+    assert lead.id == "lead" and lead.t_seen == 0.0
+    assert lead.p_min == pytest.approx(14.0 - POSITION_SLACK)  # raised to the view's end
+    assert lead.v_min == pytest.approx(20.0 - 8.0 * 0.2)
+    assert lead.p_max >= 10.0 + 20.0 * 0.2 + POSITION_SLACK
+    assert belief.lower == pytest.approx(60.0 - POSITION_SLACK)
+    assert belief.nearest == lead.p_min
+
+
+def test_a_tracked_vehicle_brakes_on_from_its_raised_bound_to_a_standstill() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 60.0), [("lead", 10.0, 20.0)], ahead_of=0.0)
+    tracker.update(0.2, (2.4, 14.0), [], ahead_of=2.4)
+    for k in range(2, 30):  # the view stays behind it: it may have stopped anywhere beyond
+        belief = tracker.update(0.2 * k, (2.4, 14.0), [], ahead_of=2.4)
+    x, v = 14.0 - POSITION_SLACK, 20.0 - 8.0 * 0.2
+    assert belief.tracked[0].p_min == pytest.approx(x + v * v / 16.0)
+    assert belief.tracked[0].v_min == 0.0
+
+
+def test_a_vehicle_still_seen_is_not_also_a_phantom_where_it_was() -> None:
+    """Issue case 2: a lead driving away past a view plateau; while it is seen nothing stands
+    where it was, so the hidden bound stays where the view reached before it shrank."""
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 100.0), [("lead", 40.0, 15.0)], ahead_of=0.0)
+    belief = tracker.update(0.2, (2.0, 45.0), [("lead", 43.0, 15.0)], ahead_of=2.0)
+    assert belief.tracked == () and belief.nearest == pytest.approx(100.0 - POSITION_SLACK)
+    belief = tracker.update(0.4, (4.0, 45.0), [], ahead_of=4.0)  # now it is past the plateau
+    (lead,) = belief.tracked
+    x, v = brake_lower(43.0, 15.0, 0.2, ENV.a_min)
+    assert lead.p_min == pytest.approx(max(x, 45.0 - POSITION_SLACK)) and lead.v_min == v
+
+
+def test_a_tracked_vehicle_leaves_the_belief_when_the_view_shows_everywhere_it_could_be() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 30.0), [("car", 20.0, 5.0)], ahead_of=0.0)
+    assert tracker.update(0.2, (0.0, 20.5), [], ahead_of=0.0).tracked  # hidden behind 20.5
+    up = reach_upper(20.0, 5.0, 0.4 + 2 * TIME_SLACK, ENV.a_max, ENV.v_max)[0]
+    # The view opens to just short of its farthest reach: it may still be there.
+    assert tracker.update(0.4, (0.0, up), [], ahead_of=0.0).tracked
+    # The view passes it: it is nowhere in the lane (it has left).
+    up = reach_upper(20.0, 5.0, 0.6 + 2 * TIME_SLACK, ENV.a_max, ENV.v_max)[0]
+    belief = tracker.update(0.6, (0.0, up + 2 * POSITION_SLACK + 0.01), [], ahead_of=0.0)
+    assert belief.tracked == ()
+
+
+def test_a_tracked_vehicle_at_the_untracked_sets_end_joins_it() -> None:
+    """Standing at the untracked set's lower end is the worse case: the tracked participant's
+    reachable set becomes part of that set, and no list of vanished vehicles grows forever."""
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 30.0), [("car", 29.0, 10.0)], ahead_of=0.0)
+    belief = tracker.update(0.2, (0.0, 30.0), [], ahead_of=0.0)
+    assert belief.tracked == ()
+    assert covered(tracker, brake_lower(29.0, 10.0, 0.2, ENV.a_min)[0])
+    assert tracker.lower == pytest.approx(30.0 - POSITION_SLACK)
+
+
+def test_a_seen_vehicle_reappears_and_is_seen_only() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 30.0), [("car", 20.0, 5.0)], ahead_of=0.0)
+    tracker.update(0.2, (0.0, 20.5), [], ahead_of=0.0)
+    belief = tracker.update(0.4, (0.0, 40.0), [("car", 22.0, 5.0)], ahead_of=0.0)
+    assert belief.tracked == () and belief.warnings == ()
+
+
+# What the assumptions do not explain is said ----------------------------------------------
+
+
+def test_a_speed_above_the_limit_widens_the_assumptions_and_is_reported() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    belief = tracker.update(0.0, (0.0, 60.0), [("fast", 30.0, 25.0)], ahead_of=0.0)
+    assert [w.code for w in belief.warnings] == ["speed_above_limit"]
+    assert "vehicles[fast].v" in belief.warnings[0].message
+    assert tracker.v_max == 25.0
+    belief = tracker.update(0.2, (1.0, 31.0), [], ahead_of=1.0)  # it went on at 25 m/s
+    assert belief.tracked[0].p_max >= 30.0 + 25.0 * 0.2
+
+
+def test_a_vehicle_that_brakes_harder_than_the_limits_is_reported() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 60.0), [("lead", 30.0, 20.0)], ahead_of=0.0)
+    x, v = brake_lower(30.0, 20.0, 0.2, -12.0)  # -12 m/s² where the limit is -8
+    belief = tracker.update(0.2, (1.0, 60.0), [("lead", x, v)], ahead_of=1.0)
+    assert [w.code for w in belief.warnings] == ["implausible_motion"]
+
+
+def test_a_vehicle_appearing_where_nothing_could_hide_is_reported() -> None:
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+    tracker.update(0.0, (0.0, 60.0), [], ahead_of=0.0)
+    belief = tracker.update(0.2, (1.0, 60.0), [("ghost", 30.0, 5.0)], ahead_of=1.0)
+    assert [w.code for w in belief.warnings] == ["unexpected_participant"]
+
+
+# The untracked set ---------------------------------------------------------------------------
 
 
 def test_visible_empty_region_stays_empty_when_the_view_shrinks() -> None:
-    tracker = HiddenTracker(10.0, [(50.0, INF)], t=0.0)
-    assert tracker.update(0.0, (0.0, 60.0)) == 60.0
+    tracker = HiddenTracker(ENV, [(50.0, INF)], t=0.0)
+    assert tracker.update(0.0, (0.0, 60.0)).lower == 60.0 - POSITION_SLACK
     # The view shrinks to 40 m: (40, 60) was seen empty and nothing can reach it backwards.
-    assert tracker.update(1.0, (0.0, 40.0)) == 60.0
-    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [(60.0, INF)]
+    assert tracker.update(1.0, (0.0, 40.0)).lower == 60.0 - POSITION_SLACK
+    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [(60.0 - POSITION_SLACK, INF)]
 
 
 def test_bounded_hidden_interval_grows_forward_by_v_max_dt() -> None:
-    tracker = HiddenTracker(5.0, [(10.0, 20.0)], t=0.0)
+    tracker = HiddenTracker(Limits(v_max=5.0), [(10.0, 20.0)], t=0.0)
     tracker.update(2.0, (100.0, 100.0))
-    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [(10.0, 30.0)]
+    (iv,) = tracker.intervals
+    assert iv.lo == 10.0
+    assert iv.hi == pytest.approx(20.0 + 5.0 * (2.0 + 2 * TIME_SLACK) + POSITION_SLACK)
 
 
 def test_visible_part_of_a_hidden_interval_is_cut_out_keeping_its_ends() -> None:
-    tracker = HiddenTracker(5.0, [(10.0, 40.0)], t=0.0)
+    tracker = HiddenTracker(Limits(v_max=5.0), [(10.0, 40.0)], t=0.0)
     tracker.update(0.0, (20.0, 30.0))
-    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [(10.0, 20.0), (30.0, 40.0)]
-
-
-def test_seen_vehicle_that_disappears_into_occlusion_stays_covered() -> None:
-    tracker = HiddenTracker.beyond(10.0, 50.0, t=0.0)
-    tracker.update(0.0, (0.0, 50.0), [45.0])
-    assert tracker.lower == 50.0
-    tracker.update(1.0, (0.0, 40.0))  # the vehicle at 45 m is no longer in view
-    assert tracker.lower == 45.0
-    assert covered(tracker, 45.0) and covered(tracker, 55.0)
+    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == \
+        [(10.0, 20.0), (30.0 - POSITION_SLACK, 40.0)]
 
 
 def test_entry_feeds_the_hidden_set_while_occluded_only() -> None:
-    tracker = HiddenTracker(10.0, [], entries=(30.0,), t=0.0)
-    assert tracker.update(0.0, (0.0, 20.0)) == INF  # no time has passed: nobody entered
-    assert tracker.update(1.0, (0.0, 20.0)) == 30.0
-    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [(30.0, 40.0)]
-    assert tracker.update(2.0, (0.0, 100.0)) == INF  # entry and its reach are in view
+    tracker = HiddenTracker(Limits(v_max=10.0), [], entries=(30.0,), t=0.0)
+    assert tracker.update(0.0, (0.0, 20.0)).lower == INF  # no time has passed: nobody entered
+    assert tracker.update(1.0, (0.0, 20.0)).lower == 30.0
+    (iv,) = tracker.intervals
+    assert iv.hi == pytest.approx(40.0, abs=0.1)
+    assert tracker.update(2.0, (0.0, 100.0)).lower == INF  # entry and its reach are in view
 
 
 def test_single_lane_lower_bound_is_the_running_max_of_fov_end() -> None:
@@ -141,36 +288,36 @@ def test_single_lane_lower_bound_is_the_running_max_of_fov_end() -> None:
     for vis in (CrestVisibility(),
                 TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 70.0), (60.0, 65.0)))):
         ps = np.linspace(0.0, 80.0, 41)
-        tracker = HiddenTracker(20.0, [(0.0, INF)], t=0.0)
+        tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
         h = -INF
         for k, p in enumerate(ps):
             fov = float(vis.fov_end(p))
             h = max(h, fov)
-            assert tracker.update(0.2 * k, (float(p), fov)) == pytest.approx(h)
+            lower = tracker.update(0.2 * k, (float(p), fov), ahead_of=float(p)).lower
+            assert lower == pytest.approx(max(h - POSITION_SLACK, p))  # never behind the ego
 
 
 def test_many_pieces_merge_into_a_superset() -> None:
     pieces = [(3.0 * k, 3.0 * k + 1.0) for k in range(3 * MAX_INTERVALS)]
-    tracker = HiddenTracker(1.0, pieces)
+    tracker = HiddenTracker(Limits(v_max=1.0), pieces)
     assert len(tracker.intervals) <= MAX_INTERVALS
     for lo, hi in pieces:
         assert covered(tracker, lo) and covered(tracker, hi)
 
 
 def test_nothing_hidden_gives_an_infinite_lower_bound() -> None:
-    assert HiddenTracker(10.0).lower == INF
-    assert HiddenTracker.beyond(10.0, 42.0).lower == 42.0
+    assert HiddenTracker(ENV).lower == INF
+    assert HiddenTracker.beyond(ENV, 42.0).lower == 42.0
 
 
 def test_time_going_backwards_is_an_error_naming_t() -> None:
-    tracker = HiddenTracker(10.0, t=1.0)
+    tracker = HiddenTracker(ENV, t=1.0)
     with pytest.raises(ConfigError) as err:
         tracker.update(0.5, (0.0, 1.0))
     assert err.value.field == "t"
 
 
-@pytest.mark.parametrize("v_max", [0.0, -1.0, INF, math.nan])
-def test_invalid_speed_limit_is_an_error_naming_the_field(v_max: float) -> None:
+def test_limits_that_are_not_limits_are_an_error_naming_the_field() -> None:
     with pytest.raises(ConfigError) as err:
-        HiddenTracker(v_max)
-    assert err.value.field == "env_limits.v_max"
+        HiddenTracker(20.0)  # type: ignore[arg-type]
+    assert err.value.field == "env_limits"

@@ -83,7 +83,7 @@ def test_session_hidden_set_never_reaches_behind_the_ego():
     session = PlanningSession(Planner(smoothing=False))
     session.step(Observation(0.0, EgoState(10.0, 5.0), fov_end=10.0))  # nothing seen ahead
     plan = session.step(Observation(0.2, EgoState(11.0, 5.0), fov_end=60.0))
-    assert session.tracker.lower == pytest.approx(60.0)
+    assert session.tracker.lower == pytest.approx(60.0, abs=2e-3)  # POSITION_SLACK
     assert plan.status == "nominal"
 
 

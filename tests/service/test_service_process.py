@@ -42,7 +42,7 @@ def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
         got = client.plan(obs, smoothing=False)
     assert got["status"] == "fallback"
     assert "deadline of 1 ms" in got["reason"]
-    assert got["hidden"] == {"lower": 50.0}
+    assert got["hidden"] == {"lower": 50.0, "tracked": []}
     want = braking_reference(obs)
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0,
@@ -59,7 +59,7 @@ def test_late_session_plan_still_updates_the_tracker(strict):
                 assert got["status"] == "fallback" and "deadline" in got["reason"]
             info = client.session(sid)
             assert info["t"] == pytest.approx(0.4)
-            assert info["hidden"]["lower"] == pytest.approx(50.0)
+            assert info["hidden"]["lower"] == pytest.approx(50.0, abs=2e-3)  # POSITION_SLACK
             assert info["hidden"]["t"] == pytest.approx(0.4)
         finally:
             client.delete_session(sid)

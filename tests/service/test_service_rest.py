@@ -15,6 +15,7 @@ import pytest
 import planner
 from clients.rest import RestClient, ServiceError
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
+from planner.tracker import POSITION_SLACK
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
@@ -94,7 +95,7 @@ def test_plan_equals_the_in_process_plan(http):
     want = Planner(smoothing=False).plan(observation(OBS)).to_dict()
     assert got["status"] == want["status"] == "nominal"
     assert got["t0"] == 1.2
-    assert got["hidden"] == {"lower": 50.0}
+    assert got["hidden"] == {"lower": 50.0, "tracked": []}
     assert [lv["candidates"] for lv in got["stats"]["levels"]] == \
         [lv["candidates"] for lv in want["stats"]["levels"]]
     for k in ("t", "p", "v", "a", "j"):
@@ -115,16 +116,16 @@ def test_plan_trajectory_covers_the_horizon_from_t0(http):
 def test_plan_uses_the_given_hidden_lower(http):
     got = post(http, "/v1/plan", {"observation": OBS, "hidden_lower": 44.0,
                                   "smoothing": False}).json()
-    assert got["hidden"] == {"lower": 44.0}
+    assert got["hidden"] == {"lower": 44.0, "tracked": []}
 
 
 def test_plan_without_visibility_or_fov_end_uses_the_default_crest(http):
     obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}}
     got = post(http, "/v1/plan", {"observation": obs, "smoothing": False}).json()
-    assert got["hidden"] == {"lower": 50.0}  # min(0 + r_max, p_crest)
+    assert got["hidden"] == {"lower": 50.0, "tracked": []}  # min(0 + r_max, p_crest)
     got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
                                   "visibility": {"kind": "range", "r": 30}}).json()
-    assert got["hidden"] == {"lower": 30.0}
+    assert got["hidden"] == {"lower": 30.0, "tracked": []}
 
 
 def test_plan_with_no_surviving_branch_falls_back_to_braking(http):
@@ -287,10 +288,13 @@ def test_session_state_before_and_after_an_observation(http, session_id):
     assert info["config"]["levels"] == 4
     r = post(http, f"/v1/sessions/{session_id}/plan", obs_at(0.0))
     assert r.status_code == 200
-    assert r.json()["hidden"] == {"lower": 50.0}
+    # a session's hidden set keeps POSITION_SLACK of the view's end (planner.tracker)
+    edge = 50.0 - POSITION_SLACK
+    assert r.json()["hidden"] == {"lower": edge, "tracked": []}
     info = http.get(f"/v1/sessions/{session_id}").json()
     assert info["t"] == 0.0
-    assert info["hidden"] == {"lower": 50.0, "intervals": [[50.0, None]], "t": 0.0}
+    assert info["hidden"] == {"lower": edge, "intervals": [[edge, None]], "tracked": [],
+                              "t": 0.0}
 
 
 def test_session_plans_equal_an_in_process_session(rest):

@@ -101,8 +101,9 @@ def test_braking_fallback_is_the_planners_own():
     assert got["status"] == "fallback" and got["reason"] == "late"
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_array_equal(got["trajectory"][k], want["trajectory"][k])
-    assert got["hidden"] == {"lower": 60.0}
-    assert braking_plan(cfg, obs, float("inf"), "x", 1.0)["hidden"] == {"lower": None}
+    assert got["hidden"] == {"lower": 60.0, "tracked": []}
+    nothing = braking_plan(cfg, obs, float("inf"), "x", 1.0)["hidden"]
+    assert nothing == {"lower": None, "tracked": []}
 
 
 @pytest.fixture(params=[None, "asyncio", "uvloop"])

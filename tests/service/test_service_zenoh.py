@@ -47,7 +47,7 @@ def test_stateless_plan_query_equals_rest(zclient, rest: RestClient):
     z = zclient.plan(OBS, smoothing=False)
     r = rest.plan(OBS, smoothing=False)
     assert z["status"] == r["status"] == "nominal"
-    assert z["hidden"] == r["hidden"] == {"lower": 50.0}
+    assert z["hidden"] == r["hidden"] == {"lower": 50.0, "tracked": []}
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_allclose(z["trajectory"][k], r["trajectory"][k], rtol=0, atol=1e-9)
 
@@ -95,7 +95,7 @@ def test_session_with_a_client_chosen_id(zclient, rest):
         zclient.create_session(sid, smoothing=False)
     assert info.value.status == 409 and info.value.field == "id"
     plan = zclient.session_plan(sid, obs_at(0.0))
-    assert plan["status"] == "nominal" and plan["hidden"] == {"lower": 50.0}
+    assert plan["status"] == "nominal" and plan["hidden"]["lower"] == pytest.approx(50.0, abs=2e-3)
     # one service: the session is visible over REST too
     assert rest.session(sid)["t"] == 0.0
     assert zclient.session(sid)["t"] == 0.0
