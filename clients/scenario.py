@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from planner import ConfigError, PlannerConfig, visibility_from_dict
+from planner import ENV_DEFAULT, ConfigError, Limits, PlannerConfig, visibility_from_dict
 
 
 class ScenarioError(ValueError):
@@ -33,6 +33,10 @@ class VehicleSpec:
 
 @dataclass(frozen=True, slots=True)
 class Scenario:
+    """A closed loop to run. `environment` are the world's own limits (the simulator keeps its
+    vehicles within them); `planner` configures the planner, whose `env_limits` are what it
+    *assumes* of the world — by default the same as the world's."""
+
     name: str
     duration: float
     dt: float
@@ -40,15 +44,44 @@ class Scenario:
     visibility: dict[str, Any]
     vehicles: tuple[VehicleSpec, ...] = ()
     planner: dict[str, Any] = field(default_factory=dict)
+    environment: Limits = ENV_DEFAULT
+
+    def planner_config(self) -> dict[str, Any]:
+        """The planner's configuration: the `planner` section, its `env_limits` defaulting to
+        the world's (field by field)."""
+        env = {**limits_dict(self.environment), **self.planner.get("env_limits", {})}
+        return {**self.planner, "env_limits": env}
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name, "duration": self.duration, "dt": self.dt, "ego": dict(self.ego),
             "visibility": dict(self.visibility),
+            "environment": limits_dict(self.environment),
             "vehicles": [{"id": v.id, "p": v.p, "v": v.v, "accel": [list(a) for a in v.accel]}
                          for v in self.vehicles],
             "planner": dict(self.planner),
         }
+
+
+def limits_dict(lim: Limits) -> dict[str, float]:
+    return {"v_max": lim.v_max, "a_min": lim.a_min, "a_max": lim.a_max}
+
+
+def assumption_notes(environment: Limits, cfg: PlannerConfig) -> list[str]:
+    """Where the planner's `env_limits` differ from the world's own limits, and whether that
+    assumes less of the world than it can do (optimistic: the planner's guarantee does not
+    cover it) or more (conservative)."""
+    notes = []
+    assumed = cfg.env_limits
+    for key, looser in (("v_max", "greater"), ("a_min", "less"), ("a_max", "greater")):
+        world, planner = getattr(environment, key), getattr(assumed, key)
+        if world == planner:
+            continue
+        optimistic = world > planner if looser == "greater" else world < planner
+        notes.append(f"planner env_limits.{key} = {planner} but the world's environment.{key} "
+                     f"= {world}: " + ("optimistic, the planner's guarantee does not cover the "
+                                       "world" if optimistic else "conservative"))
+    return notes
 
 
 def _num(where: str, value: Any, lo: float = -1e7, hi: float = 1e7) -> float:
@@ -71,8 +104,8 @@ def _only(where: str, data: Any, allowed: set[str], required: set[str]) -> dict[
 
 def scenario_from_dict(data: Any) -> Scenario:
     """Validate a scenario document; raises ScenarioError naming the first bad field."""
-    d = _only("", data, {"name", "duration", "dt", "ego", "visibility", "vehicles", "planner"},
-              {"name", "duration", "ego"})
+    d = _only("", data, {"name", "duration", "dt", "ego", "visibility", "environment",
+                         "vehicles", "planner"}, {"name", "duration", "ego"})
     if not isinstance(d["name"], str) or not d["name"]:
         raise ScenarioError("name: must be a non-empty string")
     duration = _num("duration", d["duration"], 0.0, 3600.0)
@@ -88,6 +121,11 @@ def scenario_from_dict(data: Any) -> Scenario:
         where = "visibility" if exc.field.startswith("visibility") else "planner"
         field_name = exc.field if where == "visibility" else f"planner.{exc.field}"
         raise ScenarioError(f"{field_name}: {exc.reason}") from None
+    env_doc = d.get("environment", {})
+    try:
+        environment = Limits.from_dict(env_doc, "environment.", ENV_DEFAULT)
+    except ConfigError as exc:
+        raise ScenarioError(f"{exc.field}: {exc.reason}") from None
     steps = round(cfg.t_p / dt)
     if steps < 1 or abs(steps * dt - cfg.t_p) > 1e-9:
         raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, got {dt}")
@@ -111,13 +149,16 @@ def scenario_from_dict(data: Any) -> Scenario:
                          _num(f"{w}.accel[{k}][1]", cmd[1], -100.0, 100.0)))
         if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
             raise ScenarioError(f"{w}.accel: start times must not decrease")
-        vehicles.append(VehicleSpec(vd["id"], _num(f"{w}.p", vd["p"]),
-                                    _num(f"{w}.v", vd["v"], 0.0, 100.0), tuple(cmds)))
+        v0 = _num(f"{w}.v", vd["v"], 0.0, 100.0)
+        if v0 > environment.v_max:
+            raise ScenarioError(f"{w}.v: {v0} m/s exceeds the world's environment.v_max = "
+                                f"{environment.v_max} m/s (raise it to simulate a faster world)")
+        vehicles.append(VehicleSpec(vd["id"], _num(f"{w}.p", vd["p"]), v0, tuple(cmds)))
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise ScenarioError("vehicles: ids must be unique")
     return Scenario(d["name"], duration, dt, ego_state, dict(vis), tuple(vehicles),
-                    dict(d.get("planner", {})))
+                    dict(d.get("planner", {})), environment)
 
 
 CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}

@@ -4,21 +4,23 @@ Observations are cut by the visibility model (`x ≤ fov_end(p_ego)` is seen). A
 the ego is first moved to where the plan it follows has brought it by then (its sample at that
 time), and only then observed; so the next plan starts from the previous plan's state at
 `t0 + t_p`, and no step is lost at a replan (`clients.audit.kinematic_error` checks this).
-Other vehicles follow their piecewise-constant acceleration commands, clipped to the
-environment's limits, velocity kept in `[0, v_max]`. The run stops at a collision.
+Other vehicles follow their piecewise-constant acceleration commands, clipped to the world's
+own limits (the scenario's `environment`, never the planner's assumptions), velocity kept in
+`[0, v_max]`. The run stops at a collision. The trace says what the world was and what the
+planner assumed of it (`environment`, `config.env_limits`, `summary.assumptions`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from clients.scenario import Scenario
+from clients.scenario import Scenario, VehicleSpec, assumption_notes, limits_dict
 from clients.transport import InprocTransport, Transport
-from planner import PlannerConfig, visibility_from_dict
+from planner import Limits, PlannerConfig, visibility_from_dict
 
 
 def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, float]:
@@ -31,6 +33,28 @@ def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[floa
         s = max((v_max - v) / a, 0.0)
         return p + v * s + 0.5 * a * s * s + v_max * (dt - s), v_max
     return p + v * dt + 0.5 * a * dt * dt, min(max(v_new, 0.0), v_max)
+
+
+class Traffic:
+    """The world's other vehicles, each following its acceleration command within the world's
+    limits `env` (exactly: `advance`); what the simulator observes and the audit checks."""
+
+    def __init__(self, vehicles: Sequence[VehicleSpec], env: Limits) -> None:
+        self.env = env
+        self.specs = {v.id: v for v in vehicles}
+        self.state = {v.id: (v.p, v.v) for v in vehicles}
+
+    def step(self, t: float, dt: float) -> None:
+        """From `t` to `t + dt`."""
+        env = self.env
+        for vid, (x, u) in self.state.items():
+            a = min(max(self.specs[vid].accel_at(t), env.a_min), env.a_max)
+            self.state[vid] = advance(x, u, a, dt, env.v_max)
+
+    def seen(self, fov_end: float) -> list[dict[str, Any]]:
+        """The vehicles a view ending at `fov_end` shows (`x ≤ fov_end`), as in an OBS."""
+        return [{"id": vid, "p": x, "v": u} for vid, (x, u) in self.state.items()
+                if x <= fov_end]
 
 
 def _plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
@@ -53,19 +77,20 @@ def simulate(
     record_observations: bool = False,
 ) -> dict[str, Any]:
     """Run one closed loop; returns the trace document of CONTRACTS.md."""
-    cfg = PlannerConfig.from_dict(scenario.planner)
+    config = scenario.planner_config()
+    cfg = PlannerConfig.from_dict(config)
     vis = visibility_from_dict(scenario.visibility)
-    env = cfg.env_limits
+    env = scenario.environment  # the world's own limits, whatever the planner assumes
     transport = transport or InprocTransport()
-    session = transport.open_session(planner, scenario.planner, scenario.visibility, smoothing)
+    session = transport.open_session(planner, config, scenario.visibility, smoothing)
     dt = scenario.dt
     steps_per_cycle = round(cfg.t_p / dt)
     n_steps = round(scenario.duration / dt)
     ego_p, ego_v, ego_a = scenario.ego["p"], scenario.ego["v"], scenario.ego["a"]
-    veh = {v.id: [v.p, v.v] for v in scenario.vehicles}
-    specs = {v.id: v for v in scenario.vehicles}
+    traffic = Traffic(scenario.vehicles, env)
     rows: dict[str, list[float]] = {k: [] for k in ("t", "p", "v", "a", "fov_end")}
-    vrows: dict[str, dict[str, list[Any]]] = {k: {"p": [], "v": [], "seen": []} for k in veh}
+    vrows: dict[str, dict[str, list[Any]]] = {k: {"p": [], "v": [], "seen": []}
+                                              for k in traffic.state}
     cycles: list[dict[str, Any]] = []
     collision_t: float | None = None
     step = 0
@@ -76,19 +101,19 @@ def simulate(
             if plan is not None:  # where the plan being followed has brought the ego by now
                 ego_p, ego_v, ego_a = _plan_state(plan["trajectory"], t - plan["t0"])
             fov = float(vis.fov_end(ego_p))
-            if collision_t is None and any(ego_p > x - cfg.min_gap for x, _ in veh.values()):
+            if collision_t is None and any(ego_p > x - cfg.min_gap
+                                           for x, _ in traffic.state.values()):
                 collision_t = t  # the run ends here: nothing is planned from a collision
             if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:
                 obs = {"t": t, "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
-                       "vehicles": [{"id": k, "p": s[0], "v": s[1]} for k, s in veh.items()
-                                    if s[0] <= fov],
-                       "fov_end": fov}
+                       "vehicles": traffic.seen(fov), "fov_end": fov}
                 plan = session.plan(obs)
                 cycles.append({"t": t, "status": plan["status"],
                                "plan_ms": plan["stats"]["plan_ms"],
                                "smoothed": bool(plan["smoothing"].get("applied", False)),
                                "reason": plan.get("reason", ""),
-                               "hidden_lower": plan["hidden"]["lower"]})
+                               "hidden_lower": plan["hidden"]["lower"],
+                               "warnings": plan.get("warnings", [])})
                 if record_observations:
                     cycles[-1]["observation"] = obs
                 if progress:
@@ -100,15 +125,13 @@ def simulate(
             rows["v"].append(ego_v)
             rows["a"].append(ego_a)
             rows["fov_end"].append(fov)
-            for key, (x, u) in veh.items():
+            for key, (x, u) in traffic.state.items():
                 vrows[key]["p"].append(x)
                 vrows[key]["v"].append(u)
                 vrows[key]["seen"].append(bool(x <= fov))
             if collision_t is not None or step == n_steps:
                 break
-            for key, state in veh.items():
-                a = min(max(specs[key].accel_at(t), env.a_min), env.a_max)
-                state[0], state[1] = advance(state[0], state[1], a, dt, env.v_max)
+            traffic.step(t, dt)
             step += 1
     finally:
         session.close()
@@ -117,6 +140,7 @@ def simulate(
     if a_arr.size > 1:
         j[1:] = np.diff(a_arr) / dt
     gaps = [min(np.asarray(vr["p"]) - np.asarray(rows["p"])) for vr in vrows.values()]
+    warnings = sorted({w["code"] for c in cycles for w in c["warnings"]})
     summary = {
         "collision": collision_t is not None,
         "collision_t": collision_t,
@@ -128,12 +152,15 @@ def simulate(
         "smoothed_share": (sum(c["smoothed"] for c in cycles) / len(cycles)) if cycles else 0.0,
         "mean_v": float(np.mean(rows["v"])),
         "plan_ms_p50": float(np.median([c["plan_ms"] for c in cycles])) if cycles else None,
+        "assumptions": assumption_notes(env, cfg),
+        "warnings": warnings,
     }
     return {
         "scenario": scenario.name,
         "planner": planner,
         "smoothing": smoothing,
         "config": cfg.to_dict(),
+        "environment": limits_dict(env),
         "visibility": vis.to_dict(),
         "ego": {**rows, "j": j.tolist()},
         "vehicles": vrows,

@@ -86,16 +86,113 @@ def random_scenario(rng: np.random.Generator, duration: float = 10.0) -> Scenari
             return sc
 
 
-def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[str]:
-    """Problems found in one closed loop (empty when both properties hold)."""
-    trace = simulate(scenario, planner, smoothing=smoothing)
+def braking_now_is_safe(v0: float, fov0: float, leads: list[tuple[float, float]],
+                        cfg: PlannerConfig) -> bool:
+    """A valid start: braking at t = 0 stops behind the view's end and every seen lead
+    braking at the environment's `a_min` (`(x, u)`, the ego at 0)."""
+    lim, env = cfg.ego_limits, cfg.env_limits
+    if v0 * v0 / (-2 * lim.a_min) > fov0 - cfg.min_gap - 1e-3:
+        return False
+    return all(bool(fallback_clear_of_seen(np.float64(0.0), np.float64(v0), np.float64(0.0),
+                                           0.0, np.float64(x), np.float64(u), lim.v_max,
+                                           lim.a_min, env.a_min, cfg.min_gap))
+               for x, u in leads)
+
+
+def _occluder(rng: np.random.Generator, r0: float, plateau: float) -> tuple[dict, float]:
+    """A view of `r0` that drops, soon after the start, to `plateau` (an occluder: a corner, a
+    parked truck) and opens again shortly before the ego reaches it. Returns the table and
+    where the drop is complete."""
+    drop = rng.uniform(0.3, 4.0)
+    close = plateau - rng.uniform(3.0, 12.0)
+    if close <= drop + 0.5:
+        close = drop + 0.5
+    opened = close + rng.uniform(0.5, 5.0)
+    reach = rng.uniform(15.0, 50.0)
+    points = [[0.0, r0], [drop, plateau], [close, plateau], [opened, opened + reach],
+              [opened + 2000.0, opened + 2000.0 + reach]]
+    return {"kind": "table", "points": points}, drop
+
+
+def plateau_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario:
+    """A view that drops to an occluder's plateau while a lead reaches it, up to exactly one
+    cycle of `v_max` short of it (so that it crosses the view's end at a planning instant,
+    within rounding), then brakes at any time; sometimes a parked vehicle stands behind the
+    occluder, seen before the view drops."""
+    cfg = PlannerConfig()
+    env = cfg.env_limits
+    while True:
+        r0 = rng.uniform(30.0, 80.0)
+        plateau = rng.uniform(12.0, min(r0, 50.0))
+        vis, _ = _occluder(rng, r0, plateau)
+        u = env.v_max if rng.random() < 0.5 else rng.uniform(0.0, env.v_max)
+        cycles = int(rng.integers(1, 4)) if rng.random() < 0.6 else rng.uniform(0.0, 1.0)
+        x0 = max(plateau - u * cfg.t_p * cycles, 1.0)
+        v0 = rng.uniform(4.0, 15.0)
+        brake = [[rng.uniform(0.0, 4.0), env.a_min]] if rng.random() < 0.8 else []
+        vehicles = [{"id": "lead", "p": x0, "v": u, "accel": [[0.0, 0.0], *brake]}]
+        leads = [(x0, u)]
+        if rng.random() < 0.4:
+            parked = plateau + rng.uniform(5.0, 40.0)
+            vehicles.append({"id": "parked", "p": parked, "v": 0.0, "accel": [[0.0, 0.0]]})
+            if parked <= r0:
+                leads.append((parked, 0.0))
+        if braking_now_is_safe(v0, r0, leads, cfg):
+            return scenario_from_dict({"name": "plateau", "duration": duration, "dt": 0.02,
+                                       "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis,
+                                       "vehicles": vehicles, "planner": {}})
+
+
+def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario:
+    """A lead that drives away past a corner: the view reached far, then ends at the corner;
+    the lead, seen before it, leaves the view there, and may brake hard behind it."""
+    cfg = PlannerConfig()
+    env = cfg.env_limits
+    while True:
+        r0 = rng.uniform(60.0, 120.0)
+        plateau = rng.uniform(25.0, 60.0)
+        vis, _ = _occluder(rng, r0, plateau)
+        u = rng.uniform(8.0, env.v_max)
+        x0 = plateau - rng.uniform(2.0, 20.0)
+        v0 = rng.uniform(4.0, 15.0)
+        accel = [[0.0, rng.uniform(0.0, 2.0)]]
+        if rng.random() < 0.7:
+            accel.append([rng.uniform(0.5, 5.0), env.a_min])
+        if x0 > 1.0 and braking_now_is_safe(v0, r0, [(x0, u)], cfg):
+            return scenario_from_dict({"name": "corner", "duration": duration, "dt": 0.02,
+                                       "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis,
+                                       "vehicles": [{"id": "lead", "p": x0, "v": u,
+                                                     "accel": accel}], "planner": {}})
+
+
+FAMILIES = {"crest": random_scenario, "plateau": plateau_scenario, "corner": corner_scenario}
+
+
+def check_trace(trace: dict) -> list[str]:
+    """Problems of one closed loop's trace (empty when every property holds): a collision,
+    braking now unsafe at a cycle start (`clients.audit`), a trace that is not kinematically
+    consistent, or a fallback that nothing explains — the previous cycle's plan promised this
+    one a safe plan, unless an observation broke the planner's assumptions (a warning)."""
     problems = audit_trace(trace)
-    if trace["summary"]["collision"]:
-        problems.append(f"collision at t={trace['summary']['collision_t']:.2f}")
+    s = trace["summary"]
+    if s["collision"]:
+        problems.append(f"collision at t={s['collision_t']:.2f}")
     err = kinematic_error(trace)
     if err > KINEMATIC_TOL:
         problems.append(f"the trace is not kinematically consistent: a step is {err:.4f} m off")
+    explained = False
+    for c in trace["cycles"]:
+        explained |= any(w["code"] in ("implausible_motion", "unexpected_participant",
+                                       "speed_above_limit") for w in c["warnings"])
+        if c["status"] == "fallback" and c["t"] > 0.0 and not explained:
+            problems.append(f"fallback at t={c['t']:.2f} that no observation explains: "
+                            f"{c['reason']}")
     return problems
+
+
+def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[str]:
+    """Problems found in one closed loop (`check_trace`)."""
+    return check_trace(simulate(scenario, planner, smoothing=smoothing))
 
 
 def main(argv: list[str] | None = None) -> int:
