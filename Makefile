@@ -18,10 +18,10 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/hopeplan compare --out results
 
-## Lint and the whole test suite.
+## Lint and the whole test suite (on up to four cores: the closed loops are CPU-bound).
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --maxprocesses 4
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -57,6 +57,17 @@ def summary_line(trace: dict[str, Any]) -> str:
             f"{s['mean_v']:>6.2f} {s['plan_ms_p50']:>7.2f}")
 
 
+def notes(trace: dict[str, Any]) -> list[str]:
+    """What a reader of the summary must know besides it: where the planner's assumptions
+    differ from the world, and the kinds of warning its plans carried (with their first)."""
+    out = [f"note: {n}" for n in trace["summary"].get("assumptions", [])]
+    for code in trace["summary"].get("warnings", []):
+        first = next(w for c in trace["cycles"] for w in c["warnings"] if w["code"] == code)
+        count = sum(w["code"] == code for c in trace["cycles"] for w in c["warnings"])
+        out.append(f"warning: {code} in {count} plan(s), first: {first['message']}")
+    return out
+
+
 HEADER = (f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
           f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}")
 
@@ -84,6 +95,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
+    for line in notes(trace):
+        print(line)
     if args.out:
         _write_json(Path(args.out), trace)
         print(f"trace written to {args.out}")

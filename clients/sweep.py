@@ -1,18 +1,25 @@
 """Randomized closed loops within the model's assumptions, and the safety properties over them.
 
-Scenarios: random crest geometry and initial speed; hidden stationary or slow vehicles beyond
-the crest that may stop at any time; seen leads that brake at the environment's `a_min` at any
-moment (some fast enough to disappear over the crest first). Only safe starts are kept: braking
-at t = 0 must be safe against everything the ego can know of.
+Families of scenarios (`FAMILIES`):
+- `crest`: random crest geometry and initial speed; hidden stationary or slow vehicles beyond
+  the crest that may stop at any time; seen leads that brake at the environment's `a_min` at
+  any moment (some fast enough to disappear over the crest first);
+- `plateau`: a view that drops to an occluder's plateau while a lead reaches it, up to exactly
+  one cycle of `v_max` short of it, then brakes at any time; parked vehicles behind it;
+- `corner`: a lead driving away past a corner, braking hard behind it or not.
+Only safe starts are kept: braking at t = 0 must be safe against everything the ego can know
+of.
 
-Properties checked on every run: no collision, braking now is safe at every cycle start
-(`clients.audit`), and the trace is kinematically consistent (the ego follows its plans).
-`python -m clients.sweep --runs 2000` is the large sweep.
+Properties checked on every run (`check_trace`): no collision, braking now is safe at every
+cycle start (`clients.audit`), the trace is kinematically consistent (the ego follows its
+plans), and no fallback happens unless an observation broke the planner's assumptions.
+`python -m clients.sweep --runs 2000` is the large sweep (`make sweep`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -198,30 +205,39 @@ def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m clients.sweep", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=500)
+    ap.add_argument("--runs", type=int, default=500, help="scenarios, spread over the families")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--families", default=",".join(FAMILIES),
+                    help=f"comma-separated, of {', '.join(FAMILIES)} (default: all)")
     ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"),
                     default="both")
     ap.add_argument("--no-smoothing", action="store_true")
     args = ap.parse_args(argv)
+    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    unknown = sorted(set(families) - set(FAMILIES))
+    if unknown or not families:
+        ap.error(f"--families: unknown {', '.join(unknown) or '(none given)'}; "
+                 f"choose from {', '.join(FAMILIES)}")
     planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
     rng = np.random.default_rng(args.seed)
     failures = 0
     t0 = time.time()
     for i in range(args.runs):
-        sc = random_scenario(rng)
+        family = families[i % len(families)]
+        sc = FAMILIES[family](rng)
         for planner in planners:
             problems = check_run(sc, planner, smoothing=not args.no_smoothing)
             if problems:
                 failures += 1
-                print(f"run {i} ({planner}): {problems[0]}\n  scenario: {sc.to_dict()}",
-                      flush=True)
+                print(f"run {i} ({family}, {planner}): {problems[0]}\n"
+                      f"  scenario: {json.dumps(sc.to_dict())}", flush=True)
         if (i + 1) % 10 == 0 or i + 1 == args.runs:
             print(f"\r{i + 1}/{args.runs} scenarios, {failures} failing runs, "
                   f"{time.time() - t0:.0f} s", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     total = args.runs * len(planners)
-    print(f"{total - failures} passed, {failures} failed")
+    print(f"{total - failures} passed, {failures} failed "
+          f"({args.runs} scenarios of {', '.join(families)} × {', '.join(planners)})")
     return 1 if failures else 0
 
 

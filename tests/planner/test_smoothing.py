@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -231,6 +232,30 @@ def test_an_infeasible_qp_serves_the_branch(monkeypatch):
     assert plan.smoothing["status"] in {"infeasible", "time_limit", "max_iter", "inaccurate"}
     np.testing.assert_array_equal(plan.trajectory.p,
                                   plan.branch.sample(output_times(CFG))[0])
+
+
+def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatch, capfd):
+    """A speed row whose lower limit lies above its upper one (no point meets it): OSQP would
+    refuse the update and print an error; the smoother says infeasible without asking it."""
+    planner = Planner(CFG)
+    obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
+    original = Smoother.bounds
+
+    def crossed(self, ref, world):
+        lo, hi = original(self, ref, world)
+        row = self.sl["v"].start + 3
+        lo[row], hi[row] = hi[row] + 0.5, hi[row]
+        return lo, hi
+
+    monkeypatch.setattr(Smoother, "bounds", crossed)
+    monkeypatch.setattr(planner._smoother._solver, "update",
+                        lambda **kw: pytest.fail("crossed bounds reached OSQP"))
+    plan = planner.plan(obs)
+    assert plan.status == "nominal" and plan.smoothing["applied"] is False
+    assert plan.smoothing["status"] == "infeasible"
+    assert re.fullmatch(r"bounds cross \(lower above upper\) in row v\[\d+\]",
+                        plan.smoothing["reason"])
+    assert capfd.readouterr() == ("", "")
 
 
 def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):

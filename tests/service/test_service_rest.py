@@ -316,6 +316,35 @@ def test_session_plans_equal_an_in_process_session(rest):
         rest.delete_session(sid)
 
 
+def test_session_keeps_a_vehicle_that_left_the_view_and_says_what_did_not_fit(rest):
+    """A lead seen at 40 m, then hidden by a view that shrank to 35 m: the PLAN lists it as
+    tracked (no lower than it can be), the session shows it, and an in-process session plans
+    the same. A speeder is served with a warning naming the field."""
+    sid = rest.create_session(smoothing=False)["id"]
+    local = PlanningSession(Planner(smoothing=False))
+    try:
+        docs = [{"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 80.0,
+                 "vehicles": [{"id": "lead", "p": 40.0, "v": 10.0}]},
+                {"t": 0.2, "ego": {"p": 2.0, "v": 10.0}, "fov_end": 35.0}]
+        for doc in docs:
+            got = rest.session_plan(sid, doc)
+            want = local.step(observation(doc)).to_dict()
+            assert got["hidden"] == want["hidden"] and got["status"] == want["status"]
+        (lead,) = got["hidden"]["tracked"]
+        assert lead["id"] == "lead" and lead["t_seen"] == 0.0
+        assert lead["p_min"] == pytest.approx(40.0 + 10.0 * 0.2 - 4.0 * 0.04)
+        assert got["hidden"]["lower"] == lead["p_min"]  # nearer than the untracked set (80 m)
+        assert rest.session(sid)["hidden"]["tracked"] == got["hidden"]["tracked"]
+        fast = rest.session_plan(sid, {"t": 0.4, "ego": {"p": 4.0, "v": 10.0}, "fov_end": 90.0,
+                                       "vehicles": [{"id": "lead", "p": 44.0, "v": 10.0},
+                                                    {"id": "fast", "p": 85.0, "v": 30.0}]})
+        assert [w["code"] for w in fast["warnings"]] == ["speed_above_limit"]
+        assert "vehicles[fast].v" in fast["warnings"][0]["message"]
+        assert fast["hidden"]["tracked"] == []
+    finally:
+        rest.delete_session(sid)
+
+
 def test_older_observation_is_409_and_changes_nothing(http, session_id):
     assert post(http, f"/v1/sessions/{session_id}/plan", obs_at(1.0)).status_code == 200
     before = http.get(f"/v1/sessions/{session_id}").json()
