@@ -163,15 +163,18 @@ def scenario_from_dict(data: Any) -> Scenario:
 
 CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}
 
+# The paper's two scenarios, with the paper's exact planner (no standstill gap: `min_gap` 0).
+PAPER_PLANNER = {"v_des": 15.0, "min_gap": 0.0}
+
 BUILTINS: dict[str, dict[str, Any]] = {
     "crest-free": {"name": "crest-free", "duration": 12.0, "dt": 0.02,
                    "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "visibility": CREST,
-                   "vehicles": [], "planner": {"v_des": 15.0}},
+                   "vehicles": [], "planner": PAPER_PLANNER},
     "crest-hidden": {"name": "crest-hidden", "duration": 12.0, "dt": 0.02,
                      "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "visibility": CREST,
                      "vehicles": [{"id": "stopped", "p": 70.0, "v": 0.0,
                                    "accel": [[0.0, 0.0]]}],
-                     "planner": {"v_des": 15.0}},
+                     "planner": PAPER_PLANNER},
 }
 
 

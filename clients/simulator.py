@@ -6,8 +6,10 @@ time), and only then observed; so the next plan starts from the previous plan's 
 `t0 + t_p`, and no step is lost at a replan (`clients.audit.kinematic_error` checks this).
 Other vehicles follow their piecewise-constant acceleration commands, clipped to the world's
 own limits (the scenario's `environment`, never the planner's assumptions), velocity kept in
-`[0, v_max]`. The run stops at a collision. The trace says what the world was and what the
-planner assumed of it (`environment`, `config.env_limits`, `summary.assumptions`).
+`[0, v_max]`. The run stops at a collision: contact, the ego's front past another's rear (the
+planner's `min_gap` is a margin it keeps, which the audit checks). The trace says what the
+world was and what the planner assumed of it (`environment`, `config.env_limits`,
+`summary.assumptions`).
 """
 
 from __future__ import annotations
@@ -101,9 +103,8 @@ def simulate(
             if plan is not None:  # where the plan being followed has brought the ego by now
                 ego_p, ego_v, ego_a = _plan_state(plan["trajectory"], t - plan["t0"])
             fov = float(vis.fov_end(ego_p))
-            if collision_t is None and any(ego_p > x - cfg.min_gap
-                                           for x, _ in traffic.state.values()):
-                collision_t = t  # the run ends here: nothing is planned from a collision
+            if collision_t is None and any(ego_p > x for x, _ in traffic.state.values()):
+                collision_t = t  # contact: the run ends here, nothing is planned from it
             if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:
                 obs = {"t": t, "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
                        "vehicles": traffic.seen(fov), "fov_end": fov}

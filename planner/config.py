@@ -1,7 +1,9 @@
 """Planner configuration: limits and the paper's parameters, validated on construction.
 
-Every field has the paper's value as its default (Table I of the paper). Units are SI:
-m, s, m/s, m/s², m/s³.
+Every field has the paper's value as its default (Table I of the paper) but one: `min_gap`,
+the standstill gap kept to every other participant, is 2 m (the paper's 0 stops millimetres
+from a stopped car's bumper, which no simulator user expects). `PlannerConfig.paper()` is the
+paper's exact configuration. Units are SI: m, s, m/s, m/s², m/s³.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ MAX_SAMPLES = 512
 MAX_BINS = 64
 MAX_LEVELS = 8
 MAX_HORIZON = 30.0
+PAPER_MIN_GAP = 0.0  # [m] the paper's standstill gap (the default is 2 m)
 
 
 def _finite(name: str, value: Any) -> float:
@@ -86,7 +89,7 @@ class PlannerConfig:
     levels: int = 5
     bins: int = 32
     samples: int = 128
-    min_gap: float = 0.0
+    min_gap: float = 2.0  # [m] standstill gap; the paper's is 0 (`paper()`)
     ego_limits: Limits = field(default_factory=Limits)
     env_limits: Limits = ENV_DEFAULT
     dt_out: float = 0.02
@@ -140,6 +143,11 @@ class PlannerConfig:
             raise ConfigError("qp_w_jerk", f"must be in [0.01, 1e6], got {self.qp_w_jerk}")
         if not 0.0 < self.qp_time_limit <= 10.0:
             raise ConfigError("qp_time_limit", f"must be in (0, 10] s, got {self.qp_time_limit}")
+
+    @classmethod
+    def paper(cls, **changes: Any) -> PlannerConfig:
+        """The paper's exact configuration (`min_gap` 0), with `changes`."""
+        return cls(**{"min_gap": PAPER_MIN_GAP, **changes})
 
     # Derived values -----------------------------------------------------------------------
 

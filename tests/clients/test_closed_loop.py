@@ -102,3 +102,18 @@ def test_trace_rows_share_one_time_base(traces):
         assert len(rows["p"]) == len(rows["seen"]) == n
     assert np.allclose(np.diff(tr["ego"]["t"]), 0.02)
     assert len(tr["cycles"]) == 60
+
+
+def test_a_users_stopped_car_scenario_stops_with_the_standstill_gap():
+    """A scenario file without a planner section gets the defaults: the ego stops at least
+    2 m behind a stopped car, not millimetres (the paper's built-ins keep their gap of 0)."""
+    from clients.scenario import scenario_from_dict
+
+    doc = {"name": "stopped-car", "duration": 16.0, "dt": 0.02,
+           "ego": {"p": 0.0, "v": 12.0}, "visibility": {"kind": "range", "r": 40.0},
+           "vehicles": [{"id": "stopped", "p": 80.0, "v": 0.0}]}
+    trace = simulate(scenario_from_dict(doc), "contingency")
+    gap = np.asarray(trace["vehicles"]["stopped"]["p"]) - np.asarray(trace["ego"]["p"])
+    assert trace["config"]["min_gap"] == 2.0
+    assert 2.0 <= gap.min() < 2.1 and trace["ego"]["v"][-1] < 0.05
+    assert load_scenario("crest-free").planner_config()["min_gap"] == 0.0

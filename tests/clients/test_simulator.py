@@ -50,7 +50,7 @@ def test_collision_is_detected_and_ends_the_run():
     assert s["collision"] is True
     assert s["min_gap"] < 0.0
     assert tr["ego"]["t"][-1] == pytest.approx(s["collision_t"])
-    assert tr["ego"]["p"][-1] > tr["vehicles"]["wall"]["p"][-1]
+    assert tr["ego"]["p"][-1] > tr["vehicles"]["wall"]["p"][-1]  # contact
 
 
 def test_vehicle_commands_are_clipped_to_the_environment_limits():

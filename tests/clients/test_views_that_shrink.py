@@ -44,14 +44,16 @@ def test_review_cases_are_safe_audited_and_free_of_phantom_fallbacks(name, capfd
 
 def test_a_lead_lost_by_rounding_at_the_occluder_is_kept_and_not_hit():
     """Case 1: the lead at v_max reaches the plateau at 14.000000000000004; the planner keeps
-    its reachable set and stops behind where it stands (about 39 m)."""
+    its reachable set and stops behind where it stands (about 39 m), with the standstill gap
+    (2 m: the file has no planner section)."""
     trace = run("vmax-lead-lost")
     lead = trace["vehicles"]["lead"]
     assert lead["seen"][0] and not lead["seen"][10]  # lost from view at t = 0.2 s
     tracked = [c for c in trace["cycles"] if 0.2 <= c["t"] <= 2.6]
     assert all(c["hidden_lower"] < 40.0 for c in tracked)  # it is in the belief throughout
-    assert trace["summary"]["min_gap"] >= 0.0
-    assert trace["ego"]["v"][-1] < 0.1 and trace["ego"]["p"][-1] < lead["p"][-1]
+    assert trace["config"]["min_gap"] == 2.0
+    assert trace["summary"]["min_gap"] >= 2.0
+    assert trace["ego"]["v"][-1] < 0.5
 
 
 class _ForgetfulSession(InprocSession):

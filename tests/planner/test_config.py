@@ -11,12 +11,14 @@ from planner.config import ENV_DEFAULT, Limits, PlannerConfig
 from planner.errors import ConfigError, HopeplanError
 
 
-def test_defaults_are_the_papers_values() -> None:
+def test_defaults_are_the_papers_values_but_for_a_standstill_gap() -> None:
     cfg = PlannerConfig()
     assert (cfg.v_des, cfg.lambda_v, cfg.t_p, cfg.horizon) == (15.0, 1.0, 0.2, 5.0)
-    assert (cfg.levels, cfg.bins, cfg.samples, cfg.min_gap) == (5, 32, 128, 0.0)
+    assert (cfg.levels, cfg.bins, cfg.samples, cfg.min_gap) == (5, 32, 128, 2.0)
     assert cfg.ego_limits == Limits(v_max=15.0, a_min=-5.0, a_max=3.0)
     assert cfg.env_limits == Limits(v_max=20.0, a_min=-8.0, a_max=3.0) == ENV_DEFAULT
+    assert PlannerConfig.paper() == cfg.replace(min_gap=0.0)
+    assert PlannerConfig.paper(bins=8).bins == 8
 
 
 def test_first_level_lasts_one_cycle_and_the_rest_share_the_horizon() -> None:

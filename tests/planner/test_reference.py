@@ -148,21 +148,21 @@ def test_fast_tree_equals_scalar_reference(case) -> None:
 @pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
 @pytest.mark.parametrize("p0", [0.0, 20.0, 35.0, 45.0])
 def test_fast_tree_equals_reference_approaching_the_crest(p0: float, checks) -> None:
-    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    cfg = PlannerConfig.paper(samples=16, bins=8, levels=3)
     world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
     compare(p0, 14.0, 0.0, world, cfg, CREST, checks, discard_ambiguous=False)
 
 
 @pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
 def test_fast_tree_equals_reference_behind_a_revealed_stationary_vehicle(checks) -> None:
-    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    cfg = PlannerConfig.paper(samples=16, bins=8, levels=3)
     world = World(np.array([62.0]), np.array([0.0]), 62.0)
     compare(38.0, 11.0, -1.0, world, cfg, CREST, checks, discard_ambiguous=False)
 
 
 def test_contingency_reference_prunes_more_than_hope_only_near_the_crest() -> None:
     """The reference is not vacuous: prepare removes candidates hope alone keeps."""
-    cfg = PlannerConfig(samples=16, bins=8, levels=3)
+    cfg = PlannerConfig.paper(samples=16, bins=8, levels=3)
     world = World(np.array([]), np.array([]), float(CREST.fov_end(30.0)))
     cont = ref.reference_tree(30.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
     hope = ref.reference_tree(30.0, 14.0, 0.0, world, cfg, CREST, HOPE_ONLY)
@@ -173,7 +173,7 @@ def test_contingency_reference_prunes_more_than_hope_only_near_the_crest() -> No
 
 def test_reference_reports_no_branch_when_everything_fails() -> None:
     """A stationary vehicle 1 m ahead of an ego at 14 m/s: first-level safety fails for all."""
-    cfg = PlannerConfig(samples=8, bins=4, levels=2)
+    cfg = PlannerConfig.paper(samples=8, bins=4, levels=2)
     world = World(np.array([1.0]), np.array([0.0]), 1.0)
     fast = build_tree(0.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
     slow = ref.reference_tree(0.0, 14.0, 0.0, world, cfg, CREST, CONTINGENCY)
@@ -221,7 +221,7 @@ def test_quartic_coefficients_equal_the_direct_2x2_solve(v0, a0, v_f, t_f) -> No
 def _dip_case() -> tuple[Segments, float, World, PlannerConfig]:
     """A quartic from 12 to 9 m/s behind a lead at 10 m/s, placed so that the exact gap dips
     1.1 mm below zero between two of the hope check's samples (every t_p / 2)."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     start, T = cfg.level_starts[1], cfg.level_durations[1]
     seg = quartic_actions(np.array([0.0]), np.array([12.0]), np.array([0.0]), np.array([9.0]),
                           np.array([1.2]), T)
@@ -352,7 +352,7 @@ def test_planning_instants_are_the_cycles_inside_the_segment_and_its_end(start, 
 def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -> None:
     """Over the crest at 14 m/s slowing to 11 m/s: 0.4 s into the second level the ego could
     no longer stop before the edge it has seen by then, though at the end it could."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     start, T = cfg.level_starts[1], cfg.level_durations[1]
     p0, v0, v_f = 26.5, 14.0, 11.0
     world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
@@ -372,7 +372,7 @@ def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -
 @pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
 def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(checks) -> None:
     """15 m/s braking at -5 stops at t = 3 s, the end of a single 3 s level (to rounding)."""
-    cfg = PlannerConfig(samples=12, bins=6, levels=1, horizon=3.0, t_p=0.1, dt_out=0.02,
+    cfg = PlannerConfig.paper(samples=12, bins=6, levels=1, horizon=3.0, t_p=0.1, dt_out=0.02,
                         qp_dt=0.1, v_des=5.0)
     world = World(np.array([]), np.array([]), float(CREST.fov_end(0.0)))
     compare(0.0, 14.999999999999998, 1.0, world, cfg, CREST, checks, discard_ambiguous=False)
@@ -401,7 +401,7 @@ def _prepare_batch(rng, cfg, level, p0, v0, n=16):
     return segs, [*refs, ref.brake_segment(p0, v0, lim.a_min, T)]
 
 
-@pytest.mark.parametrize("cfg", [PlannerConfig(), PlannerConfig(horizon=1.0, levels=5)],
+@pytest.mark.parametrize("cfg", [PlannerConfig.paper(), PlannerConfig.paper(horizon=1.0, levels=5)],
                          ids=["paper", "short-levels"])
 @pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING, NARROWING],
                          ids=["crest", "range", "table", "falling-table", "narrowing-table"])
@@ -454,7 +454,7 @@ def test_fast_checks_decide_like_the_reference_against_tracked_participants(vis)
     40 m beyond the view), standing or slow where the candidates' fallbacks come to rest:
     prepare (by bounds or instant by instant) and first-level safety give the reference's
     verdicts, and the tracked vehicle decides many of them."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     lim = cfg.ego_limits
     rng = np.random.default_rng(11)
     binding = {"prepare": 0, "first level": 0}
@@ -495,7 +495,7 @@ def test_fast_checks_decide_like_the_reference_against_tracked_participants(vis)
 def _sampled_quartic(level, p0, v0, a0, v_f, t_f):
     """A quartic of the paper's configuration at `level` from `(p0, v0, a0)` to `(v_f, 0)` at
     `t_f` (an infeasible one skips the example): `(cfg, seg, extrema, 241 times over it)`."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     lim = cfg.ego_limits
     T = cfg.level_durations[level]
     seg = quartic_actions(np.array([p0]), np.array([v0]), np.array([a0]), np.array([v_f]),

@@ -24,7 +24,7 @@ from planner.trajcheck import (
 from planner.tree import World, check_first_level, check_prepare
 from planner.visibility import DEFAULT_VISIBILITY
 
-CFG = PlannerConfig()
+CFG = PlannerConfig.paper()
 LIM = CFG.ego_limits
 V_STAR = math.sqrt(151.0) - 1.0  # 0.2 v + v²/10 = 15
 

@@ -21,8 +21,12 @@ from planner import (
 from planner.tree import prune
 
 
+def paper_planner() -> Planner:
+    """The paper's planner (no standstill gap), without smoothing."""
+    return Planner(PlannerConfig.paper(), smoothing=False)
+
 def test_root_acceleration_outside_the_limits_leaves_only_braking():
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, -6.0)))
     assert plan.status == "nominal"
     assert plan.levels[0]["kept"] == 1  # the brake action alone
@@ -33,21 +37,21 @@ def test_first_level_accepts_a_close_but_faster_lead():
     """A lead 3.5 cm ahead driving away faster than the ego: braking now is safe, so the
     first-level check must not be blinded by its own sampling grid."""
     obs = Observation(0.0, EgoState(0.0, 8.1, 0.0), (VehicleObs("lead", 0.035, 11.9),))
-    plan = Planner(smoothing=False).plan(obs, hidden_lower=math.inf)
+    plan = paper_planner().plan(obs, hidden_lower=math.inf)
     assert plan.status == "nominal"
     assert plan.levels[0]["prepared"] > 1
 
 
 def test_every_kept_node_includes_a_brake_action_candidate():
-    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 14.0, 0.0)))
-    cfg = PlannerConfig()
+    plan = paper_planner().plan(Observation(0.0, EgoState(0.0, 14.0, 0.0)))
+    cfg = PlannerConfig.paper()
     assert plan.levels[0]["candidates"] == cfg.samples + 1
     for prev, lvl in zip(plan.levels, plan.levels[1:], strict=False):
         assert lvl["candidates"] == prev["kept"] * (cfg.samples + 1)
 
 
 def test_plan_trajectory_has_a_sample_at_the_next_planning_instant():
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     plan = Planner(cfg, smoothing=False).plan(Observation(3.0, EgoState(10.0, 12.0, 0.5)))
     t = plan.trajectory.t
     assert np.any(np.isclose(t, 3.0 + cfg.t_p, atol=1e-12))
@@ -59,7 +63,7 @@ def test_plan_trajectory_has_a_sample_at_the_next_planning_instant():
 def test_no_branch_means_fallback_braking_from_the_current_state():
     # 5 m of sight at 14 m/s: nothing but braking is safe, and even braking is not.
     obs = Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)
-    plan = Planner(smoothing=False).plan(obs)
+    plan = paper_planner().plan(obs)
     assert plan.status == "fallback"
     assert plan.reason
     assert np.allclose(plan.trajectory.a[: 10], -5.0)
@@ -74,13 +78,13 @@ def test_a_vehicle_behind_the_ego_is_refused_naming_it():
 
 def test_a_hidden_bound_behind_the_ego_is_refused():
     with pytest.raises(ConfigError) as err:
-        Planner(smoothing=False).plan(Observation(0.0, EgoState(10.0, 5.0)), hidden_lower=5.0)
+        paper_planner().plan(Observation(0.0, EgoState(10.0, 5.0)), hidden_lower=5.0)
     assert err.value.field == "hidden_lower"
 
 
 def test_session_hidden_set_never_reaches_behind_the_ego():
     """The hidden set is cut at the ego front: one odd view cannot poison later plans."""
-    session = PlanningSession(Planner(smoothing=False))
+    session = PlanningSession(paper_planner())
     session.step(Observation(0.0, EgoState(10.0, 5.0), fov_end=10.0))  # nothing seen ahead
     plan = session.step(Observation(0.2, EgoState(11.0, 5.0), fov_end=60.0))
     assert session.tracker.lower == pytest.approx(60.0, abs=2e-3)  # POSITION_SLACK
@@ -88,7 +92,7 @@ def test_session_hidden_set_never_reaches_behind_the_ego():
 
 
 def test_braking_at_standstill_applies_no_acceleration():
-    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 0.0, 0.0), fov_end=0.0))
+    plan = paper_planner().plan(Observation(0.0, EgoState(0.0, 0.0, 0.0), fov_end=0.0))
     assert plan.status == "fallback"
     assert np.all(plan.trajectory.a == 0.0) and np.all(plan.trajectory.j == 0.0)
 
@@ -96,7 +100,7 @@ def test_braking_at_standstill_applies_no_acceleration():
 def test_branch_samples_left_or_right_limits_at_a_joint():
     """A brake action starting at the second level: the joint reads the first level's end
     acceleration from the left and a_min from the right, also a rounding error away."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, 0.0)))
     branch = plan.branch
     seg0 = branch.segments[0]
@@ -116,7 +120,7 @@ def test_branch_samples_left_or_right_limits_at_a_joint():
 def test_branch_samples_each_time_from_its_own_level(joints):
     """Sampled at once, every time (joints a rounding error either side, before the start and
     past the horizon too) reads the segment of its level, exactly as that segment alone."""
-    cfg = PlannerConfig()
+    cfg = PlannerConfig.paper()
     obs = Observation(0.0, EgoState(0.0, 12.0, 0.5), (VehicleObs("lead", 40.0, 8.0),))
     branch = Planner(cfg, smoothing=False).plan(obs).branch
     starts = branch.starts
