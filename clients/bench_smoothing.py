@@ -56,8 +56,8 @@ def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
 
 
 def _planner(sc: Any, variant: str, smoothing: bool) -> Planner:
-    return Planner(PlannerConfig.from_dict(sc.planner), visibility_from_dict(sc.visibility),
-                   variant, smoothing=smoothing)
+    return Planner(PlannerConfig.from_dict(sc.planner_config()),
+                   visibility_from_dict(sc.visibility), variant, smoothing=smoothing)
 
 
 def _inputs(cyc: dict[str, Any]) -> tuple[Any, float]:

@@ -12,7 +12,7 @@ from typing import Any
 
 from clients.rest import ServiceError
 from clients.scenario import BUILTINS, ScenarioError, load_scenario
-from planner import ConfigError, HopeplanError
+from planner import ConfigError, HopeplanError, visibility_from_dict
 
 PLANNERS = ("hope_only", "safety_filter", "contingency")
 
@@ -79,6 +79,17 @@ def _write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(finite_json(data)) + "\n", encoding="utf-8")
 
 
+def json_arg(flag: str, text: str) -> Any:
+    """A JSON document given inline or as a file's path."""
+    path = Path(text)
+    try:
+        raw = path.read_text(encoding="utf-8") if path.is_file() else text
+        return json.loads(raw)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"{flag}: neither a JSON document nor a file holding one ({exc})"
+                            ) from None
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from clients.simulator import simulate
 
@@ -88,9 +99,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise ScenarioError("--zenoh-connect: only with --transport zenoh")
 
     scenario = load_scenario(args.scenario)
+    told = None
+    if args.planner_visibility:
+        told = json_arg("--planner-visibility", args.planner_visibility)
+        visibility_from_dict(told)  # a bad model is refused here, naming its field
     with _transport(args) as transport:
         trace = simulate(scenario, args.planner, smoothing=not args.no_smoothing,
-                         transport=transport, progress=_progress(scenario.name))
+                         transport=transport, progress=_progress(scenario.name),
+                         planner_visibility=told)
     if sys.stderr.isatty():
         print(file=sys.stderr)
     print(HEADER)
@@ -138,6 +154,10 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--url", help="REST base URL of a running service (else one is started)")
     sim.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
     sim.add_argument("--no-smoothing", action="store_true", help="serve the tree's branch as is")
+    sim.add_argument("--planner-visibility", metavar="JSON_OR_FILE",
+                     help="the visibility model the planner is told, e.g. '{\"kind\": "
+                          "\"observed\"}' (only the view's end each observation brings); "
+                          "default: the scenario's own")
     sim.add_argument("--out", help="write the trace (JSON) here")
     sim.add_argument("--plot", help="write a velocity/acceleration figure (PNG) here")
     cmp_ = sub.add_parser("compare", help="both paper scenarios × three planners")

@@ -105,7 +105,7 @@ def _only(where: str, data: Any, allowed: set[str], required: set[str]) -> dict[
 def scenario_from_dict(data: Any) -> Scenario:
     """Validate a scenario document; raises ScenarioError naming the first bad field."""
     d = _only("", data, {"name", "duration", "dt", "ego", "visibility", "environment",
-                         "vehicles", "planner"}, {"name", "duration", "ego"})
+                         "vehicles", "planner"}, {"name", "duration", "ego", "visibility"})
     if not isinstance(d["name"], str) or not d["name"]:
         raise ScenarioError("name: must be a non-empty string")
     duration = _num("duration", d["duration"], 0.0, 3600.0)
@@ -113,9 +113,11 @@ def scenario_from_dict(data: Any) -> Scenario:
     ego = _only("ego", d["ego"], {"p", "v", "a"}, {"p", "v"})
     ego_state = {"p": _num("ego.p", ego["p"]), "v": _num("ego.v", ego["v"], 0.0, 100.0),
                  "a": _num("ego.a", ego.get("a", 0.0), -30.0, 30.0)}
-    vis = d.get("visibility", {"kind": "crest", "r_max": 50, "r_crest": 15, "p_crest": 50})
+    vis = d["visibility"]  # the world's view: how far the ego sees from where it is
     try:
-        visibility_from_dict(vis)
+        if visibility_from_dict(vis).kind == "observed":
+            raise ConfigError("visibility.kind", "must describe the world's view (crest, range "
+                                                 "or table): 'observed' is a planner's choice")
         cfg = PlannerConfig.from_dict(d.get("planner", {}))
     except ConfigError as exc:
         where = "visibility" if exc.field.startswith("visibility") else "planner"

@@ -77,14 +77,19 @@ def simulate(
     transport: Transport | None = None,
     progress: Callable[[float], None] | None = None,
     record_observations: bool = False,
+    planner_visibility: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run one closed loop; returns the trace document of CONTRACTS.md."""
+    """Run one closed loop; returns the trace document of docs/CONTRACTS.md.
+
+    The planner gets the world's visibility model unless `planner_visibility` says otherwise
+    (e.g. `{"kind": "observed"}`: only the view's end each observation brings)."""
     config = scenario.planner_config()
     cfg = PlannerConfig.from_dict(config)
     vis = visibility_from_dict(scenario.visibility)
     env = scenario.environment  # the world's own limits, whatever the planner assumes
     transport = transport or InprocTransport()
-    session = transport.open_session(planner, config, scenario.visibility, smoothing)
+    told = planner_visibility if planner_visibility is not None else scenario.visibility
+    session = transport.open_session(planner, config, told, smoothing)
     dt = scenario.dt
     steps_per_cycle = round(cfg.t_p / dt)
     n_steps = round(scenario.duration / dt)
@@ -163,6 +168,7 @@ def simulate(
         "config": cfg.to_dict(),
         "environment": limits_dict(env),
         "visibility": vis.to_dict(),
+        "planner_visibility": visibility_from_dict(told).to_dict(),
         "ego": {**rows, "j": j.tolist()},
         "vehicles": vrows,
         "cycles": cycles,

@@ -16,6 +16,7 @@ from planner.state import EgoState, Observation, VehicleObs
 from planner.tracker import Belief, BeliefWarning, HiddenTracker, TrackedBound
 from planner.visibility import (
     CrestVisibility,
+    ObservedVisibility,
     RangeVisibility,
     TableVisibility,
     Visibility,
@@ -35,6 +36,7 @@ __all__ = [
     "HopeplanError",
     "Limits",
     "Observation",
+    "ObservedVisibility",
     "Plan",
     "Planner",
     "PlannerConfig",

@@ -24,7 +24,7 @@ from planner.state import Observation
 from planner.tracker import Belief, BeliefWarning, HiddenTracker, TrackedBound
 from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
 from planner.tree import check_first_level as _first_level
-from planner.visibility import DEFAULT_VISIBILITY, Visibility
+from planner.visibility import DEFAULT_VISIBILITY, ObservedVisibility, Visibility
 
 SPEED_ROUNDING = 1e-9  # [m/s] a served speed this far below zero is a rounding error
 
@@ -87,6 +87,7 @@ class Plan:
     branch: Branch | None = None
     tracked: tuple[TrackedBound, ...] = ()
     warnings: tuple[BeliefWarning, ...] = ()
+    visibility: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self, arrays: bool = False) -> dict[str, Any]:
         """The PLAN document of the public contract (JSON-ready, finite numbers only; with
@@ -102,6 +103,7 @@ class Plan:
             "smoothing": self.smoothing,
             "hidden": {"lower": lower, "tracked": [b.to_dict() for b in self.tracked]},
             "warnings": [w.to_dict() for w in self.warnings],
+            "visibility": self.visibility,
             "stats": {"plan_ms": self.plan_ms, "levels": self.levels},
         }
 
@@ -115,6 +117,16 @@ def output_times(cfg: PlannerConfig) -> np.ndarray:
 def observed_fov_end(obs: Observation, visibility: Visibility) -> float:
     """Where the view ends for `obs` [m]: its own `fov_end`, else the visibility model's."""
     return float(obs.fov_end if obs.fov_end is not None else visibility.fov_end(obs.ego.p))
+
+
+def plan_view(visibility: Visibility, obs: Observation) -> tuple[Visibility, dict[str, Any]]:
+    """The visibility model a plan from `obs` uses, and how the PLAN describes it: the
+    configured model, or — without one (`observed`) — the range seen now, held."""
+    fov = observed_fov_end(obs, visibility)
+    if isinstance(visibility, ObservedVisibility):
+        model = visibility.at(fov, obs.ego.p)
+        return model, {"kind": "observed", "r": model.r, "fov_end": fov}
+    return visibility, {**visibility.to_dict(), "fov_end": fov}
 
 
 def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float, status: Status,
@@ -153,6 +165,9 @@ class Planner:
     def fov_end(self, obs: Observation) -> float:
         return observed_fov_end(obs, self.visibility)
 
+    def view(self, obs: Observation) -> tuple[Visibility, dict[str, Any]]:
+        return plan_view(self.visibility, obs)
+
     def world(self, obs: Observation, hidden_lower: float,
               tracked: tuple[TrackedBound, ...] = ()) -> World:
         x = np.array([v.p for v in obs.vehicles], dtype=float)
@@ -182,7 +197,8 @@ class Planner:
         cfg, ego = self.config, obs.ego
         notes += self._ego_notes(obs)
         checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
-        result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, self.visibility, checks)
+        vis, view = self.view(obs)
+        result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, vis, checks)
         status, reason, branch = Status.NOMINAL, "", result.branch
         if branch is None:
             last = result.levels[-1]
@@ -198,7 +214,7 @@ class Planner:
         smoothing = not_applied(SmoothingStatus.DISABLED, "smoothing is off")
         profile = None
         if self._smoother is not None and branch is not None:
-            smoothed = self._smoother.smooth((ego.p, ego.v, ego.a), branch, world, obs.t)
+            smoothed = self._smoother.smooth((ego.p, ego.v, ego.a), branch, world, obs.t, vis)
             profile, smoothing = smoothed.profile, smoothed.to_dict()
         elif self._smoother is not None:
             smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
@@ -211,6 +227,7 @@ class Planner:
             plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
+            plan.visibility = view
             return plan
         if profile is not None:  # checked within 1e-9 of the limits; served within them
             p, v, a = profile.state_at(self._times)
@@ -221,7 +238,7 @@ class Planner:
         plan_ms = (time.perf_counter() - t_start) * 1e3
         return Plan(status, obs.t, traj, nearest, plan_ms, [s.to_dict() for s in result.levels],
                     reason, smoothing=smoothing, branch=branch, tracked=tracked,
-                    warnings=tuple(notes))
+                    warnings=tuple(notes), visibility=view)
 
     def braking_is_safe(self, obs: Observation, world: World) -> bool:
         """Whether braking now at `a_min` stays clear of every evolution of the world (the

@@ -425,7 +425,8 @@ class Smoother:
                 + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
         return self._q_jref @ ref.j + self._q_vres @ vres.ravel()
 
-    def bounds(self, ref: JerkProfile, world: World) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(self, ref: JerkProfile, world: World, vis: Visibility | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
         """Row bounds `(lo, hi)`, as deviations from the reference.
 
         The bounds keep `QP_MARGIN` from the true ones, except where the margin alone would
@@ -436,7 +437,7 @@ class Smoother:
         here; the budgets of the first level's end and of prepare,
         where the margin enters non-linearly, in `_room`.
         """
-        lo, hi = self._margined_bounds(ref, world)
+        lo, hi = self._margined_bounds(ref, world, vis or self.visibility)
         # Rows whose bound is the true one less exactly QP_MARGIN (limits of v, a, the vertex
         # rows and the hope positions); the first level's end and the prepare budgets keep
         # the reference feasible through `_room`.
@@ -445,7 +446,7 @@ class Smoother:
         lo = np.where(self._margin_lo & (lo <= meets), np.minimum(lo, 0.0), lo)
         return lo, hi
 
-    def _margined_bounds(self, ref: JerkProfile, world: World
+    def _margined_bounds(self, ref: JerkProfile, world: World, vis: Visibility
                          ) -> tuple[np.ndarray, np.ndarray]:
         """The row bounds, `QP_MARGIN` inside the true ones (the budgets through `_room`)."""
         cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
@@ -507,7 +508,7 @@ class Smoother:
         u_vm[0], l_vm[0] = max(u_vm[0], 0.0), min(l_vm[0], 0.0)
         hi[self.sl["vm"]], lo[self.sl["vm"]] = u_vm, l_vm
         if self.prepare:
-            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world)
+            b1, b3, r, w, da_lo = self._prepare_budgets(ref, world, vis)
             hi[self.sl["q"]] = b1
             hi[self.sl["q_rel"]] = b3
             hi[self.sl["w"]] = r
@@ -516,7 +517,7 @@ class Smoother:
             lo[rows_a] = np.maximum(lo[rows_a], da_lo)
         return lo, hi
 
-    def _prepare_budgets(self, ref: JerkProfile, world: World
+    def _prepare_budgets(self, ref: JerkProfile, world: World, vis: Visibility
                          ) -> tuple[np.ndarray, ...]:
         """Per planning instant: bounds of the `δq`, `δq - δp`, `δw` rows, the reference's
         `w`, and a floor for `δa` (see the module doc)."""
@@ -527,7 +528,6 @@ class Smoother:
         w = v + a * tp
         c = np.maximum(w, 0.0) / brake
         stop = ego_stop_position(p, v, a, tp, lim.v_max, lim.a_min)
-        vis = self.visibility
         fov = np.asarray(vis.fov_end(p), dtype=float)
         d = 1e-3
         sigma = np.clip((fov - np.asarray(vis.fov_end(p - d), dtype=float)) / d, 0.0, 1.0)
@@ -803,15 +803,17 @@ class Smoother:
         return _Solution(status, None, its, ms, y)
 
     def smooth(self, ego: tuple[float, float, float], branch: Branch, world: World,
-               t0: float | None = None) -> SmoothingResult:
-        """Refine `branch` from the ego state `(p, v, a)` at time `t0`.
+               t0: float | None = None, vis: Visibility | None = None) -> SmoothingResult:
+        """Refine `branch` from the ego state `(p, v, a)` at time `t0`, under the visibility
+        model `vis` the branch was planned with (default: the smoother's own).
 
         Never returns a profile that failed its checks. With `t0`, the previous cycle's solution
         (shifted by the elapsed time) is the warm start; else OSQP's last iterate is.
         """
         ref = self.reference(ego, branch)
         q = self.linear_cost(ref)
-        lo, hi = self.bounds(ref, world)
+        vis = vis or self.visibility
+        lo, hi = self.bounds(ref, world, vis)
         crossed = np.flatnonzero(lo > hi)
         if crossed.size:  # no point meets them; OSQP would refuse them (and print so)
             self._last = None
@@ -831,7 +833,7 @@ class Smoother:
         j = ref.j + sol.x[3 * n + 3:]
         self._last = (t0, j, sol.y, working)
         prof = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
-        why = verify(prof, world, self.cfg, self.visibility, prepare=self.prepare,
+        why = verify(prof, world, self.cfg, vis, prepare=self.prepare,
                      first_level=self.first_level)
         # Jerk within its limits, or within the branch's own where the branch jumps.
         j_lo = np.minimum(self.cfg.j_min, ref.j) - 1e-9

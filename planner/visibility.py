@@ -1,12 +1,14 @@
 """Visibility models: where the field of view ends, as a function of the ego position.
 
 `fov_end(p)` is the absolute position beyond which nothing is seen; it accepts scalars and
-numpy arrays alike. The visible region of the lane is `[p, fov_end(p)]`. A model is
-`monotone` when `fov_end` never decreases as `p` grows: then the farthest view along a stretch
-the ego drives forward is the view from its end. It is `range_nonincreasing` when the range
-ahead, `fov_end(p) - p`, never grows as `p` grows (the view never reaches farther ahead of the
-ego as it drives on): then of a stretch, the view from its end leaves the least room ahead.
-The tree uses both to skip work; a model that does not say is taken to have neither.
+numpy arrays alike. Without a model (`observed`, the default) the view's end comes with each
+observation and the planner holds the range it sees now. The visible region of the lane is
+`[p, fov_end(p)]`. A model is `monotone` when `fov_end` never decreases as `p` grows: then
+the farthest view along a stretch the ego drives forward is the view from its end. It is
+`range_nonincreasing` when the range ahead, `fov_end(p) - p`, never grows as `p` grows (the
+view never reaches farther ahead of the ego as it drives on): then of a stretch, the view from
+its end leaves the least room ahead. The tree uses both to skip work; a model that does not
+say is taken to have neither.
 """
 
 from __future__ import annotations
@@ -139,16 +141,57 @@ class TableVisibility:
         return {"kind": "table", "points": [list(q) for q in self.points]}
 
 
+@dataclass(frozen=True, slots=True)
+class ObservedVisibility:
+    """No model of the road: every observation brings the view's end (`fov_end`), and the
+    planner predicts the views it will have from the range it sees now, `r = fov_end - p_ego`,
+    held as the ego drives on (`at`: a `RangeVisibility(r)` for one plan).
+
+    This is safe whatever the road does next. Safety rests only on what is known now: the
+    first-level check (braking after the first segment stays clear of everything that can be
+    where the ego cannot see) and the tracker use the observed view, never a prediction. The
+    prediction only enters prepare, the hoped-for world of the later levels; and because the
+    braking branch passes prepare with any prediction once it passed first-level safety, a view
+    that shrinks later than predicted costs harder braking, never the next cycle's plan. It is
+    not needlessly slow: on an open road with a 40 m sensor it cruises at `v_des` (15 m/s needs
+    `0.2 v + v²/10 ≈ 25.5 m`). Where the road is known (a crest, a corner ahead), a model
+    plans for it earlier and more gently.
+    """
+
+    kind: str = "observed"
+
+    def fov_end(self, p: Any) -> Any:
+        raise ConfigError("fov_end", "is required with visibility kind 'observed' (there is no "
+                                     "model to compute it from)")
+
+    def at(self, fov_end: float, p_ego: float) -> RangeVisibility:
+        """The model one plan uses: the range seen now, held."""
+        return RangeVisibility(max(float(fov_end) - float(p_ego), 0.0))
+
+    @property
+    def monotone(self) -> bool:
+        return True
+
+    @property
+    def range_nonincreasing(self) -> bool:
+        return True
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "observed"}
+
+
 def visibility_from_dict(data: Any) -> Visibility:
-    """Build a visibility model from its JSON form (see CONTRACTS.md)."""
+    """Build a visibility model from its JSON form (see docs/CONTRACTS.md)."""
     if not isinstance(data, dict):
         raise ConfigError("visibility", "must be an object with a 'kind'")
-    kinds = {"crest": CrestVisibility, "range": RangeVisibility, "table": TableVisibility}
+    kinds: dict[str, Any] = {"crest": CrestVisibility, "range": RangeVisibility,
+                             "table": TableVisibility, "observed": ObservedVisibility}
     kind = data.get("kind")
     if kind not in kinds:
         raise ConfigError("visibility.kind", f"must be one of {sorted(kinds)}, got {kind!r}")
     cls = kinds[kind]
-    allowed = {"crest": {"r_max", "r_crest", "p_crest"}, "range": {"r"}, "table": {"points"}}[kind]
+    allowed = {"crest": {"r_max", "r_crest", "p_crest"}, "range": {"r"}, "table": {"points"},
+               "observed": set()}[kind]
     unknown = sorted(set(data) - allowed - {"kind"})
     if unknown:
         raise ConfigError(f"visibility.{unknown[0]}", "is not a known field")
@@ -157,4 +200,5 @@ def visibility_from_dict(data: Any) -> Visibility:
     return cls(**{k: v for k, v in data.items() if k != "kind"})
 
 
-DEFAULT_VISIBILITY = CrestVisibility()
+PAPER_CREST = CrestVisibility()  # the paper's crest
+DEFAULT_VISIBILITY = ObservedVisibility()  # without a model: only what is seen

@@ -34,10 +34,15 @@ class PlannerSpec:
     def build(self) -> Planner:
         return Planner(self.config, self.visibility, self.variant, smoothing=self.smoothing)
 
-    def fov_end(self, obs: Observation) -> float:
-        """Where the view ends for `obs` [m] (its own `fov_end`, else the model's)."""
-        return float(obs.fov_end if obs.fov_end is not None
-                     else self.visibility.fov_end(obs.ego.p))
+    def fov_end(self, obs: Observation, prefix: str = "") -> float:
+        """Where the view ends for `obs` [m] (its own `fov_end`, else the model's); without a
+        model (`observed`) an observation lacking it is InvalidInput naming the field."""
+        if obs.fov_end is not None:
+            return float(obs.fov_end)
+        try:
+            return float(self.visibility.fov_end(obs.ego.p))
+        except HopeplanError as exc:
+            raise from_planner(exc, prefix) from None
 
     def describe(self) -> dict[str, Any]:
         return {"planner": self.variant, "config": self.config.to_dict(),

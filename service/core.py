@@ -48,7 +48,8 @@ class PlanningService:
         """A stateless plan (validated: raises InvalidInput naming the field)."""
         spec = self._spec(req)
         obs = observation(req.observation, "observation.")
-        lower = spec.fov_end(obs) if req.hidden_lower is None else req.hidden_lower
+        fov = spec.fov_end(obs, "observation.")
+        lower = fov if req.hidden_lower is None else req.hidden_lower
         return self._submit(spec, obs, req.hidden_lower, lower)
 
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
@@ -72,7 +73,9 @@ class PlanningService:
     def session_plan(self, sid: str, obs_in: ObservationIn) -> Future[bytes]:
         """One observation of a session: 404 unknown, 422 invalid, 409 not newer."""
         session = self.sessions.get(sid)
-        job = session.advance(observation(obs_in))
+        obs = observation(obs_in)
+        session.spec.fov_end(obs)  # 422 before the tracker moves, if the view's end is missing
+        job = session.advance(obs)
         return self._submit(session.spec, job.obs, job.belief, job.belief,
                             (session.id, session.worker))
 
@@ -90,7 +93,7 @@ class PlanningService:
         def fallback(reason: str) -> bytes:
             elapsed = (time.perf_counter() - start) * 1e3
             return encode(braking_plan(spec.config, obs, fallback_hidden,
-                                       f"{reason}; braking at a_min", elapsed))
+                                       f"{reason}; braking at a_min", elapsed, spec.visibility))
 
         return self.pool.plan(spec, obs, hidden, self.deadline_s, fallback, session)
 

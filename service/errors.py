@@ -90,4 +90,4 @@ def from_validation(errors: list[Any]) -> InvalidInput:
     return InvalidInput(out[0]["field"], out[0]["message"], out)
 
 
-VISIBILITY_KINDS = ("crest", "range", "table")
+VISIBILITY_KINDS = ("crest", "range", "table", "observed")

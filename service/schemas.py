@@ -93,19 +93,30 @@ class TableIn(Strict):
     points: Annotated[list[Point], Field(min_length=1, max_length=MAX_TABLE_POINTS)]
 
 
+class ObservedIn(Strict):
+    """No model: every observation brings its `fov_end`, and the planner holds the range it
+    sees now (the default: no road shape is assumed)."""
+
+    kind: Literal["observed"]
+
+
 def _visibility_kind(value: Any) -> str | None:
     if isinstance(value, dict):
-        kind = value.get("kind", "crest")
+        kind = value.get("kind")
         return kind if isinstance(kind, str) else None
     return getattr(value, "kind", None)
 
 
 VisibilityIn = Annotated[
     Annotated[CrestIn, Tag("crest")] | Annotated[RangeIn, Tag("range")]
-    | Annotated[TableIn, Tag("table")],
+    | Annotated[TableIn, Tag("table")] | Annotated[ObservedIn, Tag("observed")],
     Discriminator(_visibility_kind, custom_error_type="visibility_kind",
-                  custom_error_message="must be one of 'crest', 'range', 'table'"),
+                  custom_error_message="must be one of 'crest', 'range', 'table', 'observed'"),
 ]
+
+
+def _observed() -> ObservedIn:
+    return ObservedIn(kind="observed")
 
 PlannerName = Literal["hope_only", "safety_filter", "contingency"]
 
@@ -136,7 +147,7 @@ class PlanRequest(Strict):
 
     planner: PlannerName = "contingency"
     config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
-    visibility: VisibilityIn = Field(default_factory=CrestIn)
+    visibility: VisibilityIn = Field(default_factory=_observed)
     observation: ObservationIn
     hidden_lower: float | None = Field(
         None, description="lowest position a hidden participant may occupy [m]; "
@@ -149,7 +160,7 @@ class SessionCreate(Strict):
 
     planner: PlannerName = "contingency"
     config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
-    visibility: VisibilityIn = Field(default_factory=CrestIn)
+    visibility: VisibilityIn = Field(default_factory=_observed)
     smoothing: bool = True
 
 
@@ -207,6 +218,8 @@ class PlanOut(BaseModel):
     smoothing: dict[str, Any]
     hidden: HiddenOut
     warnings: list[WarningOut] = Field(description="what the observation or state did not fit")
+    visibility: dict[str, Any] = Field(description="the visibility model this plan used, with "
+                                                   "the view's end (`fov_end`) it started from")
     stats: StatsOut
 
 

@@ -44,19 +44,26 @@ def test_simulate_scenario_file(tmp_path):
     assert len(trace["cycles"]) == 10
 
 
+RANGE = '"visibility": {"kind": "range", "r": 40}'
+
+
 @pytest.mark.parametrize(
     ("content", "needle"),
     [
         ("{not json", "not valid JSON"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0}}', "ego.v"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "colour": 1}', "colour"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "dt": 0.03}', "dt"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}}', "visibility: is required"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0}, ' + RANGE + '}', "ego.v"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "colour": 1, ' + RANGE + '}',
+         "colour"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "dt": 0.03, ' + RANGE + '}', "dt"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "vehicles": '
-         '[{"id": "a", "p": 1, "v": -3}]}', "vehicles[0].v"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "planner": {"bins": 0}}',
-         "planner.bins"),
+         '[{"id": "a", "p": 1, "v": -3}], ' + RANGE + '}', "vehicles[0].v"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "planner": {"bins": 0}, '
+         + RANGE + '}', "planner.bins"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '
          '"visibility": {"kind": "fog"}}', "visibility.kind"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '
+         '"visibility": {"kind": "observed"}}', "visibility.kind"),
     ],
 )
 def test_malformed_scenario_gives_one_line_error_naming_the_field(tmp_path, content, needle):

@@ -117,3 +117,20 @@ def test_a_users_stopped_car_scenario_stops_with_the_standstill_gap():
     assert trace["config"]["min_gap"] == 2.0
     assert 2.0 <= gap.min() < 2.1 and trace["ego"]["v"][-1] < 0.05
     assert load_scenario("crest-free").planner_config()["min_gap"] == 0.0
+
+
+def test_sensor_only_on_an_open_road_cruises_at_the_desired_speed():
+    """No model of the road: only the view's end each observation brings (a 40 m sensor).
+    The planner holds the range it sees and cruises at v_des, never falls back, and braking
+    now is safe at every cycle start."""
+    from clients.scenario import scenario_from_dict
+    from clients.sweep import check_trace
+
+    doc = {"name": "open-road", "duration": 10.0, "dt": 0.02, "ego": {"p": 0.0, "v": 10.0},
+           "visibility": {"kind": "range", "r": 40.0}, "vehicles": []}
+    trace = simulate(scenario_from_dict(doc), "contingency",
+                     planner_visibility={"kind": "observed"})
+    assert trace["planner_visibility"] == {"kind": "observed"}
+    assert check_trace(trace) == [] and trace["summary"]["fallbacks"] == 0
+    t, v = np.asarray(trace["ego"]["t"]), np.asarray(trace["ego"]["v"])
+    assert v[t >= 7.0].min() >= 0.97 * 15.0

@@ -103,6 +103,7 @@ def test_a_speeder_widens_the_assumptions_and_is_reported():
 
 def test_a_vehicle_faster_than_its_own_world_is_refused_naming_the_field():
     doc = {"name": "x", "duration": 1.0, "ego": {"p": 0.0, "v": 5.0},
+           "visibility": {"kind": "range", "r": 50.0},
            "vehicles": [{"id": "a", "p": 30.0, "v": 100.0}]}
     with pytest.raises(ScenarioError, match=r"vehicles\[0\]\.v: .*environment\.v_max"):
         scenario_from_dict(doc)

@@ -282,7 +282,7 @@ def test_fast_hope_check_is_sound_and_at_most_its_margin_conservative(v0, a0, v_
 )
 def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u, env) -> None:
     """Whatever the fast first-level check accepts, the exact whole-trace check accepts."""
-    cfg = PlannerConfig(env_limits=env)
+    cfg = PlannerConfig.paper(env_limits=env)
     T = cfg.level_durations[0]
     seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
                           np.array([t_f]), T)
@@ -305,7 +305,7 @@ def test_fast_first_level_check_equals_exact_away_from_its_grid(v0, a0, v_f, t_f
                                                                  h_ahead, env) -> None:
     """Where the gap during the first segment exceeds what the ego covers in one `dt_out`,
     the fast check's grid cannot matter: it must decide exactly like the whole-trace check."""
-    cfg = PlannerConfig(env_limits=env)
+    cfg = PlannerConfig.paper(env_limits=env)
     T = cfg.level_durations[0]
     seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
                           np.array([t_f]), T)
@@ -324,7 +324,7 @@ def test_first_level_check_catches_a_mid_trace_contact_with_ordered_stops() -> N
     """Ego holds 14 m/s for the first 0.2 s, then brakes at -5 (rest at 22.4 m, t = 3 s);
     a lead 5 m ahead at 9 m/s brakes at only -2 (rest at 25.25 m). The stops are ordered, but
     the gap is 5.1 - 6t + 1.5t² after the first segment: -0.9 m at t = 2 s."""
-    cfg = PlannerConfig(env_limits=Limits(20.0, -2.0, 3.0))
+    cfg = PlannerConfig.paper(env_limits=Limits(20.0, -2.0, 3.0))
     T = cfg.level_durations[0]
     seg = quartic_actions(np.array([0.0]), np.array([14.0]), np.array([0.0]), np.array([14.0]),
                           np.array([T]), T)

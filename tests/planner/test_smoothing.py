@@ -22,7 +22,7 @@ from planner.trajcheck import (
     prepare_instants,
 )
 from planner.tree import World, check_first_level, check_prepare
-from planner.visibility import DEFAULT_VISIBILITY
+from planner.visibility import PAPER_CREST
 
 CFG = PlannerConfig.paper()
 LIM = CFG.ego_limits
@@ -73,7 +73,7 @@ def test_profile_matches_fine_integration_between_knots():
 def test_qp_dynamics_rows_hold_exactly_for_integrated_jerks():
     """Every knot state the QP sees is the exact integration of its jerks: the dynamics rows
     of the constraint matrix vanish on profiles integrated by JerkProfile.simulate."""
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
     rng = np.random.default_rng(7)
     j = rng.uniform(-10, 10, size=sm.n)
     prof = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, j)
@@ -95,7 +95,7 @@ def test_grid_has_the_planning_instants_as_knots():
 
 
 def test_served_samples_are_exact_at_dt_out_and_at_t_p():
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
     plan = planner.plan(Observation(0.0, EgoState(20.0, 12.0, -0.5)))
     assert plan.smoothing["applied"] is True
     times = output_times(CFG)
@@ -140,18 +140,18 @@ def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
     """A constant-speed plan is both a quartic segment chain and a zero-jerk profile: the
     tree's checks and these must give the same verdict, close to the boundary v*."""
     p0 = 60.0  # past the crest: fov_end = p + 15
-    world = World(np.zeros(0), np.zeros(0), float(DEFAULT_VISIBILITY.fov_end(p0)))
+    world = World(np.zeros(0), np.zeros(0), float(PAPER_CREST.fov_end(p0)))
     prof = JerkProfile.simulate(qp_grid(CFG), p0, v, 0.0, np.zeros(qp_grid(CFG).size - 1))
     h = np.array([world.h0])
     tree_ok = True
     for start, dur in zip(CFG.level_starts, CFG.level_durations, strict=True):
         seg = Segments(np.array([p0 + v * start]), np.array([v]), np.zeros(1), np.zeros(1),
                        np.zeros(1), np.array([dur]), dur)
-        ok, h = check_prepare(seg, start, h, world, CFG, DEFAULT_VISIBILITY)
+        ok, h = check_prepare(seg, start, h, world, CFG, PAPER_CREST)
         tree_ok &= bool(ok[0])
         if start == 0.0:
             first = bool(check_first_level(seg, world, CFG)[0])
-    assert (prepare_failure(prof, world, CFG, DEFAULT_VISIBILITY) == "") == tree_ok
+    assert (prepare_failure(prof, world, CFG, PAPER_CREST) == "") == tree_ok
     assert (first_level_failure(prof, world, CFG) == "") == first
     assert tree_ok == (v < V_STAR)
 
@@ -159,7 +159,7 @@ def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
 # The smoother in the planner ------------------------------------------------------------------
 
 def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
     plan = planner.plan(Observation(0.0, EgoState(0.0, 14.0, 0.0)))
     assert plan.smoothing["applied"] is True
     assert plan.smoothing["status"] == "solved"
@@ -175,11 +175,11 @@ def test_smoother_is_set_up_once_per_planner(monkeypatch):
     built = []
     original = Smoother._build
     monkeypatch.setattr(Smoother, "_build", lambda self: built.append(1) or original(self))
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
     for k in range(3):
         planner.plan(Observation(0.2 * k, EgoState(2.8 * k, 14.0, 0.0)))
     assert built == [1]
-    assert Planner(CFG, smoothing=False).plan(
+    assert Planner(CFG, PAPER_CREST, smoothing=False).plan(
         Observation(0.0, EgoState(0.0, 14.0))).smoothing["status"] == "disabled"
 
 
@@ -198,7 +198,7 @@ def _hair_solution(smoother: Smoother, ego: tuple[float, float, float], ref: Jer
 @pytest.mark.parametrize(("excess", "served"), [(1e-7, False), (-1e-7, True)])
 def test_a_solution_a_hair_beyond_a_bound_is_refused_and_the_branch_served(
         monkeypatch, excess, served):
-    planner = Planner(CFG, variant="hope_only")
+    planner = Planner(CFG, PAPER_CREST, variant="hope_only")
     obs = Observation(0.0, EgoState(0.0, 14.9, 0.0))
 
     def fake(self, q, lo, hi, t0, ego, ref):
@@ -216,12 +216,12 @@ def test_a_solution_a_hair_beyond_a_bound_is_refused_and_the_branch_served(
 
 
 def test_an_infeasible_qp_serves_the_branch(monkeypatch):
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
     obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
     original = Smoother.bounds
 
-    def impossible(self, ref, world):
-        lo, hi = original(self, ref, world)
+    def impossible(self, ref, world, vis=None):
+        lo, hi = original(self, ref, world, vis)
         hi[self.sl["p"].stop - 1] = -1000.0  # end 1 km behind the branch in 5 s: impossible
         return lo, hi
 
@@ -237,12 +237,12 @@ def test_an_infeasible_qp_serves_the_branch(monkeypatch):
 def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatch, capfd):
     """A speed row whose lower limit lies above its upper one (no point meets it): OSQP would
     refuse the update and print an error; the smoother says infeasible without asking it."""
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
     obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
     original = Smoother.bounds
 
-    def crossed(self, ref, world):
-        lo, hi = original(self, ref, world)
+    def crossed(self, ref, world, vis=None):
+        lo, hi = original(self, ref, world, vis)
         row = self.sl["v"].start + 3
         lo[row], hi[row] = hi[row] + 0.5, hi[row]
         return lo, hi
@@ -260,7 +260,7 @@ def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatc
 
 def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
     obs = Observation(0.0, EgoState(20.0, 12.0, 0.0))
-    planner = Planner(CFG)
+    planner = Planner(CFG, PAPER_CREST)
 
     def boom(*args, **kwargs):
         raise RuntimeError("solver exploded")
@@ -271,20 +271,20 @@ def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
                               "reason": "solver error: solver exploded"}
     np.testing.assert_array_equal(plan.trajectory.p,
                                   plan.branch.sample(output_times(CFG))[0])
-    slow = Planner(CFG.replace(qp_time_limit=1e-7)).plan(obs)
+    slow = Planner(CFG.replace(qp_time_limit=1e-7), PAPER_CREST).plan(obs)
     assert slow.smoothing["applied"] is False
     assert slow.smoothing["status"] == "time_limit"
 
 
 def test_warm_start_cuts_the_iterations_of_a_similar_solve():
-    planner = Planner(CFG, smoothing=False)
+    planner = Planner(CFG, PAPER_CREST, smoothing=False)
     world = World(np.zeros(0), np.zeros(0), 50.0)
     first = Observation(0.0, EgoState(10.0, 13.0, -0.8))
     second = Observation(0.0, EgoState(10.0, 13.02, -0.8))
     b1 = planner.plan(first, 50.0).branch
     b2 = planner.plan(second, 50.0).branch
-    warm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
-    cold = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    warm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
+    cold = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
     r1 = warm.smooth((10.0, 13.0, -0.8), b1, world)
     r2 = warm.smooth((10.0, 13.02, -0.8), b2, world)
     r2_cold = cold.smooth((10.0, 13.02, -0.8), b2, world)
@@ -298,7 +298,7 @@ def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle
     obs = Observation(3.0, EgoState(40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),))
     served = 0
     for variant in ("hope_only", "safety_filter", "contingency"):
-        plan = Planner(CFG, variant=variant).plan(obs, 55.0)
+        plan = Planner(CFG, PAPER_CREST, variant=variant).plan(obs, 55.0)
         if not plan.smoothing["applied"]:
             continue
         served += 1
@@ -349,9 +349,9 @@ def _planner_problem(variant: str, t: float, ego: tuple[float, float, float],
                      vehicles: tuple[VehicleObs, ...], hidden: float):
     """The smoother `variant`'s planner uses, and its QP for the planner's branch."""
     obs = Observation(t, EgoState(*ego), vehicles, None if math.isinf(hidden) else hidden)
-    planner = Planner(CFG, variant=variant)
+    planner = Planner(CFG, PAPER_CREST, variant=variant)
     sm = planner._smoother
-    plan = Planner(CFG, variant=variant, smoothing=False).plan(obs, hidden)
+    plan = Planner(CFG, PAPER_CREST, variant=variant, smoothing=False).plan(obs, hidden)
     world = World(np.array([v.p for v in vehicles]), np.array([v.v for v in vehicles]), hidden)
     ref = sm.reference(ego, plan.branch)
     lo, hi = sm.bounds(ref, world)
@@ -390,7 +390,7 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
 
 
 def test_margins_keep_a_reference_at_a_limit_feasible():
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=False)
+    sm = Smoother(CFG, PAPER_CREST, prepare=False, first_level=False)
     free = World(np.zeros(0), np.zeros(0), 1e3)
     braking = JerkProfile.simulate(sm.t, 0.0, 14.0, LIM.a_min, np.zeros(sm.n))  # a = a_min
     lo, hi = sm.bounds(braking, free)
@@ -412,11 +412,11 @@ def test_margins_keep_a_reference_at_a_limit_feasible():
 def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
     # A state of the crest-hidden closed loop: the branch brakes at a_min to a stop between
     # two knots; its knot accelerations alone would end at a speed below zero.
-    planner = Planner(CFG, variant="safety_filter", smoothing=False)
+    planner = Planner(CFG, PAPER_CREST, variant="safety_filter", smoothing=False)
     ego = (56.81, 10.475, 1.589)
     obs = Observation(5.2, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),))
     branch = planner.plan(obs, 71.81).branch
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=False, first_level=True)
+    sm = Smoother(CFG, PAPER_CREST, prepare=False, first_level=True)
     _, v_b, a_b = branch.sample(sm.t, joints="right")
     assert v_b[-1] <= 1e-9  # the branch brakes to a stop
     raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)
@@ -433,8 +433,9 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
     # until it does (every speed row broken: the QP was then inaccurate, the branch served).
     ego = (63.417, 7.127, -5.0)
     obs = Observation(6.0, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),), 78.417)
-    branch = Planner(CFG, variant="contingency", smoothing=False).plan(obs, 78.417).branch
-    sm = Smoother(CFG, DEFAULT_VISIBILITY, prepare=True, first_level=True)
+    branch = Planner(CFG, PAPER_CREST, variant="contingency", smoothing=False).plan(
+        obs, 78.417).branch
+    sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
     _, v_b, a_b = branch.sample(sm.t, joints="right")
     assert v_b[8:13].max() <= 1e-9 and v_b[-1] > 0.5  # at rest, then pulling away
     raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)

@@ -19,15 +19,17 @@ from planner import (
     VehicleObs,
 )
 from planner.tree import prune
+from planner.visibility import PAPER_CREST
 
 
 def paper_planner() -> Planner:
-    """The paper's planner (no standstill gap), without smoothing."""
-    return Planner(PlannerConfig.paper(), smoothing=False)
+    """The paper's planner (its crest, no standstill gap), without smoothing."""
+    return Planner(PlannerConfig.paper(), PAPER_CREST, smoothing=False)
 
 def test_root_acceleration_outside_the_limits_leaves_only_braking():
     cfg = PlannerConfig.paper()
-    plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, -6.0)))
+    plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
+        Observation(0.0, EgoState(0.0, 10.0, -6.0)))
     assert plan.status == "nominal"
     assert plan.levels[0]["kept"] == 1  # the brake action alone
     assert plan.trajectory.a[1] == pytest.approx(cfg.ego_limits.a_min)
@@ -52,7 +54,8 @@ def test_every_kept_node_includes_a_brake_action_candidate():
 
 def test_plan_trajectory_has_a_sample_at_the_next_planning_instant():
     cfg = PlannerConfig.paper()
-    plan = Planner(cfg, smoothing=False).plan(Observation(3.0, EgoState(10.0, 12.0, 0.5)))
+    plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
+        Observation(3.0, EgoState(10.0, 12.0, 0.5)))
     t = plan.trajectory.t
     assert np.any(np.isclose(t, 3.0 + cfg.t_p, atol=1e-12))
     assert t[0] == 3.0 and t[-1] == pytest.approx(3.0 + cfg.horizon)
@@ -101,7 +104,8 @@ def test_branch_samples_left_or_right_limits_at_a_joint():
     """A brake action starting at the second level: the joint reads the first level's end
     acceleration from the left and a_min from the right, also a rounding error away."""
     cfg = PlannerConfig.paper()
-    plan = Planner(cfg, smoothing=False).plan(Observation(0.0, EgoState(0.0, 10.0, 0.0)))
+    plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
+        Observation(0.0, EgoState(0.0, 10.0, 0.0)))
     branch = plan.branch
     seg0 = branch.segments[0]
     first_end_a = seg0.end_state()[2][0]
@@ -122,7 +126,7 @@ def test_branch_samples_each_time_from_its_own_level(joints):
     past the horizon too) reads the segment of its level, exactly as that segment alone."""
     cfg = PlannerConfig.paper()
     obs = Observation(0.0, EgoState(0.0, 12.0, 0.5), (VehicleObs("lead", 40.0, 8.0),))
-    branch = Planner(cfg, smoothing=False).plan(obs).branch
+    branch = Planner(cfg, PAPER_CREST, smoothing=False).plan(obs).branch
     starts = branch.starts
     offsets = (-2e-9, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 2e-9)  # ±1e-9: on the rule's edge
     joint_times = [s + d for s in starts[1:] for d in offsets]

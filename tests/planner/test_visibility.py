@@ -8,7 +8,9 @@ import pytest
 from planner.errors import ConfigError
 from planner.visibility import (
     DEFAULT_VISIBILITY,
+    PAPER_CREST,
     CrestVisibility,
+    ObservedVisibility,
     RangeVisibility,
     TableVisibility,
     visibility_from_dict,
@@ -39,8 +41,21 @@ def test_crest_array_and_scalar_evaluations_agree() -> None:
     np.testing.assert_allclose(vis.fov_end(p), [35.0, 60.0, 70.0, 70.0, 90.0])
 
 
-def test_default_visibility_is_the_papers_crest() -> None:
-    assert CrestVisibility(r_max=50.0, r_crest=15.0, p_crest=50.0) == DEFAULT_VISIBILITY
+def test_without_a_model_nothing_but_the_observed_view_is_assumed() -> None:
+    """The default is no model: the observation's view's end, its range held for one plan;
+    asked for a view's end it cannot know, it names the field that must bring it."""
+    assert ObservedVisibility() == DEFAULT_VISIBILITY
+    assert visibility_from_dict({"kind": "observed"}) == DEFAULT_VISIBILITY
+    with pytest.raises(ConfigError) as err:
+        DEFAULT_VISIBILITY.fov_end(0.0)
+    assert err.value.field == "fov_end"
+    held = DEFAULT_VISIBILITY.at(52.0, 12.0)
+    assert held == RangeVisibility(40.0) and held.fov_end(30.0) == 70.0
+    assert DEFAULT_VISIBILITY.at(10.0, 12.0) == RangeVisibility(0.0)  # a view behind the ego
+
+
+def test_the_papers_crest_is_the_paper_s_numbers() -> None:
+    assert CrestVisibility(r_max=50.0, r_crest=15.0, p_crest=50.0) == PAPER_CREST
 
 
 def test_range_visibility_adds_its_range() -> None:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from clients.audit import KINEMATIC_TOL, kinematic_error
 from clients.rest import RestTransport
 from clients.scenario import Scenario, load_scenario
 from clients.simulator import simulate
@@ -51,6 +52,8 @@ def run_over(make_transport: Any, name: str, planner: str, attempts: int = 3) ->
 
 
 def assert_same_run(got: dict[str, Any], want: dict[str, Any]) -> None:
+    """The same run, step for step; and, like every trace, kinematically consistent."""
+    assert kinematic_error(got) <= KINEMATIC_TOL
     assert [c["status"] for c in got["cycles"]] == [c["status"] for c in want["cycles"]]
     assert [c["t"] for c in got["cycles"]] == [c["t"] for c in want["cycles"]]
     assert [c["hidden_lower"] for c in got["cycles"]] == \

@@ -15,7 +15,10 @@ import pytest
 
 from clients.rest import RestClient, RunningService, ServiceError, start_service
 from clients.zenoh_client import ZenohClient
-from planner import EgoState, Observation, Planner, VehicleObs
+from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner.visibility import PAPER_CREST as CREST_MODEL
+
+CREST = CREST_MODEL.to_dict()
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +34,7 @@ def braking_reference(obs: dict[str, Any]) -> dict[str, Any]:
     ego = obs["ego"]
     wall = Observation(obs["t"], EgoState(**ego), (VehicleObs("wall", ego["p"] + 1.0, 0.0),),
                        ego["p"] + 50.0)
-    plan = Planner(smoothing=False).plan(wall)
+    plan = Planner(PlannerConfig(), CREST_MODEL, smoothing=False).plan(wall)
     assert plan.status == "fallback"
     return plan.to_dict()
 
@@ -39,9 +42,10 @@ def braking_reference(obs: dict[str, Any]) -> dict[str, Any]:
 def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
     obs = {"t": 3.0, "ego": {"p": 20.0, "v": 13.0, "a": 1.0}, "vehicles": []}
     with RestClient(strict.url) as client:
-        got = client.plan(obs, smoothing=False)
+        got = client.plan(obs, visibility=CREST, smoothing=False)
     assert got["status"] == "fallback"
     assert "deadline of 1 ms" in got["reason"]
+    assert got["visibility"] == {**CREST_MODEL.to_dict(), "fov_end": 50.0}
     assert got["hidden"] == {"lower": 50.0, "tracked": []}
     want = braking_reference(obs)
     for k in ("t", "p", "v", "a", "j"):
@@ -52,7 +56,7 @@ def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
 
 def test_late_session_plan_still_updates_the_tracker(strict):
     with RestClient(strict.url) as client:
-        sid = client.create_session(smoothing=False)["id"]
+        sid = client.create_session(visibility=CREST, smoothing=False)["id"]
         try:
             for k, p in enumerate((0.0, 2.8, 5.6)):
                 got = client.session_plan(sid, {"t": 0.2 * k, "ego": {"p": p, "v": 14.0}})
@@ -67,7 +71,8 @@ def test_late_session_plan_still_updates_the_tracker(strict):
 
 def test_late_zenoh_plan_is_braking_too(strict):
     with ZenohClient(strict.zenoh) as z:
-        got = z.plan({"t": 0.0, "ego": {"p": 0.0, "v": 10.0}}, smoothing=False)
+        got = z.plan({"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 40.0},
+                     smoothing=False)
     assert got["status"] == "fallback" and "deadline" in got["reason"]
 
 
@@ -81,7 +86,8 @@ def test_session_limit_and_time_to_live(strict):
         # use one, let the others expire
         for _ in range(4):
             time.sleep(0.5)
-            client.session_plan(ids[0], {"t": time.monotonic(), "ego": {"p": 0.0, "v": 1.0}})
+            client.session_plan(ids[0], {"t": time.monotonic(), "ego": {"p": 0.0, "v": 1.0},
+                                         "fov_end": 40.0})
         for sid in ids[1:]:
             with pytest.raises(ServiceError) as info:
                 client.session(sid)
@@ -99,10 +105,11 @@ def test_sigterm_stops_everything_cleanly_even_under_load():
             z.create_session("shutdown-test")
             got: list[Any] = []
             z.subscribe_plans("shutdown-test", got.append)
-            client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}})
+            client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}, "fov_end": 50.0})
 
             def hammer() -> None:  # plans in flight while the signal arrives
-                obs = json.dumps({"observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}},
+                obs = json.dumps({"observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0},
+                                                  "fov_end": 50.0},
                                   "config": {"levels": 8, "bins": 64, "samples": 256}})
                 with httpx.Client(timeout=10.0) as http:
                     for _ in range(20):

@@ -16,10 +16,12 @@ import planner
 from clients.rest import RestClient, ServiceError
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
 from planner.tracker import POSITION_SLACK
+from planner.visibility import PAPER_CREST
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
 JSON_HEADERS = {"content-type": "application/json"}
+CREST = PAPER_CREST.to_dict()
 
 
 @pytest.fixture(scope="module")
@@ -119,13 +121,23 @@ def test_plan_uses_the_given_hidden_lower(http):
     assert got["hidden"] == {"lower": 44.0, "tracked": []}
 
 
-def test_plan_without_visibility_or_fov_end_uses_the_default_crest(http):
+def test_plan_without_a_visibility_model_needs_the_views_end_and_invents_no_crest(http):
     obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}}
-    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False}).json()
-    assert got["hidden"] == {"lower": 50.0, "tracked": []}  # min(0 + r_max, p_crest)
+    assert_error(post(http, "/v1/plan", {"observation": obs, "smoothing": False}), 422,
+                 "observation.fov_end")
+    got = post(http, "/v1/plan", {"observation": {**obs, "fov_end": 40.0},
+                                  "smoothing": False}).json()
+    assert got["visibility"] == {"kind": "observed", "r": 40.0, "fov_end": 40.0}
+    assert got["hidden"] == {"lower": 40.0, "tracked": []}
     got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
                                   "visibility": {"kind": "range", "r": 30}}).json()
     assert got["hidden"] == {"lower": 30.0, "tracked": []}
+    assert got["visibility"] == {"kind": "range", "r": 30.0, "fov_end": 30.0}
+    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
+                                  "visibility": {"kind": "crest"}}).json()
+    assert got["hidden"] == {"lower": 50.0, "tracked": []}  # min(0 + r_max, p_crest)
+    assert_error(post(http, "/v1/plan", {"observation": obs, "visibility": {"r": 30}}), 422,
+                 "visibility.kind")
 
 
 def test_plan_with_no_surviving_branch_falls_back_to_braking(http):
@@ -256,7 +268,7 @@ def test_unknown_route_is_404_with_an_error_document(http):
 
 @pytest.fixture
 def session_id(rest: RestClient) -> Iterator[str]:
-    doc = rest.create_session(config={"levels": 4}, smoothing=False)
+    doc = rest.create_session(config={"levels": 4}, visibility=CREST, smoothing=False)
     yield doc["id"]
     with contextlib.suppress(ServiceError):
         rest.delete_session(doc["id"])
@@ -299,8 +311,9 @@ def test_session_state_before_and_after_an_observation(http, session_id):
 
 def test_session_plans_equal_an_in_process_session(rest):
     config = {"levels": 4, "qp_time_limit": 5.0}
-    sid = rest.create_session(config=config, smoothing=True)["id"]
-    local = PlanningSession(Planner(PlannerConfig.from_dict(config), smoothing=True))
+    sid = rest.create_session(config=config, visibility=CREST, smoothing=True)["id"]
+    local = PlanningSession(Planner(PlannerConfig.from_dict(config), PAPER_CREST,
+                                    smoothing=True))
     try:
         for k in range(6):
             doc = obs_at(0.2 * k, 2.8 * k)
@@ -376,7 +389,7 @@ def test_unknown_session_is_404(http, method):
 
 
 def test_deleted_session_is_gone(http, rest):
-    sid = rest.create_session(smoothing=False)["id"]
+    sid = rest.create_session(visibility=CREST, smoothing=False)["id"]
     r = http.delete(f"/v1/sessions/{sid}")
     assert r.status_code == 204 and r.content == b""
     assert_error(http.get(f"/v1/sessions/{sid}"), 404, "id")
@@ -435,7 +448,7 @@ def test_concurrent_plans_are_all_answered(service):
 def test_concurrent_observations_of_one_session_keep_it_consistent(service, rest):
     from concurrent.futures import ThreadPoolExecutor
 
-    sid = rest.create_session(smoothing=False)["id"]
+    sid = rest.create_session(visibility=CREST, smoothing=False)["id"]
 
     def one(k: int) -> int:
         with httpx.Client(base_url=service.url, timeout=30.0) as client:

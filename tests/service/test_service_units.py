@@ -428,7 +428,7 @@ def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
 def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
     """The worker writes the trajectory's arrays directly: the bytes are those of the
     document with lists (nominal, smoothed and braking-fallback plans)."""
-    obs = [Observation(0.0, EgoState(0.0, 14.0, 0.0)),
+    obs = [Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=50.0),
            Observation(1.2, EgoState(16.8, 13.9, -0.4), (VehicleObs("car-7", 41.0, 9.5),), 50.0),
            Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)]  # no branch: fallback
     statuses = set()

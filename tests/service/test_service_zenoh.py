@@ -20,7 +20,7 @@ OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
 
 
 def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
-    return {"t": t, "ego": {"p": p, "v": 14.0, "a": 0.0}, "vehicles": []}
+    return {"t": t, "ego": {"p": p, "v": 14.0, "a": 0.0}, "vehicles": [], "fov_end": p + 50.0}
 
 
 def raw_query(z: ZenohClient, key: str, payload: bytes | None) -> zenoh.Reply:
