@@ -107,7 +107,7 @@ def simulate(
             t = step * dt
             if plan is not None:  # where the plan being followed has brought the ego by now
                 ego_p, ego_v, ego_a = _plan_state(plan["trajectory"], t - plan["t0"])
-            fov = float(vis.fov_end(ego_p))
+            fov = max(float(vis.fov_end(ego_p)), ego_p)  # a view cannot end behind the ego
             if collision_t is None and any(ego_p > x for x, _ in traffic.state.values()):
                 collision_t = t  # contact: the run ends here, nothing is planned from it
             if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:

@@ -6,7 +6,8 @@ Families of scenarios (`FAMILIES`):
   any moment (some fast enough to disappear over the crest first);
 - `plateau`: a view that drops to an occluder's plateau while a lead reaches it, up to exactly
   one cycle of `v_max` short of it, then brakes at any time; parked vehicles behind it;
-- `corner`: a lead driving away past a corner, braking hard behind it or not.
+- `corner`: a lead driving away past a corner, braking hard behind it or not;
+- `gentle`: a world whose others brake more gently than the ego, a lead braking at any time.
 Only safe starts are kept: braking at t = 0 must be safe against everything the ego can know
 of.
 
@@ -172,7 +173,31 @@ def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario
                                                      "accel": accel}], "planner": {}})
 
 
-FAMILIES = {"crest": random_scenario, "plateau": plateau_scenario, "corner": corner_scenario}
+def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario:
+    """A world whose others brake more gently than the ego can (its `a_min` between -4.9 and
+    -1.5 m/s²): the ego follows a lead closely, which then brakes at any time; the gap between
+    two braking vehicles is least in the first tenths of a second, so cycles start tight."""
+    while True:
+        a_env = rng.uniform(-4.9, -1.5)
+        env = {"v_max": 20.0, "a_min": a_env, "a_max": 3.0}
+        cfg = PlannerConfig.from_dict({"env_limits": env,
+                                       "min_gap": float(rng.choice([0.0, 0.5, 2.0]))})
+        r = rng.uniform(30.0, 80.0)
+        v0, u = rng.uniform(5.0, 15.0), rng.uniform(0.0, 15.0)
+        x0 = rng.uniform(5.0, 40.0)
+        t_b = rng.uniform(0.0, 5.0)
+        if x0 < r and braking_now_is_safe(v0, r, [(x0, u)], cfg):
+            return scenario_from_dict({
+                "name": "gentle", "duration": duration, "dt": 0.02,
+                "ego": {"p": 0.0, "v": v0, "a": 0.0},
+                "visibility": {"kind": "range", "r": r}, "environment": env,
+                "vehicles": [{"id": "lead", "p": x0, "v": u,
+                              "accel": [[0.0, 0.0], [t_b, a_env]]}],
+                "planner": {"min_gap": cfg.min_gap}})
+
+
+FAMILIES = {"crest": random_scenario, "plateau": plateau_scenario, "corner": corner_scenario,
+            "gentle": gentle_scenario}
 
 
 def check_trace(trace: dict) -> list[str]:

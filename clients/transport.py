@@ -46,9 +46,10 @@ def observation_from_dict(obs: dict[str, Any]) -> Observation:
     vehicles = obs.get("vehicles", []) if isinstance(obs, dict) else []
     return Observation(
         t=need(obs, "t", ""),
-        ego=EgoState(need(ego, "p", "ego."), need(ego, "v", "ego."), ego.get("a", 0.0)),
+        ego=EgoState(need(ego, "p", "ego."), need(ego, "v", "ego."), ego.get("a", 0.0),
+                     ego.get("lane"), ego.get("length")),
         vehicles=tuple(VehicleObs(need(v, "id", f"vehicles[{i}]."), need(v, "p", f"vehicles[{i}]."),
-                                  need(v, "v", f"vehicles[{i}]."))
+                                  need(v, "v", f"vehicles[{i}]."), v.get("lane"), v.get("length"))
                        for i, v in enumerate(vehicles)),
         fov_end=obs.get("fov_end"),
     )

@@ -20,9 +20,17 @@ from planner.config import Limits, PlannerConfig
 from planner.errors import ConfigError
 from planner.segments import brake_actions
 from planner.smoothing import Smoother, SmoothingStatus, not_applied
-from planner.state import Observation
+from planner.state import Ignored, Observation
 from planner.tracker import Belief, BeliefWarning, HiddenTracker, TrackedBound
-from planner.tree import CONTINGENCY, HOPE_ONLY, Branch, TreeResult, World, build_tree
+from planner.tree import (
+    CONTINGENCY,
+    HOPE_ONLY,
+    Branch,
+    TreeResult,
+    World,
+    braking_clear,
+    build_tree,
+)
 from planner.tree import check_first_level as _first_level
 from planner.visibility import DEFAULT_VISIBILITY, ObservedVisibility, Visibility
 
@@ -88,6 +96,7 @@ class Plan:
     tracked: tuple[TrackedBound, ...] = ()
     warnings: tuple[BeliefWarning, ...] = ()
     visibility: dict[str, Any] = field(default_factory=dict)
+    ignored: tuple[Ignored, ...] = ()
 
     def to_dict(self, arrays: bool = False) -> dict[str, Any]:
         """The PLAN document of the public contract (JSON-ready, finite numbers only; with
@@ -103,6 +112,7 @@ class Plan:
             "smoothing": self.smoothing,
             "hidden": {"lower": lower, "tracked": [b.to_dict() for b in self.tracked]},
             "warnings": [w.to_dict() for w in self.warnings],
+            "ignored": [i.to_dict() for i in self.ignored],
             "visibility": self.visibility,
             "stats": {"plan_ms": self.plan_ms, "levels": self.levels},
         }
@@ -170,8 +180,8 @@ class Planner:
 
     def world(self, obs: Observation, hidden_lower: float,
               tracked: tuple[TrackedBound, ...] = ()) -> World:
-        x = np.array([v.p for v in obs.vehicles], dtype=float)
-        u = np.array([v.v for v in obs.vehicles], dtype=float)
+        x = np.array([v.p for v in obs.ahead], dtype=float)
+        u = np.array([v.v for v in obs.ahead], dtype=float)
         return World(x, u, float(hidden_lower), np.array([b.p_min for b in tracked], dtype=float),
                      np.array([b.v_min for b in tracked], dtype=float))
 
@@ -196,8 +206,17 @@ class Planner:
         nearest = min([h0, *(b.p_min for b in tracked)])
         cfg, ego = self.config, obs.ego
         notes += self._ego_notes(obs)
-        checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
         vis, view = self.view(obs)
+        if obs.contacts:  # nothing to plan: brake, and say why
+            notes.append(BeliefWarning("contact", f"vehicles[{obs.contacts[0]}] overlaps the "
+                                       "ego in its lane (its rear is behind the ego's front, "
+                                       "its front ahead of the ego's rear)"))
+            plan = braking_plan(cfg, obs, nearest, Status.FALLBACK,
+                                f"contact with vehicles[{', '.join(obs.contacts)}]", t_start)
+            plan.tracked, plan.warnings, plan.visibility = tracked, tuple(notes), view
+            plan.ignored = obs.ignored
+            return plan
+        checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
         result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, vis, checks)
         status, reason, branch = Status.NOMINAL, "", result.branch
         if branch is None:
@@ -227,7 +246,7 @@ class Planner:
             plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
-            plan.visibility = view
+            plan.visibility, plan.ignored = view, obs.ignored
             return plan
         if profile is not None:  # checked within 1e-9 of the limits; served within them
             p, v, a = profile.state_at(self._times)
@@ -238,16 +257,13 @@ class Planner:
         plan_ms = (time.perf_counter() - t_start) * 1e3
         return Plan(status, obs.t, traj, nearest, plan_ms, [s.to_dict() for s in result.levels],
                     reason, smoothing=smoothing, branch=branch, tracked=tracked,
-                    warnings=tuple(notes), visibility=view)
+                    warnings=tuple(notes), visibility=view, ignored=obs.ignored)
 
     def braking_is_safe(self, obs: Observation, world: World) -> bool:
-        """Whether braking now at `a_min` stays clear of every evolution of the world (the
-        first-level check of the brake action; no other motion can be safer)."""
-        cfg, ego = self.config, obs.ego
-        T = cfg.level_durations[0]
-        brake = brake_actions(np.array([ego.p]), np.array([min(ego.v, cfg.ego_limits.v_max)]),
-                              cfg.ego_limits.a_min, T)
-        return bool(_first_level(brake, world, cfg)[0])
+        """Whether braking now at `a_min` stays clear of every evolution of the world (exactly;
+        no other motion can be safer)."""
+        return bool(braking_clear(np.array([obs.ego.p]), np.array([obs.ego.v]), world,
+                                  self.config)[0])
 
     def _ego_notes(self, obs: Observation) -> list[BeliefWarning]:
         lim, ego = self.config.ego_limits, obs.ego
@@ -287,7 +303,7 @@ class SessionTracker:
         if self.tracker is None:
             self.tracker = HiddenTracker(self.env, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
         belief = self.tracker.update(obs.t, (obs.ego.p, fov),
-                                     [(v.id, v.p, v.v) for v in obs.vehicles], ahead_of=obs.ego.p)
+                                     [(v.id, v.p, v.v) for v in obs.ahead], ahead_of=obs.ego.p)
         self.last_t = obs.t
         return belief
 

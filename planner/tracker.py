@@ -27,13 +27,15 @@ not before (a lead that is still in view is not also a phantom standing where it
 `[0, v_max']` and an acceleration in `[a_min, a_max]` of the environment, where `v_max'` is the
 larger of `env_limits.v_max` and every speed observed so far (a participant seen faster widens
 it, and the belief says so: `speed_above_limit`); that a participant keeps its `id` across
-observations; that perception is perfect inside the view; and that positions and the view's end
-are exact to `POSITION_SLACK`, time stamps to `TIME_SLACK`. Then after every `update` every
+observations; that perception is perfect inside the view; that positions and the view's end
+are exact to `POSITION_SLACK`; and that time stamps are exact. Then after every `update` every
 participant ahead of the ego that is not seen lies inside `intervals`, or inside
 `[lower, upper]` of its `tracked` entry with a speed of at least `v_lower` (which is where the
 planner's fallback checks look for it: braking from `(lower, v_lower)` bounds it from below at
-every later time). `tests/planner/test_tracker.py` and `tests/clients/test_views_that_shrink.py`
-check this over random worlds; the second against the simulator's own vehicles.
+every later time). With stamps off by up to `TIME_SLACK` each, the untracked set and `upper`
+still contain it, and it is at most the margin below behind `lower` and below `v_lower`.
+`tests/planner/test_tracker.py` and `tests/clients/test_views_that_shrink.py` check this over
+random worlds; the second against the simulator's own vehicles.
 
 **Margins.**
 - `POSITION_SLACK` (1 mm): the untracked set keeps this much of the view's end (a participant
@@ -138,19 +140,25 @@ def reach_upper(x: float, u: float, tau: float, a_max: float, v_cap: float
 @dataclass(frozen=True, slots=True)
 class Tracked:
     """A participant seen at `(x_seen, v_seen)` at `t_seen` and hidden since; at `t_ref` it was
-    at `x_ref` or beyond (its last observation, or a later view that did not show it)."""
+    at `x_ref` or beyond (its last observation, or a later view that did not show it).
+
+    Its reachable set is taken with the limits `env` it is asked with — the tracker's, whose
+    speed limit widens with every faster speed observed, also after this one vanished — and
+    never below its own observed speed."""
 
     id: str
     t_seen: float
     x_seen: float
     v_seen: float
-    v_cap: float  # its speed limit: the environment's, or its own speed if that was higher
     t_ref: float
     x_ref: float
 
     @classmethod
-    def seen(cls, vid: str, t: float, x: float, u: float, v_max: float) -> Tracked:
-        return cls(vid, t, x, u, max(v_max, u), t, x)
+    def seen(cls, vid: str, t: float, x: float, u: float) -> Tracked:
+        return cls(vid, t, x, u, t, x)
+
+    def v_cap(self, env: Limits) -> float:
+        return max(env.v_max, self.v_seen)
 
     def v_lower(self, t: float, env: Limits) -> float:
         return max(self.v_seen + env.a_min * (t - self.t_seen), 0.0)
@@ -161,18 +169,18 @@ class Tracked:
 
     def upper(self, t: float, env: Limits) -> float:
         tau = t - self.t_seen + 2.0 * TIME_SLACK
-        return reach_upper(self.x_seen, self.v_seen, tau, env.a_max, self.v_cap)[0] \
+        return reach_upper(self.x_seen, self.v_seen, tau, env.a_max, self.v_cap(env))[0] \
             + POSITION_SLACK
 
     def admits(self, t: float, x: float, u: float, env: Limits) -> bool:
         """Whether `(x, u)` at `t` lies in the reachable set (within the margins, and a stamp
         off by `TIME_SLACK` either way)."""
         tau = t - self.t_seen
-        slack_p = POSITION_SLACK + self.v_cap * 2.0 * TIME_SLACK
+        slack_p = POSITION_SLACK + self.v_cap(env) * 2.0 * TIME_SLACK
         lo = self.lower(t, env) - slack_p
         v_lo = max(self.v_seen + env.a_min * (tau + 2.0 * TIME_SLACK), 0.0) - SPEED_SLACK
         v_hi = reach_upper(self.x_seen, self.v_seen, tau + 2.0 * TIME_SLACK, env.a_max,
-                           self.v_cap)[1] + SPEED_SLACK
+                           self.v_cap(env))[1] + SPEED_SLACK
         return lo <= x <= self.upper(t, env) + slack_p and v_lo <= u <= v_hi
 
     def bound(self, t: float, env: Limits) -> TrackedBound:
@@ -231,8 +239,8 @@ class HiddenTracker:
     ) -> None:
         if not isinstance(env, Limits):
             raise ConfigError("env_limits", "must be a Limits")
-        self.env = env
-        self.v_max = env.v_max  # widened by every faster speed observed
+        self.env = env  # what the planner assumes
+        self.limits = env  # what the tracker reaches with: env, widened by faster speeds seen
         self.entries = tuple(float(e) for e in entries)
         self.t = t
         self._intervals = _merge((float(a), float(b)) for a, b in intervals)
@@ -253,6 +261,11 @@ class HiddenTracker:
         return list(self._tracked.values())
 
     @property
+    def v_max(self) -> float:
+        """The speed limit the tracker assumes now: `env.v_max` or the fastest speed seen."""
+        return self.limits.v_max
+
+    @property
     def lower(self) -> float:
         """Lowest position of the untracked set (inf when nothing can hide there)."""
         return self._intervals[0][0] if self._intervals else INF
@@ -260,7 +273,8 @@ class HiddenTracker:
     def belief(self) -> Belief:
         """The belief at the last update's time."""
         t = self.t if self.t is not None else 0.0
-        return Belief(self.lower, tuple(tr.bound(t, self.env) for tr in self._tracked.values()))
+        return Belief(self.lower, tuple(tr.bound(t, self.limits)
+                                        for tr in self._tracked.values()))
 
     def update(
         self,
@@ -279,21 +293,23 @@ class HiddenTracker:
         dt = 0.0 if self.t is None else t - self.t
         if dt < 0:
             raise ConfigError("t", f"must not go back in time ({t} < {self.t})")
-        env = self.env
         now = {vid: (float(x), float(u)) for vid, x, u in seen}
         warnings: list[BeliefWarning] = []
         for vid, (_, u) in now.items():
-            if u > env.v_max:
+            if u > self.env.v_max:
                 warnings.append(BeliefWarning(
                     "speed_above_limit", f"vehicles[{vid}].v = {u} m/s exceeds env_limits.v_max "
-                    f"= {env.v_max} m/s; assumed possible for every participant from now on"))
-                self.v_max = max(self.v_max, u)
+                    f"= {self.env.v_max} m/s; assumed possible for every participant from now "
+                    "on"))
+                if u > self.limits.v_max:
+                    self.limits = replace(self.limits, v_max=u)
+        env = self.limits
         grow = self.v_max * (dt + 2.0 * TIME_SLACK) + POSITION_SLACK if dt > 0 else 0.0
         pieces = [(a, b + grow) for a, b in self._intervals]
         if dt > 0:
             pieces += [(e, e + grow) for e in self.entries]
         t_prev = self.t if self.t is not None else t
-        previous = {vid: Tracked.seen(vid, t_prev, x, u, self.v_max)
+        previous = {vid: Tracked.seen(vid, t_prev, x, u)
                     for vid, (x, u) in self._last_seen.items()}
         for vid, (x, u) in now.items():
             before = self._tracked.pop(vid, None) or previous.get(vid)

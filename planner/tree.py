@@ -159,7 +159,20 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
     return local
 
 
-def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) -> np.ndarray:
+def brake_hope_gap(seg: Segments, start: float, x: float, u: float, cfg: PlannerConfig
+                   ) -> np.ndarray:
+    """Exactly, the least `x + u (start + t) - min_gap - p(t)` over a *brake action* (braking
+    at `a_min` to rest, rows of `seg`): the gap to a participant at constant velocity is convex
+    while the ego brakes and grows once it rests, so it is least where the ego's speed is the
+    participant's (or at the segment's start, or where the ego stops)."""
+    a = cfg.ego_limits.a_min
+    t_star = np.clip((seg.v0 - u) / -a, 0.0, seg.tau1)
+    p_star = seg.p0 + t_star * (seg.v0 + 0.5 * a * t_star)
+    return x + u * (start + t_star) - cfg.min_gap - p_star
+
+
+def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig,
+               brakes: np.ndarray | None = None) -> np.ndarray:
     """No contact with the seen participants at constant velocity (`seg` feasible).
 
     The gap `d(t) = x + u t - p(t)` is sampled every `t_p / 2`. Between two samples either of
@@ -173,9 +186,21 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig) ->
     reaches it (the ego never reverses, the participant never does either); one ending ahead
     of where the participant is at the segment's end fails at the last sample. Only the rest
     is sampled.
+
+    The rows flagged in `brakes` (brake actions) are decided exactly (`brake_hope_gap`)
+    instead: the braking branch is what the next cycle falls back on, and a state the previous
+    cycle left within the samples' margin of a participant must keep it.
     """
     ok = np.ones(len(seg), dtype=bool)
     if world.x.size == 0:
+        return ok
+    if brakes is not None and brakes.any():
+        rest = np.flatnonzero(~brakes)
+        ok[rest] = check_hope(seg.take(rest), start, world, cfg)
+        exact = np.flatnonzero(brakes)
+        bs = seg.take(exact)
+        for x, u in zip(world.x, world.u, strict=True):
+            ok[exact] &= brake_hope_gap(bs, start, x, u, cfg) >= 0.0
         return ok
     m = max(2, math.ceil(seg.T / (cfg.t_p / 2)) + 1)
     tl = np.linspace(0.0, seg.T, m)
@@ -320,11 +345,34 @@ def _narrow(full: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray, x: np
         full[sub] = np.all(clear, axis=1)
 
 
-def check_first_level(seg: Segments, world: World, cfg: PlannerConfig) -> np.ndarray:
-    """First segment, then braking now, against every evolution from the current observation."""
-    return first_level_clear(
+def check_first_level(seg: Segments, world: World, cfg: PlannerConfig,
+                      brakes: np.ndarray | None = None) -> np.ndarray:
+    """First segment, then braking now, against every evolution from the current observation.
+    The rows flagged in `brakes` (brake actions: the segment and what follows are one braking
+    from its start) are decided exactly (`braking_clear`)."""
+    ok = first_level_clear(
         seg.T, lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
         seg.end_state(), world, cfg)
+    if brakes is not None and brakes.any():
+        ok[brakes] = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
+    return ok
+
+
+def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig
+                  ) -> np.ndarray:
+    """Exactly, whether braking at `a_min` now from `(p, v)` stays clear of every evolution of
+    the world: behind the hidden bound, and behind every seen and tracked participant braking
+    from its state now (the whole trace, in closed form). No motion of the ego is safer."""
+    lim, env = cfg.ego_limits, cfg.env_limits
+    v = np.minimum(v, lim.v_max)
+    zero = np.zeros_like(p)
+    ok = fallback_clear_of_hidden(p, v, zero, 0.0, np.full_like(p, world.h0), lim.v_max,
+                                  lim.a_min, cfg.min_gap)
+    xs, us = world.braking_from_now()
+    for x, u in zip(xs, us, strict=True):
+        ok &= fallback_clear_of_seen(p, v, zero, 0.0, np.float64(x), np.float64(u), lim.v_max,
+                                     lim.a_min, env.a_min, cfg.min_gap)
+    return ok
 
 
 def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
@@ -415,7 +463,8 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
             ok[: n_par * q] = False  # quartics would start outside the limits: only braking
         n_feas = int(ok.sum())
         rows = np.flatnonzero(ok)
-        ok[rows] = check_hope(seg.take(rows), start, world, cfg)
+        is_brake = np.arange(len(seg)) >= n_par * q  # the brake actions come last
+        ok[rows] = check_hope(seg.take(rows), start, world, cfg, is_brake[rows])
         n_hope = int(ok.sum())
         g_end = np.full(len(seg), -np.inf)
         if checks.prepare:
@@ -426,7 +475,7 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
             g_end[rows] = g_rows
         if checks.first_level and start == 0.0:
             rows = np.flatnonzero(ok)
-            ok[rows] = check_first_level(seg.take(rows), world, cfg)
+            ok[rows] = check_first_level(seg.take(rows), world, cfg, is_brake[rows])
         # Costs and end states only for the candidates that passed (the rest is never kept).
         rows = np.flatnonzero(ok)
         valid = seg.take(rows)

@@ -82,8 +82,8 @@ def observation(obs: ObservationIn, prefix: str = "") -> Observation:
     try:
         return Observation(
             t=obs.t,
-            ego=EgoState(obs.ego.p, obs.ego.v, obs.ego.a),
-            vehicles=tuple(VehicleObs(v.id, v.p, v.v) for v in obs.vehicles),
+            ego=EgoState(obs.ego.p, obs.ego.v, obs.ego.a, obs.ego.lane, obs.ego.length),
+            vehicles=tuple(VehicleObs(v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles),
             fov_end=obs.fov_end,
         )
     except HopeplanError as exc:

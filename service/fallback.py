@@ -22,7 +22,7 @@ def braking_plan(config: PlannerConfig, obs: Observation, hidden: float | Belief
     plan would have used."""
     belief = hidden if isinstance(hidden, Belief) else Belief(float(hidden))
     plan = _braking(config, obs, belief.nearest, Status.FALLBACK, reason)
-    plan.tracked, plan.warnings = belief.tracked, belief.warnings
+    plan.tracked, plan.warnings, plan.ignored = belief.tracked, belief.warnings, obs.ignored
     if visibility is not None:
         plan.visibility = plan_view(visibility, obs)[1]
     plan.plan_ms = elapsed_ms

@@ -121,25 +121,46 @@ def _observed() -> ObservedIn:
 PlannerName = Literal["hope_only", "safety_filter", "contingency"]
 
 
+# Ranges the planner accepts (`planner.state`), here too, so that one refusal names them all.
+POSITION = 1e7  # [m], |p| and |t| [s]
+SPEED_MAX = 100.0  # [m/s]
+ACCEL_MAX = 30.0  # [m/s²], |a|
+LENGTH_MAX = 100.0  # [m]
+
+Position = Annotated[float, Field(ge=-POSITION, le=POSITION)]
+Speed = Annotated[float, Field(ge=0.0, le=SPEED_MAX)]
+LaneId = Annotated[str, Field(min_length=1, max_length=128)] | int
+Length = Annotated[float, Field(ge=0.0, le=LENGTH_MAX)]
+
+
 class EgoIn(Strict):
-    p: float = Field(description="front position [m]")
-    v: float = Field(description="velocity [m/s]")
-    a: float = Field(0.0, description="acceleration [m/s²]")
+    p: Position = Field(description="front position [m]")
+    v: Speed = Field(description="velocity [m/s]")
+    a: Annotated[float, Field(ge=-ACCEL_MAX, le=ACCEL_MAX)] = Field(
+        0.0, description="acceleration [m/s²]")
+    lane: LaneId | None = Field(None, description="its lane (vehicles in others are ignored)")
+    length: Length | None = Field(None, description="[m]; with it, a vehicle beside the ego "
+                                                    "is a contact")
 
 
 class VehicleIn(Strict):
     id: Annotated[str, Field(min_length=1, max_length=128)]
-    p: float = Field(description="rear position [m]")
-    v: float = Field(description="velocity [m/s]")
+    p: Position = Field(description="rear position [m]")
+    v: Speed = Field(description="velocity [m/s]")
+    lane: LaneId | None = Field(None, description="its lane; in another than the ego's, the "
+                                                  "vehicle is ignored")
+    length: Length | None = Field(None, description="[m]; unknown: its rear only")
 
 
 class ObservationIn(Strict):
-    """OBS: what the ego knows at time `t` [s]."""
+    """OBS: what the ego knows at time `t` [s]. Vehicles behind the ego or in another lane
+    are accepted and ignored (the PLAN lists them)."""
 
-    t: float
+    t: Position
     ego: EgoIn
     vehicles: Annotated[list[VehicleIn], Field(max_length=MAX_VEHICLES)] = []
-    fov_end: float | None = Field(None, description="end of the view [m]; else from the model")
+    fov_end: Position | None = Field(None, description="end of the view [m]; required without "
+                                                       "a visibility model, else from it")
 
 
 class PlanRequest(Strict):
@@ -199,13 +220,18 @@ class HiddenOut(BaseModel):
 
 class WarningOut(BaseModel):
     code: Literal["speed_above_limit", "implausible_motion", "unexpected_participant",
-                  "ego_outside_limits", "unsafe_state"]
+                  "ego_outside_limits", "unsafe_state", "contact"]
     message: str
 
 
 class StatsOut(BaseModel):
     plan_ms: float
     levels: list[dict[str, int]]
+
+
+class IgnoredOut(BaseModel):
+    id: str
+    reason: Literal["other lane", "behind"]
 
 
 class PlanOut(BaseModel):
@@ -218,6 +244,8 @@ class PlanOut(BaseModel):
     smoothing: dict[str, Any]
     hidden: HiddenOut
     warnings: list[WarningOut] = Field(description="what the observation or state did not fit")
+    ignored: list[IgnoredOut] = Field(description="vehicles of the observation not planned "
+                                                  "against, and why")
     visibility: dict[str, Any] = Field(description="the visibility model this plan used, with "
                                                    "the view's end (`fov_end`) it started from")
     stats: StatsOut

@@ -98,7 +98,8 @@ def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, .
         return body
     _, sid, spec, obs, hidden = body
     e = obs.ego
-    plain = (obs.t, e.p, e.v, e.a, obs.fov_end, tuple((v.id, v.p, v.v) for v in obs.vehicles))
+    plain = (obs.t, (e.p, e.v, e.a, e.lane, e.length), obs.fov_end,
+             tuple((v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles))
     if isinstance(hidden, Belief):  # plain values too (see above)
         hidden = (hidden.lower, tuple((b.id, b.p_min, b.v_min, b.p_max, b.t_seen)
                                       for b in hidden.tracked),
@@ -113,8 +114,8 @@ def delivered(wired: tuple[Any, ...], held: OrderedDict[str, Any]) -> None:
 
 
 def _observation(plain: tuple[Any, ...]) -> Observation:
-    t, p, v, a, fov_end, vehicles = plain
-    return Observation(t, EgoState(p, v, a), tuple(VehicleObs(*x) for x in vehicles), fov_end)
+    t, ego, fov_end, vehicles = plain
+    return Observation(t, EgoState(*ego), tuple(VehicleObs(*x) for x in vehicles), fov_end)
 
 
 def _hidden(plain: Any) -> float | Belief | None:

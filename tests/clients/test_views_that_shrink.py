@@ -30,12 +30,16 @@ def run(name: str, planner: str = "contingency", **kw) -> dict:
     return simulate(load_scenario(str(SCENARIOS / f"{name}.json")), planner, **kw)
 
 
+@pytest.mark.parametrize("smoothing", [True, False], ids=["smoothed", "branch"])
 @pytest.mark.parametrize("name", ["vmax-lead-lost", "lead-past-corner",
-                                  "speeder-behind-occluder"])
-def test_review_cases_are_safe_audited_and_free_of_phantom_fallbacks(name, capfd):
+                                  "speeder-behind-occluder", "gentle-lead-brakes-early",
+                                  "gentle-lead-brakes-late"])
+def test_review_cases_are_safe_audited_and_free_of_phantom_fallbacks(name, smoothing, capfd):
     """No collision, braking now safe at every cycle start, no fallback at all, and nothing
-    printed by a solver."""
-    trace = run(name)
+    printed by a solver. (The gentle cases: a lead braking at -3 where the ego brakes at -5
+    leaves cycles starting within millimetres of the braking bound; their brake actions must
+    still pass.)"""
+    trace = run(name, smoothing=smoothing)
     assert check_trace(trace) == []
     assert trace["summary"]["fallbacks"] == 0
     out, err = capfd.readouterr()
@@ -156,14 +160,15 @@ def test_an_ego_outside_its_limits_brakes_and_is_told():
 # Randomized families of views that shrink --------------------------------------------------------
 
 
-@pytest.mark.parametrize(("family", "runs"), [("plateau", 120), ("corner", 80)])
+@pytest.mark.parametrize(("family", "runs"), [("plateau", 120), ("corner", 80),
+                                              ("gentle", 60)])
 def test_views_that_shrink_collide_never_and_fall_back_only_when_something_is_revealed(
         family, runs, capfd):
     """Occluder plateaus (leads up to exactly one cycle of v_max short of the occluder, then
-    braking at any time; parked vehicles behind it) and leads driving away past a corner:
-    every run is safe, audited clean, kinematically consistent and without a phantom fallback;
-    no solver prints anything."""
-    rng = np.random.default_rng({"plateau": 12, "corner": 13}[family])
+    braking at any time; parked vehicles behind it), leads driving away past a corner, and
+    worlds whose others brake more gently than the ego: every run is safe, audited clean,
+    kinematically consistent and without a phantom fallback; no solver prints anything."""
+    rng = np.random.default_rng({"plateau": 12, "corner": 13, "gentle": 14}[family])
     failures = []
     for i in range(runs):
         scenario = FAMILIES[family](rng)

@@ -233,6 +233,26 @@ def test_a_speed_above_the_limit_widens_the_assumptions_and_is_reported() -> Non
     assert belief.tracked[0].p_max >= 30.0 + 25.0 * 0.2
 
 
+def test_a_speed_seen_after_a_vehicle_vanished_widens_its_reach_too() -> None:
+    """Two vehicles of one faster world (40 m/s): A vanishes at 20 m/s, then B, seen, shows
+    that 20 m/s is exceeded. A keeps being contained as it accelerates alike: its reach grows
+    with the widened speed limit, not the one it vanished with."""
+    tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
+
+    def state(x0: float, t: float) -> tuple[float, float]:
+        return x0 + 20.0 * t + 1.5 * t * t, 20.0 + 3.0 * t
+
+    for k in range(17):
+        t = round(0.2 * k, 10)
+        (xa, va), (xb, vb) = state(60.0, t), state(30.0, t)
+        fov = 200.0 if k == 0 else xa - (0.5 if k == 16 else 1.0)  # B in view, A just not
+        seen = [(vid, x, v) for vid, x, v in (("A", xa, va), ("B", xb, vb)) if x <= fov]
+        belief = tracker.update(t, (8.0 * t, fov), seen, ahead_of=8.0 * t)
+        assert "implausible_motion" not in [w.code for w in belief.warnings]
+        if k:
+            assert contains(tracker, "A", xa, va), (t, tracker.to_dict())
+
+
 def test_a_vehicle_that_brakes_harder_than_the_limits_is_reported() -> None:
     tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
     tracker.update(0.0, (0.0, 60.0), [("lead", 30.0, 20.0)], ahead_of=0.0)

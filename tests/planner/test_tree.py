@@ -72,11 +72,41 @@ def test_no_branch_means_fallback_braking_from_the_current_state():
     assert np.allclose(plan.trajectory.a[: 10], -5.0)
 
 
-def test_a_vehicle_behind_the_ego_is_refused_naming_it():
+def test_followers_and_vehicles_in_other_lanes_change_nothing_in_the_plan():
+    ego = EgoState(10.0, 12.0, 0.0, lane=1, length=4.5)
+    lead = VehicleObs("lead", 40.0, 8.0, lane="1")  # lanes compare as text
+    alone = Observation(0.0, ego, (lead,), fov_end=60.0)
+    busy = Observation(0.0, ego, (lead, VehicleObs("follower", 2.0, 14.0, lane=1),
+                                  VehicleObs("beside", 20.0, 3.0, lane=2),
+                                  VehicleObs("no-lane-behind", 4.0, 9.0)), fov_end=60.0)
+    assert busy.ahead == (lead,)
+    assert [(i.id, i.reason) for i in busy.ignored] == [
+        ("follower", "behind"), ("beside", "other lane"), ("no-lane-behind", "behind")]
+    want, got = paper_planner().plan(alone), paper_planner().plan(busy)
+    for k in ("p", "v", "a"):
+        np.testing.assert_array_equal(getattr(got.trajectory, k), getattr(want.trajectory, k))
+    assert got.to_dict()["ignored"][0] == {"id": "follower", "reason": "behind"}
+
+
+def test_a_vehicle_overlapping_the_ego_is_a_contact_and_the_plan_brakes():
+    ego = EgoState(10.0, 12.0, 0.0, length=4.5)
+    beside = VehicleObs("beside", 8.0, 12.0)  # its rear beside the ego: overlapping
+    obs = Observation(0.0, ego, (beside,), fov_end=60.0)
+    assert obs.contacts == ("beside",) and obs.ahead == ()
+    plan = paper_planner().plan(obs)
+    assert plan.status == "fallback" and "beside" in plan.reason
+    assert [w.code for w in plan.warnings] == ["contact"]
+    # without lengths a vehicle is its rear, the ego its front: behind, not a contact
+    assert Observation(0.0, EgoState(10.0, 12.0), (beside,)).contacts == ()
+
+
+def test_lanes_and_lengths_are_validated_naming_the_field():
     with pytest.raises(ConfigError) as err:
-        Observation(0.0, EgoState(10.0, 5.0),
-                    (VehicleObs("a", 20.0, 1.0), VehicleObs("b", 5.0, 1.0)))
-    assert err.value.field == "vehicles[1].p"
+        VehicleObs("a", 1.0, 1.0, length=-1.0)
+    assert err.value.field == "vehicles[a].length"
+    with pytest.raises(ConfigError) as err:
+        EgoState(0.0, 1.0, lane=True)  # type: ignore[arg-type]
+    assert err.value.field == "ego.lane"
 
 
 def test_a_hidden_bound_behind_the_ego_is_refused():

@@ -194,7 +194,7 @@ BAD_PLANS = [
     ("observation.ego.v", -1.0, "observation.ego.v"),
     ("observation.ego.a", 100.0, "observation.ego.a"),
     ("observation.fov_end", 10.0, "observation.fov_end"),
-    ("observation.vehicles.0.v", 250.0, "observation.vehicles[car-7].v"),
+    ("observation.vehicles.0.v", 250.0, "observation.vehicles.0.v"),
     ("config.v_des", 99.0, "config.v_des"),
     ("config.t_p", 0.0, "config.t_p"),
     ("config.ego_limits.a_min", 1.0, "config.ego_limits.a_min"),
@@ -261,6 +261,38 @@ def test_unknown_route_is_404_with_an_error_document(http):
     r = http.get("/v1/nothing-here")
     assert r.status_code == 404
     assert r.json()["status"] == 404
+
+
+def test_a_refusal_lists_every_offending_field(http):
+    obs = {"t": 0.0, "ego": {"p": 0.0, "v": -1.0, "a": 99.0}, "fov_end": 40.0,
+           "vehicles": [{"id": "a", "p": 20.0, "v": 500.0, "colour": "red"},
+                        {"id": "b", "p": 30.0, "v": 5.0, "length": -4.0}]}
+    body = assert_error(post(http, "/v1/plan", {"observation": obs}), 422, "observation.ego.v")
+    assert sorted(e["field"] for e in body["errors"]) == sorted([
+        "observation.ego.v", "observation.ego.a", "observation.vehicles.0.v",
+        "observation.vehicles.0.colour", "observation.vehicles.1.length"])
+
+
+def test_what_a_simulator_sends_is_taken_and_what_is_not_ahead_in_lane_is_listed(http):
+    """Followers, cars beside the ego in another lane and lengths are accepted; the plan is the
+    one without them, and says which it left out and why."""
+    base = {"t": 0.0, "ego": {"p": 100.0, "v": 12.0, "lane": "e_0", "length": 4.5},
+            "fov_end": 150.0, "vehicles": [{"id": "lead", "p": 130.0, "v": 10.0, "lane": "e_0",
+                                            "length": 4.5}]}
+    busy = {**base, "vehicles": [*base["vehicles"],
+                                 {"id": "follower", "p": 80.0, "v": 13.0, "lane": "e_0"},
+                                 {"id": "beside", "p": 110.0, "v": 5.0, "lane": "e_1"}]}
+    plain = post(http, "/v1/plan", {"observation": base, "smoothing": False}).json()
+    got = post(http, "/v1/plan", {"observation": busy, "smoothing": False}).json()
+    assert got["status"] == plain["status"] == "nominal"
+    assert got["trajectory"] == plain["trajectory"]
+    assert got["ignored"] == [{"id": "follower", "reason": "behind"},
+                              {"id": "beside", "reason": "other lane"}]
+    contact = {**base, "vehicles": [{"id": "cut-in", "p": 98.0, "v": 11.0, "length": 4.5}]}
+    got = post(http, "/v1/plan", {"observation": contact, "smoothing": False}).json()
+    assert got["status"] == "fallback" and "cut-in" in got["reason"]
+    assert [w["code"] for w in got["warnings"]] == ["contact"]
+    assert got["trajectory"]["a"][0] == -5.0
 
 
 # Sessions ---------------------------------------------------------------------------------
