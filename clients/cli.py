@@ -43,7 +43,7 @@ def _transport(args: argparse.Namespace) -> Iterator[Any]:
             svc = stack.enter_context(rest.start_service())
             address = svc.url if args.transport == "rest" else svc.zenoh
         kind = rest.RestTransport if args.transport == "rest" else zenoh_client.ZenohTransport
-        transport = kind(address)
+        transport = kind(address, deadline_ms=args.deadline_ms)
         stack.callback(transport.close)
         yield transport
 
@@ -153,6 +153,9 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--transport", choices=("inproc", "rest", "zenoh"), default="inproc")
     sim.add_argument("--url", help="REST base URL of a running service (else one is started)")
     sim.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
+    sim.add_argument("--deadline-ms", type=float, default=None,
+                     help="with rest or zenoh: a plan later than this is braking (default: "
+                          "none; the simulator waits for every plan, lock-step)")
     sim.add_argument("--no-smoothing", action="store_true", help="serve the tree's branch as is")
     sim.add_argument("--planner-visibility", metavar="JSON_OR_FILE",
                      help="the visibility model the planner is told, e.g. '{\"kind\": "

@@ -81,6 +81,7 @@ def _encode(doc: Any) -> bytes:
     return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
 
 
+SERVICE_DEADLINE = "service"  # a request's deadline_ms left out: the service's own applies
 MAX_LINE = 65_536  # bytes of a status or header line
 MAX_HEADERS = 100
 MAX_BODY = 64 << 20  # bytes of an answer (a PLAN is well under 1 MB)
@@ -322,20 +323,27 @@ class RestClient:
 
     def plan(self, observation: Doc, *, planner: str = "contingency",
              config: Doc | None = None, visibility: Doc | None = None,
-             hidden_lower: float | None = None, smoothing: bool = True) -> Doc:
-        """A stateless plan → PLAN."""
+             hidden_lower: float | None = None, smoothing: bool = True,
+             deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+        """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
         body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
                      "hidden_lower": hidden_lower, "smoothing": smoothing}
         if visibility is not None:
             body["visibility"] = visibility
+        if deadline_ms != SERVICE_DEADLINE:
+            body["deadline_ms"] = deadline_ms
         return self._call("POST", "/v1/plan", body)
 
     def create_session(self, *, planner: str = "contingency", config: Doc | None = None,
-                       visibility: Doc | None = None, smoothing: bool = True) -> Doc:
-        """Opens a session → `{"id", "config", ...}`."""
+                       visibility: Doc | None = None, smoothing: bool = True,
+                       deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+        """Opens a session → `{"id", "config", ...}`; `deadline_ms` None: its plans have no
+        deadline (lock-step), a number: that one, else the service's."""
         body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
         if visibility is not None:
             body["visibility"] = visibility
+        if deadline_ms != SERVICE_DEADLINE:
+            body["deadline_ms"] = deadline_ms
         return self._call("POST", "/v1/sessions", body)
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
@@ -366,15 +374,19 @@ class ServiceSession:
 
 class ServiceTransport:
     """The simulator's transport (clients.transport.Transport) to a running service, through a
-    client with `create_session`, `session_plan`, `delete_session` and `close`."""
+    client with `create_session`, `session_plan`, `delete_session` and `close`.
 
-    def __init__(self, client: Any) -> None:
+    The simulator waits for every plan, so its sessions have no deadline by default
+    (`deadline_ms` None: lock-step); give one to drive the service in real time."""
+
+    def __init__(self, client: Any, deadline_ms: float | str | None = None) -> None:
         self.client = client
+        self.deadline_ms = deadline_ms
 
     def open_session(self, planner: str, config: Doc, visibility: Doc,
                      smoothing: bool) -> ServiceSession:
         doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
-                                         smoothing=smoothing)
+                                         smoothing=smoothing, deadline_ms=self.deadline_ms)
         return ServiceSession(self.client, doc["id"])
 
     def close(self) -> None:
@@ -382,10 +394,11 @@ class ServiceTransport:
 
 
 class RestTransport(ServiceTransport):
-    """The simulator's transport over REST."""
+    """The simulator's transport over REST (lock-step unless `deadline_ms` is given)."""
 
-    def __init__(self, url: str, timeout: float = 10.0) -> None:
-        super().__init__(RestClient(url, timeout))
+    def __init__(self, url: str, timeout: float = 10.0,
+                 deadline_ms: float | str | None = None) -> None:
+        super().__init__(RestClient(url, timeout), deadline_ms)
 
 
 # Starting the service -------------------------------------------------------------------------

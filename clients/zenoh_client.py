@@ -18,7 +18,7 @@ from typing import Any
 import orjson
 import zenoh
 
-from clients.rest import ServiceError, ServiceTransport, _encode
+from clients.rest import SERVICE_DEADLINE, ServiceError, ServiceTransport, _encode
 
 __all__ = ["ZenohClient", "ZenohTransport", "open_peer", "wait_alive"]
 
@@ -83,12 +83,15 @@ class ZenohClient:
 
     def plan(self, observation: Doc, *, planner: str = "contingency",
              config: Doc | None = None, visibility: Doc | None = None,
-             hidden_lower: float | None = None, smoothing: bool = True) -> Doc:
-        """A stateless plan → PLAN."""
+             hidden_lower: float | None = None, smoothing: bool = True,
+             deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+        """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
         body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
                      "hidden_lower": hidden_lower, "smoothing": smoothing}
         if visibility is not None:
             body["visibility"] = visibility
+        if deadline_ms != SERVICE_DEADLINE:
+            body["deadline_ms"] = deadline_ms
         return self.plan_raw(_encode(body))
 
     def plan_raw(self, payload: bytes) -> Doc:
@@ -97,11 +100,16 @@ class ZenohClient:
 
     def create_session(self, session_id: str | None = None, *, planner: str = "contingency",
                        config: Doc | None = None, visibility: Doc | None = None,
-                       smoothing: bool = True) -> Doc:
-        """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`."""
+                       smoothing: bool = True,
+                       deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+        """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`;
+        `deadline_ms` None: its plans have no deadline (lock-step), a number: that one, else
+        the service's."""
         body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
         if visibility is not None:
             body["visibility"] = visibility
+        if deadline_ms != SERVICE_DEADLINE:
+            body["deadline_ms"] = deadline_ms
         return self.request(self._session_key(session_id or uuid.uuid4().hex), _encode(body))
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
@@ -159,8 +167,9 @@ def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:
 
 
 class ZenohTransport(ServiceTransport):
-    """The simulator's transport over Zenoh queries."""
+    """The simulator's transport over Zenoh queries (lock-step unless `deadline_ms` is
+    given)."""
 
     def __init__(self, connect_endpoint: str, prefix: str = "hopeplan",
-                 timeout: float = 10.0) -> None:
-        super().__init__(ZenohClient(connect_endpoint, prefix, timeout))
+                 timeout: float = 10.0, deadline_ms: float | str | None = None) -> None:
+        super().__init__(ZenohClient(connect_endpoint, prefix, timeout), deadline_ms)

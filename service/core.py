@@ -50,18 +50,18 @@ class PlanningService:
         obs = observation(req.observation, "observation.")
         fov = spec.fov_end(obs, "observation.")
         lower = fov if req.hidden_lower is None else req.hidden_lower
-        return self._submit(spec, obs, req.hidden_lower, lower)
+        return self._submit(spec, obs, req.hidden_lower, lower, self._deadline(req))
 
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
-        session = self.sessions.create(self._spec(req), self.pool.pin, sid)
+        session = self.sessions.create(self._spec(req), self.pool.pin, sid, self._deadline(req))
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:
             exc = f.exception()
             if exc is None:
-                out.set_result({"id": session.id, **session.spec.describe()})
+                out.set_result({"id": session.id, **session.describe()})
                 return
             with contextlib.suppress(ServiceError):
                 self.sessions.delete(session.id)
@@ -77,7 +77,7 @@ class PlanningService:
         session.spec.fov_end(obs)  # 422 before the tracker moves, if the view's end is missing
         job = session.advance(obs)
         return self._submit(session.spec, job.obs, job.belief, job.belief,
-                            (session.id, session.worker))
+                            session.deadline_s, (session.id, session.worker))
 
     def session_info(self, sid: str) -> dict[str, Any]:
         return self.sessions.get(sid).info(self.sessions.ttl)
@@ -85,9 +85,15 @@ class PlanningService:
     def delete_session(self, sid: str) -> None:
         self.sessions.delete(sid)
 
+    def _deadline(self, req: PlanRequest | SessionCreate) -> float | None:
+        """A request's deadline [s]: its own (`null`: none), else the service's."""
+        if "deadline_ms" not in req.model_fields_set:
+            return self.deadline_s
+        return None if req.deadline_ms is None else req.deadline_ms / 1e3
+
     def _submit(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
-                fallback_hidden: float | Belief, session: tuple[str, int] | None = None
-                ) -> Future[bytes]:
+                fallback_hidden: float | Belief, deadline_s: float | None,
+                session: tuple[str, int] | None = None) -> Future[bytes]:
         start = time.perf_counter()
 
         def fallback(reason: str) -> bytes:
@@ -95,7 +101,7 @@ class PlanningService:
             return encode(braking_plan(spec.config, obs, fallback_hidden,
                                        f"{reason}; braking at a_min", elapsed, spec.visibility))
 
-        return self.pool.plan(spec, obs, hidden, self.deadline_s, fallback, session)
+        return self.pool.plan(spec, obs, hidden, deadline_s, fallback, session)
 
 
 _SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}

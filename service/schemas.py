@@ -163,6 +163,14 @@ class ObservationIn(Strict):
                                                        "a visibility model, else from it")
 
 
+MAX_DEADLINE_MS = 600_000.0
+
+DeadlineMs = Annotated[float, Field(gt=0.0, le=MAX_DEADLINE_MS)] | None
+DEADLINE_DOC = ("[ms] a plan later than this is replaced by braking; null: no deadline (for a "
+                "lock-step co-simulation whose clock waits for the plan); absent: the "
+                "service's --deadline-ms")
+
+
 class PlanRequest(Strict):
     """A stateless plan request."""
 
@@ -174,6 +182,7 @@ class PlanRequest(Strict):
         None, description="lowest position a hidden participant may occupy [m]; "
                           "null: the hidden set starts at fov_end")
     smoothing: bool = True
+    deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC)
 
 
 class SessionCreate(Strict):
@@ -183,6 +192,8 @@ class SessionCreate(Strict):
     config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
     visibility: VisibilityIn = Field(default_factory=_observed)
     smoothing: bool = True
+    deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC + " — for every plan of "
+                                                                     "the session")
 
 
 # Responses (documentation; the service writes these documents itself) -------------------
@@ -257,6 +268,7 @@ class SessionOut(BaseModel):
     planner: PlannerName
     visibility: dict[str, Any]
     smoothing: bool
+    deadline_ms: float | None = Field(description="the session's deadline; null: none")
 
 
 class HiddenSetOut(BaseModel):

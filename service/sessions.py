@@ -29,10 +29,14 @@ class PlanJob:
 
 
 class ServiceSession:
-    def __init__(self, sid: str, spec: PlannerSpec, worker: int) -> None:
+    """One session: its planner spec, its worker, its deadline [s] (None: none), its tracker."""
+
+    def __init__(self, sid: str, spec: PlannerSpec, worker: int,
+                 deadline_s: float | None = None) -> None:
         self.id = sid
         self.spec = spec
         self.worker = worker
+        self.deadline_s = deadline_s
         self._session = SessionTracker(spec.visibility, spec.config.env_limits)
         self._lock = threading.Lock()
         self.last_used = time.monotonic()
@@ -47,6 +51,11 @@ class ServiceSession:
             self.last_used = time.monotonic()
         return job
 
+    def describe(self) -> dict[str, Any]:
+        """Its spec and deadline, as the session documents show them."""
+        ms = None if self.deadline_s is None else self.deadline_s * 1e3
+        return {**self.spec.describe(), "deadline_ms": ms}
+
     def info(self, ttl: float) -> dict[str, Any]:
         with self._lock:
             tracker = self._session.tracker
@@ -56,7 +65,7 @@ class ServiceSession:
                 hidden = {"lower": _finite(raw["lower"]),
                           "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
                           "tracked": raw["tracked"], "t": raw["t"]}
-            return {"id": self.id, **self.spec.describe(), "t": self._session.last_t,
+            return {"id": self.id, **self.describe(), "t": self._session.last_t,
                     "hidden": hidden,
                     "expires_in": max(0.0, ttl - (time.monotonic() - self.last_used))}
 
@@ -84,8 +93,9 @@ class SessionStore:
         return len(self._sessions)
 
     def create(self, spec: PlannerSpec, worker: Callable[[], int],
-               sid: str | None = None) -> ServiceSession:
-        """A new session (id `sid`, else a fresh one) on the worker `worker()` picks."""
+               sid: str | None = None, deadline_s: float | None = None) -> ServiceSession:
+        """A new session (id `sid`, else a fresh one) on the worker `worker()` picks, planning
+        within `deadline_s` (None: no deadline)."""
         with self._lock:
             expired = self._purge()
             if sid is not None and sid in self._sessions:
@@ -94,7 +104,7 @@ class SessionStore:
                 raise Unavailable("sessions", f"the maximum of {self.capacity} sessions is "
                                               "reached; delete one or wait for one to expire")
             sid = sid or secrets.token_hex(8)
-            session = self._sessions[sid] = ServiceSession(sid, spec, worker())
+            session = self._sessions[sid] = ServiceSession(sid, spec, worker(), deadline_s)
         for s in expired:
             self._on_close(s)
         return session

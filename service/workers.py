@@ -23,6 +23,7 @@ import contextlib
 import heapq
 import itertools
 import logging
+import math
 import multiprocessing
 import os
 import pickle
@@ -254,8 +255,8 @@ def send_whole(sock: socket.socket, obj: Any) -> None:
 class _Job:
     job_id: int
     body: tuple[Any, ...]
-    deadline: float
-    timeout: float
+    deadline: float  # monotonic time; inf: none (lock-step: the caller waits for the plan)
+    timeout: float | None
     fallback: Callable[[str], bytes] | None  # None: an `open`, which fails instead
     future: Future[Any] = field(default_factory=Future)
     done: bool = False
@@ -409,22 +410,26 @@ class PlanPool:
     # Plans ----------------------------------------------------------------------------------
 
     def plan(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
-             timeout: float, fallback: Callable[[str], bytes],
+             timeout: float | None, fallback: Callable[[str], bytes],
              session: tuple[str, int] | None = None) -> Future[bytes]:
         """Plan `obs` (for `session` = (id, worker), on its worker with its planner); the future
-        resolves within `timeout` seconds, to `fallback(reason)` if the plan is late."""
+        resolves within `timeout` seconds, to `fallback(reason)` if the plan is late. Without
+        a `timeout` it resolves when the plan is done (or its worker fails, or the pool
+        stops)."""
         sid, worker = session if session is not None else (None, None)
         return self._submit(("plan", sid, spec, obs, hidden), timeout, fallback, worker)
 
-    def _submit(self, body: tuple[Any, ...], timeout: float,
+    def _submit(self, body: tuple[Any, ...], timeout: float | None,
                 fallback: Callable[[str], bytes] | None, worker: int | None) -> Future[Any]:
-        job = _Job(next(self._ids), body, time.monotonic() + timeout, timeout, fallback)
+        deadline = math.inf if timeout is None else time.monotonic() + timeout
+        job = _Job(next(self._ids), body, deadline, timeout, fallback)
         with self._cond:
             closed = self._closed
             if not closed:
-                heapq.heappush(self._deadlines, (job.deadline, job.job_id, job))
-                if self._deadlines[0][2] is job:  # else the deadline thread wakes earlier anyway
-                    self._cond.notify()
+                if timeout is not None:
+                    heapq.heappush(self._deadlines, (job.deadline, job.job_id, job))
+                    if self._deadlines[0][2] is job:  # else the deadline thread wakes earlier
+                        self._cond.notify()
                 if self._inline is not None:
                     self._inline.submit(self._run_inline, job)
                 elif worker is not None:
@@ -508,7 +513,7 @@ class PlanPool:
                 if self._closed:
                     return
                 _, _, job = heapq.heappop(self._deadlines)
-            if not job.done:
+            if not job.done and job.timeout is not None:
                 self._finish(job, None, f"planning missed its deadline of "
                                         f"{job.timeout * 1e3:g} ms")
 

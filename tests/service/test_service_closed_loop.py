@@ -35,20 +35,16 @@ def inproc(name: str, planner: str) -> dict[str, Any]:
     return _INPROC[name, planner]
 
 
-def run_over(make_transport: Any, name: str, planner: str, attempts: int = 3) -> dict[str, Any]:
-    """A closed loop over a transport. A plan that missed the service's deadline (the machine
-    was busy: the service braked and said so) makes the run incomparable; it is run again."""
-    for _ in range(attempts):
-        transport = make_transport()
-        try:
-            trace = simulate(scenario(name), planner, True, transport)
-        finally:
-            transport.close()
-        late = [c for c in trace["cycles"] if "deadline" in c.get("reason", "")]
-        if not late:
-            return trace
-    pytest.fail(f"{len(late)} plans missed the deadline in each of {attempts} runs: "
-                f"{late[0]['reason']}")
+def run_over(make_transport: Any, name: str, planner: str) -> dict[str, Any]:
+    """A closed loop over a transport: lock-step (the transports' sessions have no deadline),
+    so that how busy the machine is cannot change a plan."""
+    transport = make_transport()
+    try:
+        trace = simulate(scenario(name), planner, True, transport)
+    finally:
+        transport.close()
+    assert not [c for c in trace["cycles"] if "deadline" in c.get("reason", "")]
+    return trace
 
 
 def assert_same_run(got: dict[str, Any], want: dict[str, Any]) -> None:

@@ -76,6 +76,35 @@ def test_late_zenoh_plan_is_braking_too(strict):
     assert got["status"] == "fallback" and "deadline" in got["reason"]
 
 
+def test_a_lock_step_session_has_no_deadline_whatever_the_services(strict):
+    """Under --deadline-ms 1 every plan with the service's deadline is late; a session created
+    with deadline_ms null (a co-simulation that waits for the plan) gets only nominal plans,
+    over REST and Zenoh, and so does a stateless plan that asks for none."""
+    obs = [{"t": 0.2 * k, "ego": {"p": 2.8 * k, "v": 14.0}, "fov_end": 2.8 * k + 50.0}
+           for k in range(5)]
+    with RestClient(strict.url) as client, ZenohClient(strict.zenoh) as z:
+        doc = client.create_session(smoothing=True, deadline_ms=None)
+        assert doc["deadline_ms"] is None and client.session(doc["id"])["deadline_ms"] is None
+        try:
+            assert [client.session_plan(doc["id"], o)["status"] for o in obs] == \
+                ["nominal"] * len(obs)
+        finally:
+            client.delete_session(doc["id"])
+        z.create_session("lock-step", smoothing=True, deadline_ms=None)
+        assert [z.session_plan("lock-step", o)["status"] for o in obs] == ["nominal"] * len(obs)
+        z.delete_session("lock-step")
+        late = client.create_session(smoothing=False)  # the service's 1 ms
+        assert late["deadline_ms"] == 1.0
+        assert client.session_plan(late["id"], obs[0])["status"] == "fallback"
+        client.delete_session(late["id"])
+        assert client.plan(obs[0], deadline_ms=None)["status"] == "nominal"
+        assert client.plan(obs[0], deadline_ms=60_000.0)["status"] == "nominal"
+        assert client.plan(obs[0])["status"] == "fallback"
+        with pytest.raises(ServiceError) as err:
+            client.plan(obs[0], deadline_ms=0.0)
+        assert err.value.status == 422 and err.value.field == "deadline_ms"
+
+
 def test_session_limit_and_time_to_live(strict):
     with RestClient(strict.url) as client:
         ids = [client.create_session(smoothing=False)["id"] for _ in range(3)]
