@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from clients.rest import ServiceError
+from clients.errors import ServiceError
 from clients.scenario import BUILTINS, ScenarioError, load_scenario
 from planner import ConfigError, HopeplanError, visibility_from_dict
 
@@ -174,7 +174,35 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+# Which extra brings a module the command needs (pyproject.toml).
+EXTRAS = {"fastapi": "service", "uvicorn": "service", "pydantic": "service",
+          "starlette": "service", "httptools": "service", "uvloop": "service",
+          "zenoh": "client", "orjson": "client", "matplotlib": "plot", "traci": "sumo",
+          "libsumo": "sumo", "sumolib": "sumo"}
+
+
+def missing_extra(exc: ModuleNotFoundError) -> str | None:
+    """A one-line error for a module that an extra of the package would bring, else None."""
+    top = (exc.name or "").split(".")[0]
+    extra = EXTRAS.get(top)
+    if extra is None:
+        return None
+    return (f"hopeplan: error: this needs the '{extra}' extra ({top} is not installed): "
+            f"pip install 'hopeplan[{extra}]'")
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except ModuleNotFoundError as exc:
+        line = missing_extra(exc)
+        if line is None:
+            raise
+        print(line, file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
         return cmd_serve(argparse.Namespace(), argv[1:])

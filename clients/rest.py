@@ -34,6 +34,8 @@ from typing import Any
 
 import orjson
 
+from clients.errors import ServiceError
+
 __all__ = [
     "DEFAULT_COMMAND",
     "DOCKERFILE",
@@ -56,24 +58,6 @@ DOCKERFILE = Path(__file__).resolve().parents[1] / "docker" / "Dockerfile"
 # The image's command, for installs without the source tree (a test keeps both equal).
 DEFAULT_COMMAND = ("hopeplan", "serve", "--host", "0.0.0.0", "--port", "8000",
                    "--zenoh-listen", "tcp/0.0.0.0:7447")
-
-
-class ServiceError(Exception):
-    """The service refused a request: `status` (HTTP code; 0 when there was no answer at all),
-    `field`, `detail`, `body`."""
-
-    def __init__(self, status: int, detail: str, field: str = "", body: Any = None) -> None:
-        super().__init__(f"{status}: {detail}")
-        self.status = status
-        self.detail = detail
-        self.field = field
-        self.body = body
-
-    @classmethod
-    def from_body(cls, status: int, body: Any) -> ServiceError:
-        if isinstance(body, dict):
-            return cls(status, str(body.get("detail", body)), str(body.get("field", "")), body)
-        return cls(status, str(body), "", body)
 
 
 def _encode(doc: Any) -> bytes:

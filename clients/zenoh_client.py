@@ -9,9 +9,14 @@ replies raise `clients.rest.ServiceError` with the same `status`/`field` as over
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
+import queue
+import threading
 import time
 import uuid
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -20,7 +25,10 @@ import zenoh
 
 from clients.rest import SERVICE_DEADLINE, ServiceError, ServiceTransport, _encode
 
-__all__ = ["ZenohClient", "ZenohTransport", "open_peer", "wait_alive"]
+__all__ = ["PlanStream", "Subscription", "ZenohClient", "ZenohTransport", "open_peer",
+           "wait_alive"]
+
+log = logging.getLogger("hopeplan.zenoh_client")
 
 Doc = dict[str, Any]
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -49,16 +57,94 @@ def wait_alive(connect: str, prefix: str = "hopeplan", timeout: float = 10.0) ->
     return False
 
 
+class Subscription:
+    """A subscriber handing each sample to `callback` (on Zenoh's own thread). `undeclare`
+    stops it; its client's `close` does too."""
+
+    def __init__(self, session: zenoh.Session, key: str,
+                 callback: Callable[[zenoh.Sample], None]) -> None:
+        self.key_expr = key
+
+        def guarded(sample: zenoh.Sample) -> None:
+            try:
+                callback(sample)
+            except Exception:
+                log.exception("a subscription callback failed on %s", key)
+
+        self._sub = session.declare_subscriber(key, guarded)
+        self._open = True
+
+    def undeclare(self) -> None:
+        if self._open:
+            self._open = False
+            with contextlib.suppress(zenoh.ZError):  # the session is closed already
+                self._sub.undeclare()
+
+
+class PlanStream:
+    """The streaming path of one session, one observation at a time: `step(OBS)` publishes it
+    and returns its PLAN (the one whose `t0` is the observation's `t`), or raises the
+    ServiceError the service published for it. Plans and errors of earlier observations (a
+    step that timed out) are skipped. Use it as a context manager, or `close` it."""
+
+    def __init__(self, client: ZenohClient, session_id: str) -> None:
+        self.client = client
+        self.session_id = session_id
+        self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        key = client._session_key(session_id, "")
+        self._subs = [client._subscribe(f"{key}/{kind}", lambda s, k=kind: self._inbox.put(
+            (k, s.payload.to_bytes()))) for kind in ("plan", "error")]
+
+    def __enter__(self) -> PlanStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def step(self, observation: Doc, timeout: float | None = None) -> Doc:
+        t = observation.get("t") if isinstance(observation, dict) else None
+        self.client.publish_observation(self.session_id, observation)
+        wait = self.client.timeout if timeout is None else timeout
+        end = time.monotonic() + wait
+        while True:
+            left = end - time.monotonic()
+            try:
+                kind, body = self._inbox.get(timeout=max(left, 0.0))
+            except queue.Empty:
+                raise ServiceError(504, f"session {self.session_id}: no plan for t = {t} "
+                                        f"within {wait} s", "zenoh") from None
+            doc = orjson.loads(body)
+            if kind == "plan" and doc.get("t0") == t:
+                return doc
+            if kind == "error" and doc.get("t", t) == t:
+                raise ServiceError.from_body(int(doc.get("status", 500)), doc)
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+
+
 class ZenohClient:
-    """`hopeplan serve`'s Zenoh API (CONTRACTS.md) over one Zenoh session."""
+    """`hopeplan serve`'s Zenoh API (docs/CONTRACTS.md) over one Zenoh session.
+
+    Close it (or use it as a context manager); one left open is closed when the process exits,
+    subscriptions included, so that it never keeps the process alive."""
 
     def __init__(self, connect: str, prefix: str = "hopeplan", timeout: float = 10.0) -> None:
         self.connect = connect
         self.prefix = prefix
         self.timeout = timeout
         self.zenoh = open_peer(connect)
+        self._subs: list[Subscription] = []
+        self._closed = False
         self._plan_querier = self.zenoh.declare_querier(
             f"{prefix}/v1/plan", timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
+        # A callback subscriber runs a non-daemon thread until it is undeclared, and Python
+        # joins those before `atexit` handlers run: a client left open would hang the
+        # process's exit. `threading._register_atexit` (what concurrent.futures uses) runs
+        # before that join.
+        ref = weakref.ref(self)
+        threading._register_atexit(lambda: (c := ref()) is not None and c.close())
 
     def __enter__(self) -> ZenohClient:
         return self
@@ -67,7 +153,17 @@ class ZenohClient:
         self.close()
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._subs:
+            sub.undeclare()
         self.zenoh.close()
+
+    def _subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> Subscription:
+        sub = Subscription(self.zenoh, key, callback)
+        self._subs.append(sub)
+        return sub
 
     def alive(self, timeout: float = 1.0) -> bool:
         replies = self.zenoh.liveliness().get(f"{self.prefix}/v1/alive", timeout=timeout)
@@ -135,15 +231,20 @@ class ZenohClient:
         self.zenoh.put(self._session_key(session_id, "/observation"), _encode(observation),
                        encoding=JSON)
 
-    def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]) -> Any:
+    def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]
+                        ) -> Subscription:
         """Calls `callback(PLAN)` for each plan published for `session_id` ('*' for all);
-        undeclare the returned subscriber when done."""
+        undeclare the returned subscription when done (closing the client does too)."""
         def on_sample(sample: zenoh.Sample) -> None:
             callback(orjson.loads(sample.payload.to_bytes()))
 
         key = f"{self.prefix}/v1/sessions/*/plan" if session_id == "*" else \
             self._session_key(session_id, "/plan")
-        return self.zenoh.declare_subscriber(key, on_sample)
+        return self._subscribe(key, on_sample)
+
+    def stream(self, session_id: str) -> PlanStream:
+        """The session's streaming path with a blocking `step(OBS) -> PLAN` (`PlanStream`)."""
+        return PlanStream(self, session_id)
 
 
 def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:

@@ -9,7 +9,7 @@ COPY planner ./planner
 COPY service ./service
 COPY clients ./clients
 RUN python -m venv /opt/hopeplan \
-    && /opt/hopeplan/bin/pip install --no-compile . \
+    && /opt/hopeplan/bin/pip install --no-compile '.[service]' \
     && /opt/hopeplan/bin/python -c "import planner, service.app, zenoh"
 
 # The test runner of docker/compose.yaml: the service tests against the running service.

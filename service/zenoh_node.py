@@ -7,7 +7,8 @@ Key expressions under the prefix `P` (default `hopeplan`):
 - queryable `P/v1/sessions/{id}`: a session-create payload → `{"id", "config", ...}` (the
   client picks the id); without payload → the session's state; selector `?op=delete` → deletes;
 - subscriber `P/v1/sessions/{id}/observation` (OBS) → PLAN published on `P/v1/sessions/{id}/plan`
-  (an invalid OBS is answered with an error document on `P/v1/sessions/{id}/error`);
+  (an invalid OBS is answered with an error document on `P/v1/sessions/{id}/error`, with the
+  observation's `t` when it has one);
 - queryable `P/v1/sessions/{id}/plan`: one OBS → one PLAN;
 - liveliness token `P/v1/alive` while the node serves.
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import queue
 import re
 import threading
@@ -61,8 +63,22 @@ def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
     return conf
 
 
-def _error_body(exc: ServiceError) -> bytes:
-    return json.dumps(exc.to_dict()).encode()
+def _error_body(exc: ServiceError, t: float | None = None) -> bytes:
+    """The error document; on a session's error key with the observation's `t` (when it has a
+    number there), so that a client can tell which observation it answers."""
+    doc = exc.to_dict()
+    if t is not None:
+        doc["t"] = t
+    return json.dumps(doc).encode()
+
+
+def _time_of(payload: bytes) -> float | None:
+    try:
+        t = json.loads(payload).get("t")
+    except (ValueError, AttributeError):
+        return None
+    ok = isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t)
+    return float(t) if ok else None
 
 
 class ZenohNode:
@@ -260,15 +276,18 @@ class ZenohNode:
         key = str(sample.key_expr)
         suffix = "/observation"
         head = key[: -len(suffix)]
+        payload = b""
         try:
             sid = self._session_id(key, suffix)
-            obs = _OBSERVATION.validate_json(self._payload(sample.payload) or b"null")
+            payload = self._payload(sample.payload)
+            obs = _OBSERVATION.validate_json(payload or b"null")
             future = self.service.session_plan(sid, obs)
         except ValidationError as exc:
-            self._put(f"{head}/error", _error_body(from_validation(list(exc.errors()))))
+            self._put(f"{head}/error", _error_body(from_validation(list(exc.errors())),
+                                                   _time_of(payload)))
             return
         except ServiceError as exc:
-            self._put(f"{head}/error", _error_body(exc))
+            self._put(f"{head}/error", _error_body(exc, _time_of(payload)))
             return
         future.add_done_callback(lambda f: self._later(self._publish_plan, f"{head}/plan", f))
 

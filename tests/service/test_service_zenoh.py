@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import queue
+import subprocess
+import sys
 import time
 import uuid
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -125,7 +128,50 @@ def test_bad_session_create_creates_nothing(zclient):
     assert_error_reply(raw_query(zclient, "v1/sessions/bad-config2", None), 404, "id")
 
 
+def test_the_streaming_path_answers_each_observation_with_its_own_plan_or_error(zclient):
+    """`stream(sid).step(OBS)` publishes and waits: its PLAN, or the error the service
+    published for it, raised as ServiceError naming the field; right after the stream is
+    opened (no waiting for subscriptions to propagate), every time."""
+    for run in range(5):
+        sid = f"stream-{run}-{uuid.uuid4().hex[:6]}"
+        zclient.create_session(sid, smoothing=False, deadline_ms=None)
+        try:
+            with zclient.stream(sid) as stream:
+                for k in range(3):
+                    plan = stream.step(obs_at(0.2 * k, 2.8 * k), timeout=10.0)
+                    assert plan["status"] == "nominal" and plan["t0"] == 0.2 * k
+                with pytest.raises(ServiceError) as err:
+                    stream.step(obs_at(0.2), timeout=10.0)  # not newer than the last
+                assert err.value.status == 409 and err.value.field == "t"
+                with pytest.raises(ServiceError) as err:
+                    stream.step({"t": 1.0, "ego": {"p": 9.0, "v": -1.0}}, timeout=10.0)
+                assert err.value.status == 422 and err.value.field == "ego.v"
+                assert stream.step(obs_at(1.2, 9.0), timeout=10.0)["t0"] == 1.2
+        finally:
+            zclient.delete_session(sid)
+
+
+def test_a_client_left_open_does_not_keep_its_process_alive(service):
+    """A script that forgets to close its client (with a subscription and a stream open) still
+    exits at once."""
+    if not service.zenoh:
+        pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
+    script = ("from clients.zenoh_client import ZenohClient\n"
+              f"z = ZenohClient({service.zenoh!r})\n"
+              "z.subscribe_plans('*', print)\n"
+              "z.stream('left-open')\n"
+              "print('ok')\n")
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=30, cwd=Path(__file__).parents[2])
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+    assert time.monotonic() - started < 10.0
+
+
 def test_published_observation_gets_a_published_plan(zclient):
+    """The raw keys: OBS published, PLAN published on the plan key, an invalid OBS answered on
+    the error key with its `t`. (The subscriptions are declared on the link the observations
+    then travel: the service knows them before it publishes.)"""
     sid = f"pub-{uuid.uuid4().hex[:8]}"
     zclient.create_session(sid, smoothing=False)
     plans: queue.Queue[dict[str, Any]] = queue.Queue()
@@ -135,7 +181,6 @@ def test_published_observation_gets_a_published_plan(zclient):
         f"{zclient.prefix}/v1/sessions/{sid}/error",
         lambda s: errors.put(json.loads(s.payload.to_bytes())))
     try:
-        time.sleep(0.3)  # let the subscriptions reach the service
         for k in range(3):
             zclient.publish_observation(sid, obs_at(0.2 * k, 2.8 * k))
             plan = plans.get(timeout=10.0)
@@ -145,10 +190,10 @@ def test_published_observation_gets_a_published_plan(zclient):
         zclient.zenoh.put(f"{zclient.prefix}/v1/sessions/{sid}/observation",
                           b'{"t": NaN, "ego": {"p": 0, "v": 1}}')
         err = errors.get(timeout=10.0)
-        assert err["status"] == 422 and err["field"] == "t"
+        assert err["status"] == 422 and err["field"] == "t" and "t" not in err  # NaN: no time
         zclient.publish_observation(sid, obs_at(0.0))
         err = errors.get(timeout=10.0)
-        assert err["status"] == 409 and err["field"] == "t"
+        assert err["status"] == 409 and err["field"] == "t" and err["t"] == 0.0
         assert plans.empty()
         assert zclient.session(sid)["t"] == pytest.approx(0.4)
     finally:
