@@ -1,4 +1,4 @@
-"""The `hopeplan` command line: simulate, compare, serve, bench."""
+"""The `hopeplan` command line: simulate, sumo, compare, serve, bench."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from clients.errors import ServiceError
+from clients.errors import ServiceError, SumoError
 from clients.scenario import BUILTINS, ScenarioError, load_scenario
 from planner import ConfigError, HopeplanError, visibility_from_dict
 
@@ -124,6 +124,44 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sumo(args: argparse.Namespace) -> int:
+    from clients import sumo
+
+    cfg, shipped_vis = sumo.scenario_files(args.config)
+    if args.visibility is None and shipped_vis is None:
+        raise ScenarioError("--visibility: is required for a SUMO configuration of your own "
+                            "(e.g. '{\"kind\": \"range\", \"r\": 50}')")
+    visibility = json_arg("--visibility", args.visibility or str(shipped_vis))
+    visibility_from_dict(visibility)
+    told = json_arg("--planner-visibility", args.planner_visibility) \
+        if args.planner_visibility else None
+    config = json_arg("--config", args.planner_config) if args.planner_config else {}
+    args.transport = {"inprocess": "inproc"}.get(args.transport, args.transport)
+    with _transport(args) as transport:
+        trace = sumo.run_sumo(cfg, args.ego, visibility, transport, args.planner, config,
+                              smoothing=not args.no_smoothing, until=args.until,
+                              libsumo=not args.traci, progress=_progress(cfg.stem),
+                              planner_visibility=told)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    print(HEADER)
+    print(summary_line(trace))
+    s = trace["summary"]["sumo"]
+    print(f"SUMO: {s['collisions']} collisions involving {args.ego}, {s['teleports']} "
+          f"teleports, {s['arrived']} arrived")
+    for line in notes(trace):
+        print(line)
+    if args.out:
+        _write_json(Path(args.out), trace)
+        print(f"trace written to {args.out}")
+    if args.plot:
+        from clients.plots import sumo_figure
+
+        sumo_figure(trace, Path(args.plot))
+        print(f"figure written to {args.plot}")
+    return 0
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from clients.compare import compare
 
@@ -163,6 +201,31 @@ def parser() -> argparse.ArgumentParser:
                           "default: the scenario's own")
     sim.add_argument("--out", help="write the trace (JSON) here")
     sim.add_argument("--plot", help="write a velocity/acceleration figure (PNG) here")
+    sm = sub.add_parser("sumo", help="drive a SUMO vehicle with the planner (lock-step)")
+    sm.add_argument("config", help="a SUMO configuration (.sumocfg) or a shipped scenario "
+                                   "(crest, traffic, merge)")
+    sm.add_argument("--ego", default="ego", help="the SUMO vehicle to drive (default ego)")
+    sm.add_argument("--visibility", metavar="JSON_OR_FILE",
+                    help="the view's model in route coordinates (a shipped scenario has its "
+                         "own)")
+    sm.add_argument("--planner-visibility", metavar="JSON_OR_FILE",
+                    help="what the planner is told (default: the same model)")
+    sm.add_argument("--planner", choices=PLANNERS, default="contingency")
+    sm.add_argument("--config", dest="planner_config", metavar="JSON_OR_FILE",
+                    help="planner configuration fields (docs/CONTRACTS.md)")
+    sm.add_argument("--transport", choices=("inprocess", "inproc", "rest", "zenoh"),
+                    default="inprocess")
+    sm.add_argument("--url", help="REST base URL of a running service (else one is started)")
+    sm.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
+    sm.add_argument("--deadline-ms", type=float, default=None,
+                    help="with rest or zenoh: a plan later than this is braking (default: "
+                         "none, lock-step)")
+    sm.add_argument("--no-smoothing", action="store_true")
+    sm.add_argument("--until", type=float, help="stop at this simulation time [s]")
+    sm.add_argument("--traci", action="store_true",
+                    help="run SUMO as a process over TraCI (default: libsumo, in process)")
+    sm.add_argument("--out", help="write the trace (JSON) here")
+    sm.add_argument("--plot", help="write a figure of the run (PNG) here")
     cmp_ = sub.add_parser("compare", help="both paper scenarios × three planners")
     cmp_.add_argument("--out", default="results", help="directory for traces and the figure")
     cmp_.add_argument("--no-smoothing", action="store_true")
@@ -208,9 +271,10 @@ def _main(argv: list[str] | None = None) -> int:
         return cmd_serve(argparse.Namespace(), argv[1:])
     args = parser().parse_args(argv)
     try:
-        handler = {"simulate": cmd_simulate, "compare": cmd_compare, "bench": cmd_bench}
+        handler = {"simulate": cmd_simulate, "sumo": cmd_sumo, "compare": cmd_compare,
+                   "bench": cmd_bench}
         return handler[args.command](args)
-    except (ScenarioError, ConfigError, HopeplanError) as exc:
+    except (ScenarioError, ConfigError, HopeplanError, SumoError) as exc:
         print(f"hopeplan: error: {exc}", file=sys.stderr)
         return 2
     except ServiceError as exc:  # the service refused, or did not answer

@@ -68,3 +68,41 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
 
 def trace_figure(trace: dict[str, Any], path: Path) -> Path:
     return figure({trace["scenario"]: {trace["planner"]: trace}}, path)
+
+
+def sumo_figure(trace: dict[str, Any], path: Path) -> Path:
+    """A SUMO run: the ego's speed and acceleration, and its distance to each vehicle ahead in
+    its lane with the view's reach, over time."""
+    t = trace["ego"]["t"]
+    p = trace["ego"]["p"]
+    fig, (ax_v, ax_a, ax_d) = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    color = COLORS.get(trace["planner"], "tab:blue")
+    ax_v.plot(t, trace["ego"]["v"], color=color, lw=1.6, label=trace["planner"])
+    ax_a.plot(t, trace["ego"]["a"], color=color, lw=1.2)
+    ax_d.plot(t, [f - pe for f, pe in zip(trace["ego"]["fov_end"], p, strict=True)],
+              color="grey", ls=":", lw=1.2, label="view's reach")
+    for vid, rows in trace["vehicles"].items():
+        gap = [None if x is None else x - pe for x, pe in zip(rows["p"], p, strict=True)]
+        ax_d.plot(t, gap, lw=1.0, label=vid)
+    gap_cfg = trace["config"]["min_gap"]
+    ax_d.axhline(gap_cfg, color="black", lw=0.8, ls="--", label=f"min_gap {gap_cfg:g} m")
+    s = trace["summary"]
+    ax_v.set_title(f"{trace['scenario']} in SUMO · {trace['planner']} · SUMO collisions "
+                   f"{s['sumo']['collisions']} · fallbacks {s['fallbacks']}")
+    ax_v.set_ylabel("speed [m/s]")
+    ax_a.set_ylabel("acceleration [m/s²]")
+    ax_d.set_ylabel("distance ahead [m]")
+    ax_d.set_xlabel("simulation time [s]")
+    reach = max((f - pe for f, pe in zip(trace["ego"]["fov_end"], p, strict=True)), default=0)
+    ax_d.set_ylim(0, max(2.5 * reach, 10.0))  # what is near the ego, not the whole road
+    handles, labels = ax_d.get_legend_handles_labels()
+    if len(labels) > 8:  # busy traffic: the view, the gap and the first few
+        handles, labels = handles[:7], labels[:7]
+    ax_d.legend(handles, labels, fontsize=7, loc="upper right", ncol=2)
+    for ax in (ax_v, ax_a, ax_d):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

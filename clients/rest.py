@@ -320,10 +320,14 @@ class RestClient:
 
     def create_session(self, *, planner: str = "contingency", config: Doc | None = None,
                        visibility: Doc | None = None, smoothing: bool = True,
-                       deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+                       deadline_ms: float | str | None = SERVICE_DEADLINE,
+                       entries: Sequence[float] = ()) -> Doc:
         """Opens a session → `{"id", "config", ...}`; `deadline_ms` None: its plans have no
-        deadline (lock-step), a number: that one, else the service's."""
+        deadline (lock-step), a number: that one, else the service's; `entries`: positions
+        where participants may enter the lane."""
         body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
+        if entries:
+            body["entries"] = list(entries)
         if visibility is not None:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:
@@ -367,10 +371,11 @@ class ServiceTransport:
         self.client = client
         self.deadline_ms = deadline_ms
 
-    def open_session(self, planner: str, config: Doc, visibility: Doc,
-                     smoothing: bool) -> ServiceSession:
+    def open_session(self, planner: str, config: Doc, visibility: Doc, smoothing: bool,
+                     entries: tuple[float, ...] = ()) -> ServiceSession:
         doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
-                                         smoothing=smoothing, deadline_ms=self.deadline_ms)
+                                         smoothing=smoothing, deadline_ms=self.deadline_ms,
+                                         entries=list(entries))
         return ServiceSession(self.client, doc["id"])
 
     def close(self) -> None:

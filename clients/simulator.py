@@ -59,7 +59,7 @@ class Traffic:
                 if x <= fov_end]
 
 
-def _plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
+def plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
     """The served trajectory's state `tau` seconds after its start: its sample there, or
     (between samples) interpolated."""
     k = round(tau / tr["dt"])
@@ -68,6 +68,32 @@ def _plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
     tt = np.asarray(tr["t"]) - tr["t"][0]
     return (float(np.interp(tau, tt, tr["p"])), float(np.interp(tau, tt, tr["v"])),
             float(np.interp(tau, tt, tr["a"])))
+
+
+def summarize(ego: dict[str, list[float]], vehicles: dict[str, dict[str, list[Any]]],
+              cycles: list[dict[str, Any]], dt: float, collision_t: float | None,
+              assumptions: list[str]) -> dict[str, Any]:
+    """A trace's summary from its rows (a vehicle's samples may be None where it has no
+    position in the ego's lane)."""
+    a = np.asarray(ego["a"], dtype=float)
+    j = np.diff(a) / dt if a.size > 1 else np.zeros(0)
+    p = np.asarray(ego["p"], dtype=float)
+    gaps = [min(x - pe for x, pe in zip(rows["p"], p, strict=True) if x is not None)
+            for rows in vehicles.values() if any(x is not None for x in rows["p"])]
+    return {
+        "collision": collision_t is not None,
+        "collision_t": collision_t,
+        "min_gap": float(min(gaps)) if gaps else None,
+        "min_a": float(a.min()) if a.size else None,
+        "jerk_cost": float(np.sum(j**2) * dt),
+        "interventions": sum(c["status"] == "intervention" for c in cycles),
+        "fallbacks": sum(c["status"] == "fallback" for c in cycles),
+        "smoothed_share": (sum(c["smoothed"] for c in cycles) / len(cycles)) if cycles else 0.0,
+        "mean_v": float(np.mean(ego["v"])) if ego["v"] else None,
+        "plan_ms_p50": float(np.median([c["plan_ms"] for c in cycles])) if cycles else None,
+        "assumptions": assumptions,
+        "warnings": sorted({w["code"] for c in cycles for w in c["warnings"]}),
+    }
 
 
 def simulate(
@@ -106,7 +132,7 @@ def simulate(
         while True:
             t = step * dt
             if plan is not None:  # where the plan being followed has brought the ego by now
-                ego_p, ego_v, ego_a = _plan_state(plan["trajectory"], t - plan["t0"])
+                ego_p, ego_v, ego_a = plan_state(plan["trajectory"], t - plan["t0"])
             fov = max(float(vis.fov_end(ego_p)), ego_p)  # a view cannot end behind the ego
             if collision_t is None and any(ego_p > x for x, _ in traffic.state.values()):
                 collision_t = t  # contact: the run ends here, nothing is planned from it
@@ -141,26 +167,11 @@ def simulate(
             step += 1
     finally:
         session.close()
+    summary = summarize(rows, vrows, cycles, dt, collision_t, assumption_notes(env, cfg))
     a_arr = np.asarray(rows["a"])
     j = np.zeros_like(a_arr)
     if a_arr.size > 1:
         j[1:] = np.diff(a_arr) / dt
-    gaps = [min(np.asarray(vr["p"]) - np.asarray(rows["p"])) for vr in vrows.values()]
-    warnings = sorted({w["code"] for c in cycles for w in c["warnings"]})
-    summary = {
-        "collision": collision_t is not None,
-        "collision_t": collision_t,
-        "min_gap": float(min(gaps)) if gaps else None,
-        "min_a": float(a_arr.min()),
-        "jerk_cost": float(np.sum(j**2) * dt),
-        "interventions": sum(c["status"] == "intervention" for c in cycles),
-        "fallbacks": sum(c["status"] == "fallback" for c in cycles),
-        "smoothed_share": (sum(c["smoothed"] for c in cycles) / len(cycles)) if cycles else 0.0,
-        "mean_v": float(np.mean(rows["v"])),
-        "plan_ms_p50": float(np.median([c["plan_ms"] for c in cycles])) if cycles else None,
-        "assumptions": assumption_notes(env, cfg),
-        "warnings": warnings,
-    }
     return {
         "scenario": scenario.name,
         "planner": planner,

@@ -29,7 +29,7 @@ class Session(Protocol):
 
 class Transport(Protocol):
     def open_session(self, planner: str, config: dict[str, Any], visibility: dict[str, Any],
-                     smoothing: bool) -> Session: ...
+                     smoothing: bool, entries: tuple[float, ...] = ()) -> Session: ...
 
     def close(self) -> None: ...
 
@@ -70,10 +70,10 @@ class InprocTransport:
     """Plans in this process (no service)."""
 
     def open_session(self, planner: str, config: dict[str, Any], visibility: dict[str, Any],
-                     smoothing: bool) -> InprocSession:
+                     smoothing: bool, entries: tuple[float, ...] = ()) -> InprocSession:
         p = Planner(PlannerConfig.from_dict(config), visibility_from_dict(visibility), planner,
                     smoothing=smoothing)
-        return InprocSession(PlanningSession(p))
+        return InprocSession(PlanningSession(p, tuple(entries)))
 
     def close(self) -> None:
         pass

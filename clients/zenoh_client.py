@@ -17,7 +17,7 @@ import threading
 import time
 import uuid
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import orjson
@@ -197,11 +197,14 @@ class ZenohClient:
     def create_session(self, session_id: str | None = None, *, planner: str = "contingency",
                        config: Doc | None = None, visibility: Doc | None = None,
                        smoothing: bool = True,
-                       deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+                       deadline_ms: float | str | None = SERVICE_DEADLINE,
+                       entries: Sequence[float] = ()) -> Doc:
         """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`;
         `deadline_ms` None: its plans have no deadline (lock-step), a number: that one, else
-        the service's."""
+        the service's; `entries`: positions where participants may enter the lane."""
         body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
+        if entries:
+            body["entries"] = list(entries)
         if visibility is not None:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:

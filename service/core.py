@@ -55,7 +55,8 @@ class PlanningService:
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
-        session = self.sessions.create(self._spec(req), self.pool.pin, sid, self._deadline(req))
+        session = self.sessions.create(self._spec(req), self.pool.pin, sid, self._deadline(req),
+                                       tuple(req.entries))
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:

@@ -194,6 +194,9 @@ class SessionCreate(Strict):
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC + " — for every plan of "
                                                                      "the session")
+    entries: Annotated[list[Position], Field(max_length=MAX_VEHICLES)] = Field(
+        [], description="positions [m] where a participant may enter the lane at any time "
+                        "(a junction): the tracker lets it appear there while occluded")
 
 
 # Responses (documentation; the service writes these documents itself) -------------------
@@ -269,6 +272,7 @@ class SessionOut(BaseModel):
     visibility: dict[str, Any]
     smoothing: bool
     deadline_ms: float | None = Field(description="the session's deadline; null: none")
+    entries: list[float] = Field(description="the session's entry points [m]")
 
 
 class HiddenSetOut(BaseModel):

@@ -32,12 +32,13 @@ class ServiceSession:
     """One session: its planner spec, its worker, its deadline [s] (None: none), its tracker."""
 
     def __init__(self, sid: str, spec: PlannerSpec, worker: int,
-                 deadline_s: float | None = None) -> None:
+                 deadline_s: float | None = None, entries: tuple[float, ...] = ()) -> None:
         self.id = sid
         self.spec = spec
         self.worker = worker
         self.deadline_s = deadline_s
-        self._session = SessionTracker(spec.visibility, spec.config.env_limits)
+        self.entries = entries
+        self._session = SessionTracker(spec.visibility, spec.config.env_limits, entries)
         self._lock = threading.Lock()
         self.last_used = time.monotonic()
 
@@ -54,7 +55,7 @@ class ServiceSession:
     def describe(self) -> dict[str, Any]:
         """Its spec and deadline, as the session documents show them."""
         ms = None if self.deadline_s is None else self.deadline_s * 1e3
-        return {**self.spec.describe(), "deadline_ms": ms}
+        return {**self.spec.describe(), "deadline_ms": ms, "entries": list(self.entries)}
 
     def info(self, ttl: float) -> dict[str, Any]:
         with self._lock:
@@ -92,10 +93,11 @@ class SessionStore:
     def __len__(self) -> int:
         return len(self._sessions)
 
-    def create(self, spec: PlannerSpec, worker: Callable[[], int],
-               sid: str | None = None, deadline_s: float | None = None) -> ServiceSession:
+    def create(self, spec: PlannerSpec, worker: Callable[[], int], sid: str | None = None,
+               deadline_s: float | None = None, entries: tuple[float, ...] = ()
+               ) -> ServiceSession:
         """A new session (id `sid`, else a fresh one) on the worker `worker()` picks, planning
-        within `deadline_s` (None: no deadline)."""
+        within `deadline_s` (None: no deadline), with the lane's `entries`."""
         with self._lock:
             expired = self._purge()
             if sid is not None and sid in self._sessions:
@@ -104,7 +106,8 @@ class SessionStore:
                 raise Unavailable("sessions", f"the maximum of {self.capacity} sessions is "
                                               "reached; delete one or wait for one to expire")
             sid = sid or secrets.token_hex(8)
-            session = self._sessions[sid] = ServiceSession(sid, spec, worker(), deadline_s)
+            session = self._sessions[sid] = ServiceSession(sid, spec, worker(), deadline_s,
+                                                           entries)
         for s in expired:
             self._on_close(s)
         return session
