@@ -18,6 +18,7 @@ from clients.simulator import simulate
 from clients.transport import observation_from_dict
 from planner import Observation, Planner, PlannerConfig, VehicleObs
 from planner.tree import CONTINGENCY, World
+from planner.visibility import PAPER_CREST
 
 Report = Callable[[str], None]
 
@@ -81,7 +82,7 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
     report("Collecting representative states (closed loops of both paper scenarios) …")
     states = representative_states()
     reps = 1 if quick else 2
-    base = PlannerConfig()
+    base = PlannerConfig.paper()  # the paper's parameters, its crest (PAPER_CREST)
     res: dict[str, Any] = {}
 
     report(f"\nPlan latency at the paper's parameters (Q={base.samples}, B={base.bins}, "
@@ -92,7 +93,7 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
             if smoothing and variant != "contingency":
                 continue
             try:
-                pl = Planner(base, variant=variant, smoothing=smoothing)
+                pl = Planner(base, PAPER_CREST, variant=variant, smoothing=smoothing)
             except Exception as exc:  # smoothing unavailable
                 report(f"{variant + ' +smoothing':<28} unavailable: {exc}")
                 continue
@@ -115,7 +116,7 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
     scaling = []
     for label, change in rows:
         cfg = base.replace(**change)
-        ms = _time_plans(Planner(cfg, variant="contingency"), sub, 1)
+        ms = _time_plans(Planner(cfg, PAPER_CREST, variant="contingency"), sub, 1)
         qbn = cfg.samples * cfg.bins * cfg.levels
         ref_ms = ref_ms or float(np.median(ms))
         unit = (np.median(ms) / ref_ms) / (qbn / qbn0)
@@ -126,7 +127,8 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
     report(f"\n{'seen participants':<22} {'p50 ms':>8} {'p99 ms':>8} {'× 0 seen':>9}")
     zero = None
     for k in (0, 1, 2, 4, 8):
-        ms = _time_plans(Planner(base, variant="contingency"), _with_leads(sub, k), 1)
+        ms = _time_plans(Planner(base, PAPER_CREST, variant="contingency"),
+                         _with_leads(sub, k), 1)
         zero = zero or float(np.median(ms))
         report(f"{k:<22} {np.median(ms):8.2f} {np.percentile(ms, 99):8.2f} "
                f"{np.median(ms) / zero:9.2f}")
@@ -142,7 +144,7 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
     for obs, h in ref_states:
         world = World(np.array([v.p for v in obs.vehicles]), np.array([v.v for v in obs.vehicles]),
                       h)
-        pl = Planner(base, variant="contingency")
+        pl = Planner(base, PAPER_CREST, variant="contingency")
         t0 = time.perf_counter()
         pl.plan(obs, hidden_lower=h)
         fast.append(time.perf_counter() - t0)

@@ -24,9 +24,18 @@ NAMES = ("crest", "traffic", "merge")
 ROOT = Path(__file__).resolve().parents[2]
 
 
+_RUNS: dict[tuple[str, str], dict[str, Any]] = {}
+
+
 def run(name: str, planner: str = "contingency", **kw: Any) -> dict[str, Any]:
-    cfg, vis = scenario_files(name)
-    return run_sumo(cfg, "ego", json.loads(vis.read_text()), planner=planner, **kw)
+    """A shipped scenario's closed loop (in process: each one run once per test module)."""
+    if kw or (name, planner) not in _RUNS:
+        cfg, vis = scenario_files(name)
+        trace = run_sumo(cfg, "ego", json.loads(vis.read_text()), planner=planner, **kw)
+        if kw:
+            return trace
+        _RUNS[name, planner] = trace
+    return _RUNS[name, planner]
 
 
 def assert_sound(trace: dict[str, Any]) -> None:
