@@ -28,11 +28,11 @@ lint: $(STAMP)
 	$(VENV)/bin/hadolint docker/Dockerfile
 
 bench: $(STAMP)
-	$(VENV)/bin/hopeplan bench
+	$(PY) -m benchmarks
 
 ## The larger randomized closed-loop sweep (safety properties over many scenarios).
 sweep: $(STAMP)
-	$(PY) -m clients.sweep --runs 2000
+	$(PY) -m clients.sim.sweep --runs 2000
 
 serve: $(STAMP)
 	$(VENV)/bin/hopeplan serve

@@ -10,8 +10,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from clients.errors import ServiceError, SumoError
-from clients.scenario import BUILTINS, ScenarioError, load_scenario
+from clients.client.errors import ServiceError
+from clients.sim.errors import ScenarioError, SumoError
+from clients.sim.scenario import BUILTINS, load_scenario
+from clients.sim.summary import HEADER, notes, summary_line
 from planner import ConfigError, HopeplanError, visibility_from_dict
 
 PLANNERS = ("hope_only", "safety_filter", "contingency")
@@ -31,49 +33,26 @@ def _progress(label: str):  # pragma: no cover - cosmetic
 def _transport(args: argparse.Namespace) -> Iterator[Any]:
     """The simulator's transport; for REST or Zenoh without an address, a service of its own."""
     if args.transport == "inproc":
-        from clients.transport import InprocTransport
+        from clients.sim.transport import InprocTransport
 
         yield InprocTransport()
         return
-    from clients import rest, zenoh_client
+    from clients.client.transport import RestTransport, ZenohTransport
+    from clients.testing import start_service
 
     with contextlib.ExitStack() as stack:
         address = args.url if args.transport == "rest" else args.zenoh_connect
         if not address:
-            svc = stack.enter_context(rest.start_service())
+            svc = stack.enter_context(start_service())
             address = svc.url if args.transport == "rest" else svc.zenoh
-        kind = rest.RestTransport if args.transport == "rest" else zenoh_client.ZenohTransport
+        kind = RestTransport if args.transport == "rest" else ZenohTransport
         transport = kind(address, deadline_ms=args.deadline_ms)
         stack.callback(transport.close)
         yield transport
 
 
-def summary_line(trace: dict[str, Any]) -> str:
-    s = trace["summary"]
-    gap = "-" if s["min_gap"] is None else f"{s['min_gap']:.2f}"
-    return (f"{trace['scenario']:<14} {trace['planner']:<14} "
-            f"{'yes' if s['collision'] else 'no':<9} {gap:>7} {s['min_a']:>6.2f} "
-            f"{s['jerk_cost']:>9.1f} {s['interventions']:>5} {s['fallbacks']:>5} "
-            f"{s['mean_v']:>6.2f} {s['plan_ms_p50']:>7.2f}")
-
-
-def notes(trace: dict[str, Any]) -> list[str]:
-    """What a reader of the summary must know besides it: where the planner's assumptions
-    differ from the world, and the kinds of warning its plans carried (with their first)."""
-    out = [f"note: {n}" for n in trace["summary"].get("assumptions", [])]
-    for code in trace["summary"].get("warnings", []):
-        first = next(w for c in trace["cycles"] for w in c["warnings"] if w["code"] == code)
-        count = sum(w["code"] == code for c in trace["cycles"] for w in c["warnings"])
-        out.append(f"warning: {code} in {count} plan(s), first: {first['message']}")
-    return out
-
-
-HEADER = (f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
-          f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}")
-
-
 def _write_json(path: Path, data: Any) -> None:
-    from clients.simulator import finite_json
+    from clients.sim.simulator import finite_json
 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(finite_json(data)) + "\n", encoding="utf-8")
@@ -91,7 +70,7 @@ def json_arg(flag: str, text: str) -> Any:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from clients.simulator import simulate
+    from clients.sim.simulator import simulate
 
     if args.url and args.transport != "rest":
         raise ScenarioError("--url: only with --transport rest")
@@ -117,7 +96,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _write_json(Path(args.out), trace)
         print(f"trace written to {args.out}")
     if args.plot:
-        from clients.plots import trace_figure
+        from clients.sim.plots import trace_figure
 
         trace_figure(trace, Path(args.plot))
         print(f"figure written to {args.plot}")
@@ -125,7 +104,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_sumo(args: argparse.Namespace) -> int:
-    from clients import sumo
+    from clients.sim import sumo
 
     cfg, shipped_vis = sumo.scenario_files(args.config)
     if args.visibility is None and shipped_vis is None:
@@ -155,7 +134,7 @@ def cmd_sumo(args: argparse.Namespace) -> int:
         _write_json(Path(args.out), trace)
         print(f"trace written to {args.out}")
     if args.plot:
-        from clients.plots import sumo_figure
+        from clients.sim.plots import sumo_figure
 
         sumo_figure(trace, Path(args.plot))
         print(f"figure written to {args.plot}")
@@ -163,7 +142,7 @@ def cmd_sumo(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from clients.compare import compare
+    from clients.sim.compare import compare
 
     compare(Path(args.out), smoothing=not args.no_smoothing)
     return 0
@@ -176,7 +155,14 @@ def cmd_serve(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from clients.bench import run
+    """The benchmarks of a source checkout (`benchmarks/` is not part of the package)."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "benchmarks" / "plan.py").is_file():
+        raise ScenarioError("bench: the benchmarks live in the source tree (benchmarks/), not "
+                            "in the installed package: run it from a checkout (make bench)")
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from benchmarks.plan import run
 
     run(quick=args.quick, only=args.only)
     return 0

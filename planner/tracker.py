@@ -34,7 +34,7 @@ participant ahead of the ego that is not seen lies inside `intervals`, or inside
 planner's fallback checks look for it: braking from `(lower, v_lower)` bounds it from below at
 every later time). With stamps off by up to `TIME_SLACK` each, the untracked set and `upper`
 still contain it, and it is at most the margin below behind `lower` and below `v_lower`.
-`tests/planner/test_tracker.py` and `tests/clients/test_views_that_shrink.py` check this over
+`tests/planner/test_tracker.py` and `tests/clients/sim/test_views_that_shrink.py` check this over
 random worlds; the second against the simulator's own vehicles.
 
 **Margins.**

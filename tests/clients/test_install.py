@@ -49,8 +49,8 @@ def test_the_planner_and_the_client_extra_pull_in_no_service_stack():
 
 
 def test_the_clients_work_without_the_service_installed():
-    done = run("from clients.rest import RestClient, ServiceError\n"
-               "from clients.zenoh_client import ZenohClient, PlanStream\n"
+    done = run("from clients.client import RestClient, ServiceError\n"
+               "from clients.client import PlanStream, ZenohClient\n"
                "RestClient('http://127.0.0.1:9')\n"
                "print('ok')\n", SERVICE_STACK | {"service", "matplotlib"})
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from clients.rest import RestClient, start_service
-from clients.zenoh_client import ZenohClient
+from clients.client.rest import RestClient
+from clients.client.zenoh_client import ZenohClient
+from clients.testing import start_service
 
 
 @dataclass(frozen=True)

@@ -8,12 +8,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from clients.audit import KINEMATIC_TOL, kinematic_error
-from clients.rest import RestTransport
-from clients.scenario import Scenario, load_scenario
-from clients.simulator import simulate
-from clients.transport import InprocTransport
-from clients.zenoh_client import ZenohTransport
+from clients.client.transport import RestTransport, ZenohTransport
+from clients.sim.audit import KINEMATIC_TOL, kinematic_error
+from clients.sim.scenario import Scenario, load_scenario
+from clients.sim.simulator import simulate
+from clients.sim.transport import InprocTransport
 
 PLANNERS = ("contingency", "safety_filter", "hope_only")
 SCENARIOS = ("crest-free", "crest-hidden")

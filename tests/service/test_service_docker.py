@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from clients.rest import DEFAULT_COMMAND, DOCKERFILE, dockerfile_command, service_command
+from clients.testing import DEFAULT_COMMAND, DOCKERFILE, dockerfile_command, service_command
 
 COMPOSE = DOCKERFILE.parent / "compose.yaml"
 

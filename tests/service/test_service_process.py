@@ -13,8 +13,10 @@ import httpx
 import numpy as np
 import pytest
 
-from clients.rest import RestClient, RunningService, ServiceError, start_service
-from clients.zenoh_client import ZenohClient
+from clients.client.errors import ServiceError
+from clients.client.rest import RestClient
+from clients.client.zenoh_client import ZenohClient
+from clients.testing import RunningService, start_service
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.visibility import PAPER_CREST as CREST_MODEL
 

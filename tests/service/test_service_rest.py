@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import planner
-from clients.rest import RestClient, ServiceError
+from clients.client.errors import ServiceError
+from clients.client.rest import RestClient
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
 from planner.tracker import POSITION_SLACK
 from planner.visibility import PAPER_CREST

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from clients.rest import RestClient, ServiceError
-from clients.zenoh_client import ZenohClient
+from clients.client.errors import ServiceError
+from clients.client.rest import RestClient
+from clients.client.zenoh_client import ZenohClient
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
@@ -156,7 +157,7 @@ def test_a_client_left_open_does_not_keep_its_process_alive(service):
     exits at once."""
     if not service.zenoh:
         pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
-    script = ("from clients.zenoh_client import ZenohClient\n"
+    script = ("from clients.client.zenoh_client import ZenohClient\n"
               f"z = ZenohClient({service.zenoh!r})\n"
               "z.subscribe_plans('*', print)\n"
               "z.stream('left-open')\n"

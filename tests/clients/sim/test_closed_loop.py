@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from clients.audit import audit_trace
-from clients.scenario import load_scenario
-from clients.simulator import simulate
+from clients.sim.audit import audit_trace
+from clients.sim.scenario import load_scenario
+from clients.sim.simulator import simulate
 
 V_STAR = math.sqrt(151.0) - 1.0  # 0.2 v + v²/10 = 15, ≈ 11.288
 
@@ -107,7 +107,7 @@ def test_trace_rows_share_one_time_base(traces):
 def test_a_users_stopped_car_scenario_stops_with_the_standstill_gap():
     """A scenario file without a planner section gets the defaults: the ego stops at least
     2 m behind a stopped car, not millimetres (the paper's built-ins keep their gap of 0)."""
-    from clients.scenario import scenario_from_dict
+    from clients.sim.scenario import scenario_from_dict
 
     doc = {"name": "stopped-car", "duration": 16.0, "dt": 0.02,
            "ego": {"p": 0.0, "v": 12.0}, "visibility": {"kind": "range", "r": 40.0},
@@ -123,8 +123,8 @@ def test_sensor_only_on_an_open_road_cruises_at_the_desired_speed():
     """No model of the road: only the view's end each observation brings (a 40 m sensor).
     The planner holds the range it sees and cruises at v_des, never falls back, and braking
     now is safe at every cycle start."""
-    from clients.scenario import scenario_from_dict
-    from clients.sweep import check_trace
+    from clients.sim.scenario import scenario_from_dict
+    from clients.sim.sweep import check_trace
 
     doc = {"name": "open-road", "duration": 10.0, "dt": 0.02, "ego": {"p": 0.0, "v": 10.0},
            "visibility": {"kind": "range", "r": 40.0}, "vehicles": []}

@@ -12,9 +12,9 @@ Only safe starts are kept: braking at t = 0 must be safe against everything the 
 of.
 
 Properties checked on every run (`check_trace`): no collision, braking now is safe at every
-cycle start (`clients.audit`), the trace is kinematically consistent (the ego follows its
+cycle start (`clients.sim.audit`), the trace is kinematically consistent (the ego follows its
 plans), and no fallback happens unless an observation broke the planner's assumptions.
-`python -m clients.sweep --runs 2000` is the large sweep (`make sweep`).
+`python -m clients.sim.sweep --runs 2000` is the large sweep (`make sweep`).
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clients.audit import KINEMATIC_TOL, audit_trace, kinematic_error
-from clients.scenario import Scenario, scenario_from_dict
-from clients.simulator import simulate
+from clients.sim.audit import KINEMATIC_TOL, audit_trace, kinematic_error
+from clients.sim.scenario import Scenario, scenario_from_dict
+from clients.sim.simulator import simulate
 from planner import PlannerConfig, visibility_from_dict
 from planner.reach import fallback_clear_of_seen
 
@@ -202,7 +202,7 @@ FAMILIES = {"crest": random_scenario, "plateau": plateau_scenario, "corner": cor
 
 def check_trace(trace: dict) -> list[str]:
     """Problems of one closed loop's trace (empty when every property holds): a collision,
-    braking now unsafe at a cycle start (`clients.audit`), a trace that is not kinematically
+    braking now unsafe at a cycle start (`clients.sim.audit`), a trace that is not kinematically
     consistent, or a fallback that nothing explains — the previous cycle's plan promised this
     one a safe plan, unless an observation broke the planner's assumptions (a warning)."""
     problems = audit_trace(trace)
@@ -228,7 +228,7 @@ def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m clients.sweep", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m clients.sim.sweep", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=500, help="scenarios, spread over the families")
     ap.add_argument("--seed", type=int, default=1)

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from clients.scenario import load_scenario
-from clients.simulator import simulate
-from clients.transport import observation_from_dict
+from clients.sim.scenario import load_scenario
+from clients.sim.simulator import simulate
+from clients.sim.transport import observation_from_dict
 from planner import Observation, Planner, PlannerConfig, VehicleObs
 from planner.tree import CONTINGENCY, World
 from planner.visibility import PAPER_CREST
@@ -64,8 +64,8 @@ def run(report: Report = print, quick: bool = False, only: str | None = None) ->
     results: dict[str, Any] = {}
     if only in (None, "plan"):
         results["plan"] = bench_plan(report, quick)
-    for part, module in (("smoothing", "clients.bench_smoothing"),
-                         ("transport", "clients.bench_transport")):
+    for part, module in (("smoothing", "benchmarks.smoothing"),
+                         ("transport", "benchmarks.transport")):
         if only not in (None, part):
             continue
         try:

@@ -9,11 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from clients.sim.errors import ScenarioError
 from planner import ENV_DEFAULT, ConfigError, Limits, PlannerConfig, visibility_from_dict
-
-
-class ScenarioError(ValueError):
-    """A scenario file or document is malformed; the message names the field."""
 
 
 @dataclass(frozen=True, slots=True)

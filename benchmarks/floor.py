@@ -1,10 +1,10 @@
 """The transports' floor: an echo server on the service's own stack, with no service behind it.
 
-`python -m clients.bench_floor --port P --zenoh-listen tcp/127.0.0.1:Q --tcp-port T --body FILE`
+`python -m benchmarks.floor --port P --zenoh-listen tcp/127.0.0.1:Q --tcp-port T --body FILE`
 serves FILE's bytes (a PLAN document) to every `POST /v1/plan` (a bare ASGI app on uvicorn, with
 the service's HTTP parser and event loop), to every query on `hopeplan/v1/plan` (a Zenoh peer
 configured as the service's) and to every framed message on a plain TCP socket (no library:
-what the kernel and the machine cost), until SIGTERM. `clients.bench_transport` measures it
+what the kernel and the machine cost), until SIGTERM. `benchmarks.transport` measures it
 after the same idle gap as a plan, so that the service's overhead is read against what the
 machine and the libraries cost by themselves, in the same run.
 """

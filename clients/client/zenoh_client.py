@@ -4,7 +4,7 @@
         plan = client.plan({"t": 0.0, "ego": {"p": 0.0, "v": 14.0}})
 
 Peer mode, multicast scouting off, connecting explicitly to the service's endpoint. Error
-replies raise `clients.rest.ServiceError` with the same `status`/`field` as over REST.
+replies raise `clients.client.errors.ServiceError` with the same `status`/`field` as over REST.
 """
 
 from __future__ import annotations
@@ -23,14 +23,13 @@ from typing import Any
 import orjson
 import zenoh
 
-from clients.rest import SERVICE_DEADLINE, ServiceError, ServiceTransport, _encode
+from clients.client.errors import ServiceError
+from clients.client.wire import SERVICE_DEADLINE, Doc, encode
 
-__all__ = ["PlanStream", "Subscription", "ZenohClient", "ZenohTransport", "open_peer",
-           "wait_alive"]
+__all__ = ["PlanStream", "Subscription", "ZenohClient", "open_peer", "wait_alive"]
 
 log = logging.getLogger("hopeplan.zenoh_client")
 
-Doc = dict[str, Any]
 JSON = zenoh.Encoding.APPLICATION_JSON
 _KEY_SYNTAX = set("/*$?#")  # what would make a session id address other keys than its own
 
@@ -188,7 +187,7 @@ class ZenohClient:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:
             body["deadline_ms"] = deadline_ms
-        return self.plan_raw(_encode(body))
+        return self.plan_raw(encode(body))
 
     def plan_raw(self, payload: bytes) -> Doc:
         return _first(lambda: self._plan_querier.get(payload=payload, encoding=JSON),
@@ -209,11 +208,11 @@ class ZenohClient:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:
             body["deadline_ms"] = deadline_ms
-        return self.request(self._session_key(session_id or uuid.uuid4().hex), _encode(body))
+        return self.request(self._session_key(session_id or uuid.uuid4().hex), encode(body))
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
         """One OBS → one PLAN (the queryable on the session's plan key)."""
-        return self.request(self._session_key(session_id, "/plan"), _encode(observation))
+        return self.request(self._session_key(session_id, "/plan"), encode(observation))
 
     def session(self, session_id: str) -> Doc:
         return self.request(self._session_key(session_id))
@@ -231,7 +230,7 @@ class ZenohClient:
 
     def publish_observation(self, session_id: str, observation: Doc) -> None:
         """Publish OBS; the PLAN follows on the session's plan key (see `subscribe_plans`)."""
-        self.zenoh.put(self._session_key(session_id, "/observation"), _encode(observation),
+        self.zenoh.put(self._session_key(session_id, "/observation"), encode(observation),
                        encoding=JSON)
 
     def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]
@@ -268,12 +267,3 @@ def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:
         raise ServiceError.from_body(int(doc.get("status", 500)) if isinstance(doc, dict)
                                      else 500, doc)
     raise ServiceError(504, f"{selector}: no reply within {timeout} s", "zenoh")
-
-
-class ZenohTransport(ServiceTransport):
-    """The simulator's transport over Zenoh queries (lock-step unless `deadline_ms` is
-    given)."""
-
-    def __init__(self, connect_endpoint: str, prefix: str = "hopeplan",
-                 timeout: float = 10.0, deadline_ms: float | str | None = None) -> None:
-        super().__init__(ZenohClient(connect_endpoint, prefix, timeout), deadline_ms)

@@ -10,7 +10,8 @@ from collections.abc import Iterator
 import pytest
 import trustme
 
-from clients.rest import RestClient, ServiceError
+from clients.client.errors import ServiceError
+from clients.client.rest import RestClient
 
 
 class OneShotServer:

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from clients.rest import ServiceError, free_port
-from clients.zenoh_client import ZenohClient
+from clients.client.errors import ServiceError
+from clients.client.zenoh_client import ZenohClient
+from clients.testing import free_port
 
 
 @pytest.mark.parametrize("call", ["plan", "request"])

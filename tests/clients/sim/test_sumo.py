@@ -12,16 +12,16 @@ from typing import Any
 
 import pytest
 
-from clients.audit import KINEMATIC_TOL, kinematic_error
-from clients.rest import RestTransport, RunningService, start_service
-from clients.sumo import SCENARIOS, run_sumo, scenario_files
-from clients.sweep import check_trace
-from clients.zenoh_client import ZenohTransport
+from clients.client.transport import RestTransport, ZenohTransport
+from clients.sim.audit import KINEMATIC_TOL, kinematic_error
+from clients.sim.sumo import SCENARIOS, run_sumo, scenario_files
+from clients.sim.sweep import check_trace
+from clients.testing import RunningService, start_service
 
 pytest.importorskip("libsumo", reason="the SUMO bridge needs the 'sumo' extra")
 
 NAMES = ("crest", "traffic", "merge")
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 _RUNS: dict[tuple[str, str], dict[str, Any]] = {}
@@ -117,8 +117,8 @@ def test_a_user_drives_their_own_sumo_ego_in_ten_lines():
     """The module docstring's example, as a user would write it."""
     import libsumo as traci
 
-    from clients.sumo import SumoEgo, sumo_binary
-    from clients.transport import InprocTransport
+    from clients.sim.sumo import SumoEgo, sumo_binary
+    from clients.sim.transport import InprocTransport
 
     cfg, _ = scenario_files("crest")
     traci.start([sumo_binary(), "-c", str(cfg), "--no-step-log", "true"])

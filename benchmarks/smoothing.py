@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from clients.scenario import load_scenario
-from clients.simulator import simulate
-from clients.transport import observation_from_dict
+from clients.sim.scenario import load_scenario
+from clients.sim.simulator import simulate
+from clients.sim.transport import observation_from_dict
 from planner import Planner, PlannerConfig, Trajectory, visibility_from_dict
 from planner.planners import output_times
 

@@ -3,7 +3,7 @@
 - REST round trip minus plan time (p50/p99; target p50 ≤ 2 ms);
 - Zenoh query round trip minus plan time (p50/p99; target p50 ≤ 1 ms);
 - the floor in the same run: the same clients against an echo server on the same stack
-  (`clients.bench_floor`) that answers the same PLAN at once, after an idle gap of the plan's
+  (`benchmarks.floor`) that answers the same PLAN at once, after an idle gap of the plan's
   length, and the service's overhead as a multiple of it; and a plain TCP echo of the same
   bytes, what the machine costs without the libraries;
 - what planning does to the transports: `/healthz` latency while plans run, with planning
@@ -11,7 +11,7 @@
 - concurrent sessions served at 5 Hz over Zenoh with p99 latency ≤ 100 ms, at the default
   configuration and at a light one (which shows what the transport itself sustains).
 
-All on loopback, each against a service started for it. `python -m clients.bench_transport
+All on loopback, each against a service started for it. `python -m benchmarks.transport
 [--quick]`.
 """
 
@@ -35,9 +35,10 @@ import httpx
 import numpy as np
 import orjson
 
-from clients.bench_floor import recv_frame, send_frame
-from clients.rest import RestClient, RunningService, free_port, start_service, wait_ready
-from clients.zenoh_client import ZenohClient
+from benchmarks.floor import recv_frame, send_frame
+from clients.client.rest import RestClient
+from clients.client.zenoh_client import ZenohClient
+from clients.testing import RunningService, free_port, start_service, wait_ready
 
 OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
                        "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
@@ -82,17 +83,18 @@ def idle_round_trips(call: Callable[[], Any], gap_ms: float, n: int) -> dict[str
 
 @contextlib.contextmanager
 def echo_server(body: bytes) -> Iterator[tuple[str, str, int]]:
-    """`clients.bench_floor` in a process of its own: `(url, zenoh endpoint, TCP port)`."""
+    """`benchmarks.floor` in a process of its own: `(url, zenoh endpoint, TCP port)`."""
     port, zport, tport = free_port(), free_port(), free_port()
     with tempfile.TemporaryDirectory() as tmp:
         path, log_path = Path(tmp) / "plan.json", Path(tmp) / "echo.log"
         path.write_bytes(body)
         endpoint = f"tcp/127.0.0.1:{zport}"
-        cmd = [sys.executable, "-m", "clients.bench_floor", "--port", str(port),
+        cmd = [sys.executable, "-m", "benchmarks.floor", "--port", str(port),
                "--zenoh-listen", endpoint, "--tcp-port", str(tport), "--body", str(path)]
         with log_path.open("wb") as log:
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL)
+                                    stdin=subprocess.DEVNULL,
+                                    cwd=Path(__file__).resolve().parents[1])
         echo = RunningService(f"http://127.0.0.1:{port}", endpoint, "hopeplan", proc, cmd,
                               log_path)
         try:
@@ -155,8 +157,8 @@ def closed_loop_states() -> list[dict[str, Any]]:
     """The observations of the contingency planner's closed loop on `crest-free`, in order:
     realistic load (an ego that drove as planned), unlike made-up states whose trees die at
     once and plan in a fraction of the time."""
-    from clients.scenario import load_scenario
-    from clients.simulator import simulate
+    from clients.sim.scenario import load_scenario
+    from clients.sim.simulator import simulate
 
     trace = simulate(load_scenario("crest-free"), "contingency", record_observations=True)
     return [c["observation"] for c in trace["cycles"]]

@@ -25,8 +25,3 @@ class ServiceError(Exception):
         if isinstance(body, dict):
             return cls(status, str(body.get("detail", body)), str(body.get("field", "")), body)
         return cls(status, str(body), "", body)
-
-
-class SumoError(RuntimeError):
-    """SUMO cannot be driven as asked (no such scenario, the ego never departs, a step length
-    that does not divide the planning cycle, a step method that is not ballistic)."""

@@ -3,7 +3,7 @@
 Observations are cut by the visibility model (`x ≤ fov_end(p_ego)` is seen). At every step
 the ego is first moved to where the plan it follows has brought it by then (its sample at that
 time), and only then observed; so the next plan starts from the previous plan's state at
-`t0 + t_p`, and no step is lost at a replan (`clients.audit.kinematic_error` checks this).
+`t0 + t_p`, and no step is lost at a replan (`clients.sim.audit.kinematic_error` checks this).
 Other vehicles follow their piecewise-constant acceleration commands, clipped to the world's
 own limits (the scenario's `environment`, never the planner's assumptions), velocity kept in
 `[0, v_max]`. The run stops at a collision: contact, the ego's front past another's rear (the
@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from clients.scenario import Scenario, VehicleSpec, assumption_notes, limits_dict
-from clients.transport import InprocTransport, Transport
+from clients.sim.scenario import Scenario, VehicleSpec, assumption_notes, limits_dict
+from clients.sim.transport import InprocTransport, Transport
 from planner import Limits, PlannerConfig, visibility_from_dict
 
 

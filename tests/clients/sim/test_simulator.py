@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clients.audit import KINEMATIC_TOL, kinematic_error
-from clients.scenario import load_scenario, scenario_from_dict
-from clients.simulator import advance, simulate
-from clients.transport import observation_from_dict
+from clients.sim.audit import KINEMATIC_TOL, kinematic_error
+from clients.sim.scenario import load_scenario, scenario_from_dict
+from clients.sim.simulator import advance, simulate
+from clients.sim.transport import observation_from_dict
 from planner import ConfigError
 
 

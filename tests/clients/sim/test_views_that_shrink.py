@@ -15,11 +15,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from clients.audit import audit_trace
-from clients.scenario import ScenarioError, load_scenario, scenario_from_dict
-from clients.simulator import Traffic, simulate
-from clients.sweep import FAMILIES, check_trace
-from clients.transport import InprocSession, InprocTransport, observation_from_dict
+from clients.sim.audit import audit_trace
+from clients.sim.scenario import ScenarioError, load_scenario, scenario_from_dict
+from clients.sim.simulator import Traffic, simulate
+from clients.sim.sweep import FAMILIES, check_trace
+from clients.sim.transport import InprocSession, InprocTransport, observation_from_dict
 from planner import Belief, Planner, PlannerConfig, PlanningSession, visibility_from_dict
 from planner.tracker import POSITION_SLACK
 

@@ -7,18 +7,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from clients.audit import audit_trace
-from clients.plots import figure
-from clients.scenario import load_scenario
-from clients.simulator import finite_json, simulate
+from clients.sim.audit import audit_trace
+from clients.sim.plots import figure
+from clients.sim.scenario import load_scenario
+from clients.sim.simulator import finite_json, simulate
+from clients.sim.summary import HEADER, summary_line
 
 SCENARIOS = ("crest-free", "crest-hidden")
 PLANNERS = ("hope_only", "safety_filter", "contingency")
 
 
 def compare(out: Path, smoothing: bool = True) -> dict[str, dict[str, dict[str, Any]]]:
-    from clients.cli import HEADER, summary_line
-
     out.mkdir(parents=True, exist_ok=True)
     traces: dict[str, dict[str, dict[str, Any]]] = {}
     rows = []

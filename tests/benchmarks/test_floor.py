@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import socket
 
-from clients.bench_floor import recv_frame, send_frame
-from clients.bench_transport import OBS, echo_server
-from clients.rest import RestClient
-from clients.zenoh_client import ZenohClient
+from benchmarks.floor import recv_frame, send_frame
+from benchmarks.transport import OBS, echo_server
+from clients.client.rest import RestClient
+from clients.client.zenoh_client import ZenohClient
 
 
 def test_echo_server_answers_every_transport_with_the_given_bytes():

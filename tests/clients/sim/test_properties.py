@@ -1,7 +1,7 @@
 """Safety over randomized closed loops within the model's assumptions (hypothesis).
 
-Every run: no collision, and braking now is safe at every cycle start (clients.audit). The
-larger sweep is `python -m clients.sweep --runs 2000` (`make sweep`).
+Every run: no collision, and braking now is safe at every cycle start (clients.sim.audit). The
+larger sweep is `python -m clients.sim.sweep --runs 2000` (`make sweep`).
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from clients.sweep import Hidden, Lead, build_scenario, check_run
+from clients.sim.sweep import Hidden, Lead, build_scenario, check_run
 
 hidden_st = st.builds(Hidden, beyond=st.floats(0, 60), v=st.one_of(st.just(0.0), st.floats(0, 4)),
                       t_stop=st.floats(0, 8))

@@ -1,8 +1,8 @@
 """The SUMO bridge: a SUMO vehicle driven by the planner, lock-step with SUMO's clock.
 
     import libsumo as traci                      # or: import traci (a SUMO of its own)
-    from clients.sumo import SumoEgo
-    from clients.transport import InprocTransport
+    from clients.sim.sumo import SumoEgo
+    from clients.sim.transport import InprocTransport
 
     traci.start(["sumo", "-c", "my.sumocfg"])
     ego = SumoEgo(traci, "ego", visibility={"kind": "range", "r": 40}, transport=InprocTransport())
@@ -50,10 +50,10 @@ from typing import Any
 
 import numpy as np
 
-from clients.errors import SumoError
-from clients.scenario import limits_dict
-from clients.simulator import plan_state, summarize
-from clients.transport import InprocTransport, Session, Transport
+from clients.sim.errors import SumoError
+from clients.sim.scenario import limits_dict
+from clients.sim.simulator import plan_state, summarize
+from clients.sim.transport import InprocTransport, Session, Transport
 from planner import PlannerConfig, visibility_from_dict
 
 SCENARIOS = Path(__file__).resolve().parent / "sumo_scenarios"

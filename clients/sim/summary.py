@@ -1,0 +1,30 @@
+"""The one-line summary of a closed loop's trace, as `hopeplan simulate`, `sumo` and
+`compare` print it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def summary_line(trace: dict[str, Any]) -> str:
+    s = trace["summary"]
+    gap = "-" if s["min_gap"] is None else f"{s['min_gap']:.2f}"
+    return (f"{trace['scenario']:<14} {trace['planner']:<14} "
+            f"{'yes' if s['collision'] else 'no':<9} {gap:>7} {s['min_a']:>6.2f} "
+            f"{s['jerk_cost']:>9.1f} {s['interventions']:>5} {s['fallbacks']:>5} "
+            f"{s['mean_v']:>6.2f} {s['plan_ms_p50']:>7.2f}")
+
+
+def notes(trace: dict[str, Any]) -> list[str]:
+    """What a reader of the summary must know besides it: where the planner's assumptions
+    differ from the world, and the kinds of warning its plans carried (with their first)."""
+    out = [f"note: {n}" for n in trace["summary"].get("assumptions", [])]
+    for code in trace["summary"].get("warnings", []):
+        first = next(w for c in trace["cycles"] for w in c["warnings"] if w["code"] == code)
+        count = sum(w["code"] == code for c in trace["cycles"] for w in c["warnings"])
+        out.append(f"warning: {code} in {count} plan(s), first: {first['message']}")
+    return out
+
+
+HEADER = (f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
+          f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}")
