@@ -69,6 +69,12 @@ def json_arg(flag: str, text: str) -> Any:
                             ) from None
 
 
+def _deadline_needs_a_service(args: argparse.Namespace) -> None:
+    if args.deadline_ms is not None and args.transport == "inproc":
+        raise ScenarioError("--deadline-ms: only with --transport rest or zenoh (in process the "
+                            "simulator waits for every plan)")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from clients.sim.simulator import simulate
 
@@ -77,6 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.zenoh_connect and args.transport != "zenoh":
         raise ScenarioError("--zenoh-connect: only with --transport zenoh")
 
+    _deadline_needs_a_service(args)
     scenario = load_scenario(args.scenario)
     told = None
     if args.planner_visibility:
@@ -111,11 +118,14 @@ def cmd_sumo(args: argparse.Namespace) -> int:
         raise ScenarioError("--visibility: is required for a SUMO configuration of your own "
                             "(e.g. '{\"kind\": \"range\", \"r\": 50}')")
     visibility = json_arg("--visibility", args.visibility or str(shipped_vis))
-    visibility_from_dict(visibility)
+    if visibility_from_dict(visibility).kind == "observed":
+        raise ScenarioError("--visibility: must model the world's view (crest, range or "
+                            "table); 'observed' is for --planner-visibility")
     told = json_arg("--planner-visibility", args.planner_visibility) \
         if args.planner_visibility else None
     config = json_arg("--config", args.planner_config) if args.planner_config else {}
     args.transport = {"inprocess": "inproc"}.get(args.transport, args.transport)
+    _deadline_needs_a_service(args)
     with _transport(args) as transport:
         trace = sumo.run_sumo(cfg, args.ego, visibility, transport, args.planner, config,
                               smoothing=not args.no_smoothing, until=args.until,
@@ -128,6 +138,9 @@ def cmd_sumo(args: argparse.Namespace) -> int:
     s = trace["summary"]["sumo"]
     print(f"SUMO: {s['collisions']} collisions involving {args.ego}, {s['teleports']} "
           f"teleports, {s['arrived']} arrived")
+    if not s.get("counts_collisions", True):
+        print("note: the SUMO configuration's collision.action is 'none': SUMO counts no "
+              "collisions (use 'warn')")
     for line in notes(trace):
         print(line)
     if args.out:

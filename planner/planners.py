@@ -215,6 +215,9 @@ class Planner:
                                 f"contact with vehicles[{', '.join(obs.contacts)}]", t_start)
             plan.tracked, plan.warnings, plan.visibility = tracked, tuple(notes), view
             plan.ignored = obs.ignored
+            if self._smoother is not None:
+                plan.smoothing = not_applied(SmoothingStatus.SKIPPED, "nothing to smooth: "
+                                                                      "contact")
             return plan
         checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
         result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, vis, checks)

@@ -84,7 +84,8 @@ def from_validation(errors: list[Any]) -> InvalidInput:
         if err.get("type") in ("visibility_kind", "union_tag_invalid", "union_tag_not_found"):
             loc.append("kind")
         field = ".".join(loc) or "body"
-        out.append({"field": field, "message": str(err.get("msg", "is invalid"))})
+        message = str(err.get("msg", "is invalid")).removeprefix("Value error, ")
+        out.append({"field": field, "message": message})
     if not out:
         out = [{"field": "body", "message": "is invalid"}]
     return InvalidInput(out[0]["field"], out[0]["message"], out)

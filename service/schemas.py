@@ -13,7 +13,15 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, create_model
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    create_model,
+)
 
 from planner import Limits, PlannerConfig
 from planner.config import MAX_BINS, MAX_LEVELS, MAX_SAMPLES
@@ -129,7 +137,18 @@ LENGTH_MAX = 100.0  # [m]
 
 Position = Annotated[float, Field(ge=-POSITION, le=POSITION)]
 Speed = Annotated[float, Field(ge=0.0, le=SPEED_MAX)]
-LaneId = Annotated[str, Field(min_length=1, max_length=128)] | int
+def _lane_id(value: Any) -> str:
+    """A lane id as text: a string of 1 to 128 characters, or an integer (`2` and `"2"` are one
+    lane); one error, naming the field, for anything else."""
+    if isinstance(value, bool) or not isinstance(value, str | int):
+        raise ValueError("must be a lane id (a string or an integer)")
+    text = str(value)
+    if not 1 <= len(text) <= 128:
+        raise ValueError("must be a lane id of 1 to 128 characters")
+    return text
+
+
+LaneId = Annotated[str, BeforeValidator(_lane_id)]
 Length = Annotated[float, Field(ge=0.0, le=LENGTH_MAX)]
 
 

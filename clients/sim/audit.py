@@ -93,13 +93,17 @@ def kinematic_error(trace: dict[str, Any]) -> float:
     accelerations at its two ends imply, `(v_k + v_k+1) dt / 2 + (a_k - a_k+1) dt² / 12` (exact
     for a cubic `p`; a jump of the acceleration by `Δa` at a sample adds up to `Δa dt² / 3`).
 
-    A trace whose ego stands still for a step while its speed says it moves, or jumps, shows
-    here: this is the check that the simulator (or a bridge) follows the plans it reports.
+    A trace whose `acceleration` is `"step"` (a SUMO run: the acceleration SUMO applied over
+    each step) moves `(v_k + v_k+1) dt / 2` a step exactly. A trace whose ego stands still for a
+    step while its speed says it moves, or jumps, shows here: this is the check that the
+    simulator (or a bridge) follows the plans it reports.
     """
     ego = trace["ego"]
     t, p, v, a = (np.asarray(ego[k], dtype=float) for k in ("t", "p", "v", "a"))
     if t.size < 2:
         return 0.0
     dt = np.diff(t)
-    implied = 0.5 * (v[:-1] + v[1:]) * dt + (a[:-1] - a[1:]) * dt * dt / 12.0
+    implied = 0.5 * (v[:-1] + v[1:]) * dt
+    if trace.get("acceleration", "sample") == "sample":  # else constant over each step
+        implied += (a[:-1] - a[1:]) * dt * dt / 12.0
     return float(np.max(np.abs(np.diff(p) - implied)))

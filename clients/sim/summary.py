@@ -6,13 +6,17 @@ from __future__ import annotations
 from typing import Any
 
 
+def _num(x: float | None, width: int, digits: int) -> str:
+    return f"{'-':>{width}}" if x is None else f"{x:>{width}.{digits}f}"
+
+
 def summary_line(trace: dict[str, Any]) -> str:
+    """One row under HEADER; a figure that a run has none of (no vehicle, no plan) is `-`."""
     s = trace["summary"]
-    gap = "-" if s["min_gap"] is None else f"{s['min_gap']:.2f}"
     return (f"{trace['scenario']:<14} {trace['planner']:<14} "
-            f"{'yes' if s['collision'] else 'no':<9} {gap:>7} {s['min_a']:>6.2f} "
-            f"{s['jerk_cost']:>9.1f} {s['interventions']:>5} {s['fallbacks']:>5} "
-            f"{s['mean_v']:>6.2f} {s['plan_ms_p50']:>7.2f}")
+            f"{'yes' if s['collision'] else 'no':<9} {_num(s['min_gap'], 7, 2)} "
+            f"{_num(s['min_a'], 6, 2)} {_num(s['jerk_cost'], 9, 1)} {s['interventions']:>5} "
+            f"{s['fallbacks']:>5} {_num(s['mean_v'], 6, 2)} {_num(s['plan_ms_p50'], 7, 2)}")
 
 
 def notes(trace: dict[str, Any]) -> list[str]:

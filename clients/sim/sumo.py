@@ -13,24 +13,32 @@
 
 How SUMO's world becomes the planner's (one lane, positions along the ego's route):
 
-- **Positions** are metres along the ego's route from its front at departure. The ego's front is
-  its odometer (`vehicle.getDistance`, 0 at departure). Another vehicle's rear is the ego's front
-  plus the driving distance along the ego's route to that vehicle's front
-  (`getDrivingDistance`; SUMO's lane position is the front bumper) less its length. Vehicles on
-  edges off the ego's route, on internal junction lanes, or behind the ego on its route have no
-  such position; they are left out, and the trace holds `null` for them.
-- **Lanes**: the ego's lane is its current lane and the lanes it continues on (`getBestLanes`).
-  A vehicle on one of those is in the ego's lane; one on the ego's edge in another lane is sent
-  with its lane id, and the planner lists it as ignored.
+- **Lanes**: with lane changes off, the ego drives through a fixed sequence of lanes: its
+  current lane, the lanes it continues on (`getBestLanes`) and the internal lanes of the
+  junctions between them (`lane.getLinks`: each connection's `via`). A vehicle on one of those
+  is in the ego's lane and is sent with the ego's lane id; one beside or behind the ego on its
+  edge is sent with its own, and the planner lists it as ignored; any other (another road,
+  crossing a junction) is left out. An ego whose lane sequence ends before its route does is
+  refused: without lane changes it would drive to the lane's end.
+- **Positions** are metres along that lane sequence from the ego's front at departure. The
+  ego's front is its odometer (`vehicle.getDistance`, 0 at departure); another vehicle's rear
+  is the ego's front plus the lengths of the lanes between them (junctions' internal lanes
+  included: SUMO's own driving distance measures a junction along another connection's
+  length) plus its lane position (the front bumper) less its length. The trace holds `null`
+  for a vehicle while it is not ahead in the ego's lane.
 - **The view**: `fov_end` comes from the visibility model at the ego's route position (never
   behind the ego); a vehicle is seen iff its rear is at or before it.
 - **Entries**: where another edge joins the ego's route at a junction, a vehicle may enter the
-  lane at any time; those junctions are the session's entry points.
+  lane at any time: the start of each such junction on the ego's lanes is an entry point.
+- **Limits**: the planner's `ego_limits` and `v_des` are kept within what the vehicle and its
+  road allow (the vType's maxSpeed, accel and decel; the lowest speed limit of the lanes
+  ahead), unless its configuration says otherwise; the trace's `summary.assumptions` says what
+  was changed.
 - **Control**: at its departure the bridge takes the ego over (speed mode 0, lane-change mode
   0: SUMO's own car-following and lane changes off) and every step sets its speed to the plan's
   at the end of the step (`setSpeed(v_plan(t + dt))`). With SUMO's ballistic update
-  (`--step-method.ballistic`, required) the ego then moves `dt (v_t + v_t+dt) / 2` a step,
-  within `(a_t - a_t+dt) dt² / 12` of the plan.
+  (`--step-method.ballistic`, required) the ego then moves `dt (v_t + v_t+dt) / 2` a step; the
+  trace's `a` is the acceleration SUMO applied over each step (`"acceleration": "step"`).
 - **Clock**: it plans every `t_p` of simulation time from its departure (SUMO's step length must
   divide it), from the ego's state then (its acceleration the plan's at that time); SUMO waits
   for the plan, so the sessions have no deadline unless the transport was given one.
@@ -42,6 +50,7 @@ breach of SUMO's own minGap), `teleports` and `arrived` vehicles.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import sys
 from collections.abc import Callable
@@ -57,8 +66,8 @@ from clients.sim.transport import InprocTransport, Session, Transport
 from planner import PlannerConfig, visibility_from_dict
 
 SCENARIOS = Path(__file__).resolve().parent / "sumo_scenarios"
-INVALID = -1e9  # SUMO's driving distance to a place off the route is -2**30
 MAX_SENT = 64  # vehicles an observation carries (the service's limit)
+LOOKAHEAD = 2900.0  # [m] SUMO's best lanes look about 3 km ahead
 
 
 class SumoEgo:
@@ -96,9 +105,14 @@ class SumoEgo:
         self.rows: dict[str, list[float]] = {k: [] for k in ("t", "p", "v", "a", "fov_end")}
         self.vehicles: dict[str, dict[str, list[Any]]] = {}
         self.cycles: list[dict[str, Any]] = []
-        self.sumo = {"collisions": 0, "teleports": 0, "arrived": 0}
+        self.sumo: dict[str, Any] = {"collisions": 0, "teleports": 0, "arrived": 0}
+        with contextlib.suppress(Exception):  # SUMO < 1.19 cannot tell
+            if str(traci.simulation.getOption("collision.action")).lower() == "none":
+                self.sumo["counts_collisions"] = False
         self.collision_t: float | None = None
         self.entries: tuple[float, ...] = ()
+        self._starts: dict[str, dict[str, float]] = {}
+        self.notes: list[str] = []
 
     # One step --------------------------------------------------------------------------------
 
@@ -109,6 +123,9 @@ class SumoEgo:
         traci = self.traci
         t = float(traci.simulation.getTime())
         if self.until is not None and t >= self.until - 1e-9:  # SUMO's end, or `until`
+            if self.session is None:
+                raise SumoError(f"vehicle {self.ego!r} did not depart before the run ended "
+                                f"(t = {t:g} s): is it in the routes, and departing in time?")
             self._finish()
             return
         present = self.ego in traci.vehicle.getIDList()
@@ -122,7 +139,7 @@ class SumoEgo:
         traci.simulationStep()
         self._count()
         if self.session is None and traci.simulation.getMinExpectedNumber() == 0:
-            raise SumoError(f"vehicle {self.ego!r} never departed")
+            raise SumoError(f"vehicle {self.ego!r} never departed: is it in the routes?")
         if self.collision_t is not None or traci.simulation.getMinExpectedNumber() == 0:
             self._finish()
 
@@ -130,9 +147,23 @@ class SumoEgo:
         traci = self.traci
         traci.vehicle.setSpeedMode(self.ego, 0)
         traci.vehicle.setLaneChangeMode(self.ego, 0)
+        self._check_lane()
         self.entries = self._entries()
+        self.config, self.notes = vehicle_limits(self.config, self._vehicle())
+        self.cfg = PlannerConfig.from_dict(self.config)
         self.session = self.transport.open_session(self.planner, self.config, self.told,
                                                    self.smoothing, self.entries)
+
+    def _vehicle(self) -> dict[str, float]:
+        """What SUMO says the ego and its road allow: its maxSpeed, accel and decel, and the
+        lowest speed limit of the lanes ahead of it."""
+        traci, ego = self.traci, self.ego
+        lanes = [ln for ln in self._lane_starts(traci.vehicle.getLaneID(ego))
+                 if not ln.startswith(":")]
+        return {"max_speed": float(traci.vehicle.getMaxSpeed(ego)),
+                "accel": float(traci.vehicle.getAccel(ego)),
+                "decel": float(traci.vehicle.getDecel(ego)),
+                "road_speed": min(float(traci.lane.getMaxSpeed(ln)) for ln in lanes)}
 
     def _control(self, t: float) -> None:
         traci, ego = self.traci, self.ego
@@ -180,62 +211,115 @@ class SumoEgo:
     def _others(self, p: float, fov: float
                 ) -> tuple[list[dict[str, Any]], dict[str, tuple[float, float]]]:
         """The seen vehicles (an OBS's `vehicles`: ahead in the ego's lane up to the view's
-        end, and beside or behind it on its edge, which the planner lists as ignored) and
-        every vehicle ahead in the ego's lane (rear, speed)."""
+        end, sent with the ego's lane; beside or behind it on its edge, with their own, which
+        the planner lists as ignored) and every vehicle ahead in the ego's lane (rear, speed)."""
         traci, ego = self.traci, self.ego
         lane = traci.vehicle.getLaneID(ego)
         edge = traci.vehicle.getRoadID(ego)
-        path = self._lane_path(lane)
         ego_pos = float(traci.vehicle.getLanePosition(ego))
+        starts = self._lane_starts(lane)  # lane -> route distance of its start from the ego's
         seen, ahead = [], {}
         for vid in traci.vehicle.getIDList():
             if vid == ego:
                 continue
             vlane = traci.vehicle.getLaneID(vid)
-            if vlane.startswith(":"):
-                continue  # on a junction's internal lane: no usable position
             length = float(traci.vehicle.getLength(vid))
             front_pos = float(traci.vehicle.getLanePosition(vid))
             speed = float(traci.vehicle.getSpeed(vid))
-            d = float(traci.vehicle.getDrivingDistance(ego, traci.vehicle.getRoadID(vid),
-                                                       front_pos)) if vlane in path else INVALID
-            if d > INVALID:  # ahead on the ego's route, in its lane
-                rear = p + d - length
+            if vlane in starts:  # on the lanes the ego drives through, junctions included
+                rear = p + starts[vlane] - ego_pos + front_pos - length
+                sent_lane = lane
                 if rear >= p:
                     ahead[vid] = (rear, speed)
             elif traci.vehicle.getRoadID(vid) == edge:  # beside or behind, on the ego's edge
-                rear = p + front_pos - ego_pos - length
+                rear, sent_lane = p + front_pos - ego_pos - length, vlane
             else:
-                continue
+                continue  # elsewhere (another road, crossing a junction): not in one lane
             if rear <= fov:
-                seen.append({"id": vid, "p": rear, "v": speed, "lane": vlane, "length": length})
+                seen.append({"id": vid, "p": rear, "v": speed, "lane": sent_lane,
+                             "length": length})
         # At most what an OBS may hold: those ahead in the lane first, then the nearest others.
         seen.sort(key=lambda o: (o["id"] not in ahead, abs(o["p"] - p)))
         return seen[:MAX_SENT], ahead
 
-    def _lane_path(self, lane: str) -> set[str]:
-        """The ego's lane and the lanes it continues on."""
-        path = {lane}
-        for best in self.traci.vehicle.getBestLanes(self.ego):
-            if best[0] == lane:
-                path.update(best[5])
-        return path
+    def _lane_starts(self, lane: str) -> dict[str, float]:
+        """The lanes the ego drives through from `lane` on — its normal lanes (its best lanes'
+        continuation) and the internal lanes of the junctions between them — each with the
+        distance of its start from `lane`'s start, along those very lanes (SUMO's driving
+        distance measures a junction along another connection's length). Cached per lane:
+        with lane changes off the sequence is fixed."""
+        if lane in self._starts:
+            return self._starts[lane]
+        traci = self.traci
+        seq = [lane]
+        cur = lane
+        while cur.startswith(":") and len(seq) < 16:  # out of the junction the ego is in
+            links = traci.lane.getLinks(cur)
+            if not links:
+                break
+            cur = links[0][4] or links[0][0]
+            seq.append(cur)
+        normal = next((list(best[5]) for best in traci.vehicle.getBestLanes(self.ego)
+                       if best[0] == cur), [cur])
+        for nxt in normal[normal.index(cur) + 1 if cur in normal else 1:]:
+            seq += [*self._via(seq[-1], nxt), nxt]
+        starts, d = {}, 0.0
+        for item in seq:
+            starts.setdefault(item, d)
+            d += float(traci.lane.getLength(item))
+        self._starts[lane] = starts
+        return starts
+
+    def _via(self, lane: str, to: str) -> list[str]:
+        """The internal lanes from the end of `lane` to the start of `to`."""
+        out: list[str] = []
+        cur = lane
+        while len(out) < 16:
+            link = next((ln for ln in self.traci.lane.getLinks(cur) if ln[0] == to), None)
+            if link is None and cur.startswith(":"):
+                link = self.traci.lane.getLinks(cur)[0] if self.traci.lane.getLinks(cur) \
+                    else None
+            if link is None or not link[4] or link[4] == to:
+                return out
+            out.append(link[4])
+            cur = link[4]
+        return out
 
     def _entries(self) -> tuple[float, ...]:
-        """Route positions where another edge joins the ego's route at a junction."""
+        """Route positions where another edge joins the ego's route at a junction: the start
+        of the junction on the ego's lanes."""
         traci, ego = self.traci, self.ego
+        lane = traci.vehicle.getLaneID(ego)
+        starts = self._lane_starts(lane)
+        p0 = float(traci.vehicle.getDistance(ego)) - float(traci.vehicle.getLanePosition(ego))
         route = list(traci.vehicle.getRoute(ego))
-        p0 = float(traci.vehicle.getDistance(ego))
         out = []
         for prev, edge in itertools.pairwise(route):
             junction = traci.edge.getFromJunction(edge)
             others = [e for e in traci.junction.getIncomingEdges(junction)
                       if e != prev and not e.startswith(":")]
-            if others:
-                d = float(traci.vehicle.getDrivingDistance(ego, edge, 0.0))
-                if d > INVALID:
-                    out.append(p0 + d)
+            end_of_prev = [starts[ln] + float(traci.lane.getLength(ln)) for ln in starts
+                           if not ln.startswith(":") and traci.lane.getEdgeID(ln) == prev]
+            if others and end_of_prev:
+                out.append(p0 + end_of_prev[0])
         return tuple(out)
+
+    def _check_lane(self) -> None:
+        """With lane changes off the ego stays in its lane: that lane must continue on its
+        route, or the ego would drive to its end."""
+        traci = self.traci
+        lane = traci.vehicle.getLaneID(self.ego)
+        last_edge = traci.vehicle.getRoute(self.ego)[-1]
+        for best in traci.vehicle.getBestLanes(self.ego):
+            if best[0] != lane:
+                continue
+            end = traci.lane.getEdgeID(best[5][-1]) if best[5] else ""
+            # SUMO looks ahead some 3 km: a sequence that long may end short of the route.
+            if not best[4] or (end != last_edge and best[1] < LOOKAHEAD):
+                raise SumoError(f"the lanes {self.ego!r} would follow from {lane!r} without "
+                                f"changing lanes end on {end!r}, before its route does (the "
+                                "bridge turns SUMO's lane changes off): let it depart on a "
+                                "lane that continues (departLane), or shorten its route")
 
     def _count(self) -> None:
         sim = self.traci.simulation
@@ -261,7 +345,7 @@ class SumoEgo:
         if rows["a"]:  # the last step's acceleration was never applied: hold the one before
             rows["a"][-1] = rows["a"][-2] if len(rows["a"]) > 1 else 0.0
         summary = summarize(rows, self.vehicles, self.cycles, self.dt, self.collision_t,
-                            assumptions=[])
+                            assumptions=list(self.notes))
         summary["sumo"] = dict(self.sumo)
         summary["entries"] = list(self.entries)
         a = np.asarray(rows["a"])
@@ -270,12 +354,40 @@ class SumoEgo:
             j[1:] = np.diff(a) / self.dt
         return {
             "scenario": self.name, "planner": self.planner, "smoothing": self.smoothing,
+            "acceleration": "step",  # `a` is what SUMO applied over each step (ballistic)
             "config": self.cfg.to_dict(), "environment": limits_dict(self.cfg.env_limits),
             "visibility": self.visibility.to_dict(),
             "planner_visibility": visibility_from_dict(self.told).to_dict(),
             "ego": {**rows, "j": j.tolist()}, "vehicles": self.vehicles, "cycles": self.cycles,
             "summary": summary,
         }
+
+
+def vehicle_limits(config: dict[str, Any], vehicle: dict[str, float]
+                   ) -> tuple[dict[str, Any], list[str]]:
+    """The planner's configuration within what the SUMO vehicle and its road allow: its speed
+    limit no higher than the vType's maxSpeed and the lowest speed limit of the lanes ahead,
+    its desired speed no higher than that, its accelerations within the vType's accel and
+    decel. Fields the configuration gives stay as given; what was changed is said."""
+    base = PlannerConfig.from_dict(config)
+    lim = base.ego_limits
+    given = config.get("ego_limits", {}) if isinstance(config.get("ego_limits"), dict) else {}
+    cap = min(vehicle["max_speed"], vehicle["road_speed"])
+    changes: dict[str, float] = {}
+    if "v_max" not in given and cap < lim.v_max:
+        changes["v_max"] = cap
+    if "a_max" not in given and 0.0 < vehicle["accel"] < lim.a_max:
+        changes["a_max"] = vehicle["accel"]
+    if "a_min" not in given and 0.0 < vehicle["decel"] < -lim.a_min:
+        changes["a_min"] = -vehicle["decel"]
+    notes = [f"ego_limits.{k} {getattr(lim, k):g} -> {v:g}: what the SUMO vehicle and its road "
+             "allow" for k, v in changes.items()]
+    out = {**config, "ego_limits": {**given, **changes}} if changes else dict(config)
+    v_max = changes.get("v_max", lim.v_max)
+    if "v_des" not in config and base.v_des > v_max:
+        out["v_des"] = v_max
+        notes.append(f"v_des {base.v_des:g} -> {v_max:g}: the speed limit")
+    return out, notes
 
 
 def sumo_binary() -> str:

@@ -22,6 +22,8 @@ pytest.importorskip("libsumo", reason="the SUMO bridge needs the 'sumo' extra")
 
 NAMES = ("crest", "traffic", "merge")
 ROOT = Path(__file__).resolve().parents[3]
+NETWORKS = Path(__file__).parent / "sumo"  # users' networks that found the bridge's defects
+RANGE_50 = {"kind": "range", "r": 50.0}
 
 
 _RUNS: dict[tuple[str, str], dict[str, Any]] = {}
@@ -107,7 +109,7 @@ def test_traffic_beside_and_behind_is_taken_and_left_out_and_the_ego_queues():
 def test_the_junction_is_an_entry_and_the_merging_car_is_followed():
     trace = run("merge")
     (entry,) = trace["summary"]["entries"]
-    assert 290.0 < entry < 300.0  # where the side road joins, on the ego's route
+    assert 280.0 < entry < 300.0  # where the junction begins on the ego's lane
     merger = trace["vehicles"]["merger"]
     assert merger["p"][0] is None and any(x is not None for x in merger["p"])
     assert not {w["code"] for c in trace["cycles"] for w in c["warnings"]}
@@ -150,6 +152,11 @@ def test_the_command_writes_the_trace_and_the_figure(tmp_path):
     (["sumo", "no-such-scenario"], "neither a shipped SUMO scenario"),
     (["sumo", str(SCENARIOS / "crest" / "crest.sumocfg")], "--visibility: is required"),
     (["sumo", "crest", "--visibility", '{"kind": "fog"}'], "visibility.kind"),
+    (["sumo", "crest", "--visibility", '{"kind": "observed"}'], "must model the world's view"),
+    (["sumo", "crest", "--deadline-ms", "50"], "--deadline-ms: only with --transport"),
+    (["sumo", "crest", "--ego", "nobody"], "did not depart before the run ended"),
+    (["sumo", str(NETWORKS / "dead-end" / "n.sumocfg"), "--visibility", json.dumps(RANGE_50)],
+     "before its route does"),
 ])
 def test_bad_sumo_input_is_one_line_naming_it(argv, needle):
     done = subprocess.run([sys.executable, "-m", "clients.cli", *argv], capture_output=True,
@@ -157,3 +164,84 @@ def test_bad_sumo_input_is_one_line_naming_it(argv, needle):
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], done.stderr
+
+
+# Networks of users' own: routes over several edges and through junctions ------------------
+
+
+def drive_against_sumos_leader(cfg: Path, hook: Any = None) -> tuple[dict[str, Any], list]:
+    """A closed loop of `cfg` in which, at every step, the bridge's vehicles ahead are held
+    against SUMO's own leader of the ego (`getLeader`: its gap plus the ego's minGap is the
+    distance from the ego's front to the leader's rear): `(trace, [(t, leader, bridge's
+    distance or None, SUMO's)])`."""
+    import libsumo as traci
+
+    from clients.sim.sumo import SumoEgo, sumo_binary
+
+    traci.start([sumo_binary(), "-c", str(cfg), "--no-step-log", "true", "--no-warnings",
+                 "true"])
+    checks = []
+    try:
+        ego = SumoEgo(traci, "ego", RANGE_50)
+        own = ego._others
+
+        def others(p: float, fov: float) -> Any:
+            seen, ahead = own(p, fov)
+            leader = traci.vehicle.getLeader("ego", 300.0)
+            if leader and leader[0]:
+                mine = ahead.get(leader[0])
+                checks.append((traci.simulation.getTime(), leader[0],
+                               None if mine is None else mine[0] - p,
+                               leader[1] + traci.vehicle.getMinGap("ego")))
+            return seen, ahead
+
+        ego._others = others  # type: ignore[method-assign]
+        while not ego.done:
+            if hook is not None:
+                hook(traci)
+            ego.step()
+        return ego.trace(), checks
+    finally:
+        traci.close()
+
+
+@pytest.mark.parametrize("network", ["later-edge", "junction", "left-turn"])
+def test_vehicles_ahead_across_edges_and_junctions_are_where_sumo_has_them(network):
+    """A car stopped on a later edge of the route, past a junction with a long internal lane,
+    behind a 3-lane left turn whose internal lanes differ in length: the bridge sees SUMO's
+    leader at every step, within 1 cm of SUMO's distance, and the ego stops behind it."""
+    trace, checks = drive_against_sumos_leader(NETWORKS / network / "n.sumocfg")
+    assert checks, "SUMO's ego never had a leader"
+    missed = [c for c in checks if c[2] is None]
+    assert missed == []
+    assert max(abs(mine - theirs) for _, _, mine, theirs in checks) < 0.01
+    assert_sound(trace)
+
+
+def test_a_car_stopped_inside_a_junction_is_seen_and_not_hit():
+    """A car that stops on the junction's internal lane the ego drives through."""
+    stopped = []
+
+    def stop_in_the_junction(traci: Any) -> None:
+        if not stopped and "blocker" in traci.vehicle.getIDList() and \
+                traci.vehicle.getLaneID("blocker").startswith(":") and \
+                traci.vehicle.getLanePosition("blocker") > 15.0:
+            traci.vehicle.setSpeedMode("blocker", 0)
+            traci.vehicle.setSpeed("blocker", 0.0)
+            stopped.append(traci.simulation.getTime())
+
+    trace, checks = drive_against_sumos_leader(NETWORKS / "junction" / "j.sumocfg",
+                                               stop_in_the_junction)
+    assert stopped and [c for c in checks if c[2] is None] == []
+    assert_sound(trace)
+    assert trace["ego"]["v"][-1] < 0.05
+
+
+def test_the_vehicle_and_its_road_limit_the_planner():
+    """A vType of maxSpeed 10: the planner's speed limit and desired speed follow, and the
+    trace says so."""
+    trace = run_sumo(NETWORKS / "later-edge" / "slow.sumocfg", "ego", RANGE_50)
+    assert trace["config"]["ego_limits"]["v_max"] == 10.0 and trace["config"]["v_des"] == 10.0
+    assert max(trace["ego"]["v"]) <= 10.0 + 1e-9
+    assert any("v_max 15 -> 10" in n for n in trace["summary"]["assumptions"])
+    assert_sound(trace)

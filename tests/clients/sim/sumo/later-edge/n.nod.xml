@@ -1,0 +1,5 @@
+<nodes>
+  <node id="a" x="0" y="0"/>
+  <node id="b" x="100" y="0" type="priority"/>
+  <node id="c" x="300" y="0"/>
+</nodes>
