@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install demo test lint bench sweep serve clean
+.PHONY: install demo test lint typecheck bench sweep serve clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,10 +18,15 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/hopeplan compare --out results
 
-## Lint and the whole test suite (on up to four cores: the closed loops are CPU-bound).
+## Lint, type-check and the whole test suite (on up to four cores: the closed loops are
+## CPU-bound).
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 	$(PY) -m pytest -q -n auto --maxprocesses 4
+
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

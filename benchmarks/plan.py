@@ -109,7 +109,7 @@ def bench_plan(report: Report, quick: bool) -> dict[str, Any]:
            f"'per unit' = (ms / ms at paper values) / (Q·B·N / paper Q·B·N)")
     report(f"{'config':<22} {'Q·B·N':>8} {'p50 ms':>8} {'p99 ms':>8} {'per unit':>9}")
     qbn0 = base.samples * base.bins * base.levels
-    rows = [("paper", {})]
+    rows: list[tuple[str, dict[str, int]]] = [("paper", {})]
     rows += [(f"Q={q}", {"samples": q}) for q in (32, 64, 256)]
     rows += [(f"B={b}", {"bins": b}) for b in (8, 16, 64)]
     rows += [(f"N={n}", {"levels": n}) for n in (3, 8)]

@@ -133,10 +133,9 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
     nominal = [r for r in rows if r["status"] == "nominal"]
     solved = [r["solve_ms"] for r in nominal if r["solve_ms"] > 0]
     share = float(np.mean([r["applied"] for r in nominal])) if nominal else 0.0
-    red = [_reduction(r["j_served"], r["j_branch"]) for r in nominal]
-    red_rob = [_reduction(r["j_served"], r["j_branch_robust"]) for r in nominal]
-    red = [x for x in red if x is not None]
-    red_rob = [x for x in red_rob if x is not None]
+    red = [x for r in nominal if (x := _reduction(r["j_served"], r["j_branch"])) is not None]
+    red_rob = [x for r in nominal
+               if (x := _reduction(r["j_served"], r["j_branch_robust"])) is not None]
     # States whose branch is practically jerk-free (cruising) make the ratio meaningless.
     sig = [r for r in nominal if r["j_branch"] >= SIGNIFICANT_JERK]
     red_sig = [1.0 - r["j_served"] / r["j_branch"] for r in sig]
@@ -147,7 +146,7 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
         if not r["applied"]:
             key = r["reason"] or r["qp_status"]
             reasons[key] = reasons.get(key, 0) + 1
-    out = {
+    out: dict[str, Any] = {
         "states": len(rows),
         "nominal": len(nominal),
         "solve_ms_p50": float(np.percentile(solved, 50)) if solved else None,

@@ -77,8 +77,10 @@ class Trajectory:
     def to_dict(self, arrays: bool = False) -> dict[str, Any]:
         """JSON-ready; with `arrays` the samples stay (contiguous) numpy arrays, for encoders
         that write those directly."""
-        out = (np.ascontiguousarray if arrays else np.ndarray.tolist)
-        return {"dt": self.dt, **{k: out(getattr(self, k)) for k in ("t", "p", "v", "a", "j")}}
+        samples = {"t": self.t, "p": self.p, "v": self.v, "a": self.a, "j": self.j}
+        if arrays:
+            return {"dt": self.dt, **{k: np.ascontiguousarray(x) for k, x in samples.items()}}
+        return {"dt": self.dt, **{k: x.tolist() for k, x in samples.items()}}
 
 
 @dataclass(slots=True)

@@ -157,7 +157,7 @@ def fallback_gap_min(
         return x + s * (u + 0.5 * a_min_env * s)
 
     d = np.minimum(x - p, low(t_a) - p_a)
-    d = np.minimum(d, low(np.float64(t_hold)) - p_h)
+    d = np.minimum(d, low(np.asarray(t_hold)) - p_h)
     d = np.minimum(d, low(t_s) - p_s)
     # Ego position when the other comes to rest.
     s1 = np.minimum(t_o, t_a)

@@ -449,7 +449,8 @@ class Node:
     end: tuple[float, float, float]
 
     def chain(self) -> list[RefSegment]:
-        out, node = [], self
+        out: list[RefSegment] = []
+        node: Node | None = self
         while node is not None and node.seg is not None:
             out.append(node.seg)
             node = node.parent

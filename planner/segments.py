@@ -16,6 +16,7 @@ All functions take numpy arrays that broadcast against each other.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -53,6 +54,15 @@ class Segments:
     def take(self, idx: np.ndarray) -> Segments:
         return Segments(self.p0[idx], self.v0[idx], self.a0[idx], self.c3[idx], self.c4[idx],
                         self.tau1[idx], self.T)
+
+    @classmethod
+    def concat(cls, parts: Sequence[Segments], T: float) -> Segments:
+        """The rows of `parts`, one batch after the other, with the duration `T`."""
+        def join(get: Callable[[Segments], np.ndarray]) -> np.ndarray:
+            return np.concatenate([get(part) for part in parts])
+
+        return cls(join(lambda s: s.p0), join(lambda s: s.v0), join(lambda s: s.a0),
+                   join(lambda s: s.c3), join(lambda s: s.c4), join(lambda s: s.tau1), T)
 
     @property
     def v1(self) -> np.ndarray:

@@ -468,7 +468,7 @@ class Smoother:
             xs, us = world.braking_from_now()
             for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 during = tk <= T0 + 1e-9
-                low = other_lower(np.float64(x), np.float64(uu),
+                low = other_lower(np.asarray(x), np.asarray(uu),
                                   np.maximum(tk - cfg.dt_out, 0.0), env.a_min)
                 p_hi = np.where(during, np.minimum(p_hi, low - gap - MARGIN - eps), p_hi)
             pe, ve = ref.p[k1], ref.v[k1]
@@ -477,16 +477,16 @@ class Smoother:
                 s_ = min(T0, uu / -env.a_min)
                 x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
                 u_t = max(uu + env.a_min * T0, 0.0)
-                ego_ph = ego_fallback_phases(np.float64(ve), np.float64(ref.a[k1]), 0.0,
+                ego_ph = ego_fallback_phases(np.asarray(ve), np.asarray(ref.a[k1]), 0.0,
                                              lim.v_max, lim.a_min)
-                gmin = min_gap_profiles((np.float64(pe), np.float64(ve), ego_ph),
-                                        (np.float64(x_t), np.float64(u_t),
-                                         other_brake_phases(np.float64(u_t), env.a_min)))
+                gmin = min_gap_profiles((np.asarray(pe), np.asarray(ve), ego_ph),
+                                        (np.asarray(x_t), np.asarray(u_t),
+                                         other_brake_phases(np.asarray(u_t), env.a_min)))
                 slack = min(slack, float(gmin) - gap - MARGIN)
             c0 = max(ve, 0.0) / brake
             ce = max(c0, C_FLOOR)
             alpha = ce / (ce + tp)
-            s0 = float(_room(np.float64(slack)))
+            s0 = float(_room(np.asarray(slack)))
             r0 = brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0) if s0 >= 0 \
                 else alpha * s0 / ce
             p_hi[k1 - 1] = min(p_hi[k1 - 1], pe + (1.0 - alpha) * s0)

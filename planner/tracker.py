@@ -61,6 +61,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from planner.config import Limits
 from planner.errors import ConfigError
@@ -359,7 +360,7 @@ class HiddenTracker:
         belief = self.belief()
         return Belief(belief.lower, belief.tracked, tuple(warnings))
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "lower": self.lower,
             "intervals": [[a, b] for a, b in self._intervals],

@@ -192,8 +192,8 @@ def first_level_failure(prof: JerkProfile, world: World, cfg: PlannerConfig) -> 
     """`""` if the first level's part + braking now is clear of every evolution from now (the
     tree's own check, `planner.tree.first_level_clear`)."""
     T = cfg.level_durations[0]
-    end = tuple(np.asarray(z) for z in prof.state_at(np.array([T])))
-    ok = first_level_clear(T, lambda tl: prof.state_at(tl)[0][None, :], end, world, cfg)
+    p, v, a = prof.state_at(np.array([T]))
+    ok = first_level_clear(T, lambda tl: prof.state_at(tl)[0][None, :], (p, v, a), world, cfg)
     return "" if bool(ok[0]) else "first level fails"
 
 

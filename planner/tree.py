@@ -138,8 +138,7 @@ def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarr
     tol = 1e-9 if joints == "left" else -1e-9
     level = np.searchsorted(np.asarray(starts[1:], dtype=float) + tol, times,
                             side="left" if joints == "left" else "right")
-    one = Segments(*(np.concatenate([getattr(seg, k) for seg in segments])[level]
-                     for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=0.0)
+    one = Segments.concat(segments, T=0.0).take(level)
     duration = np.array([seg.T for seg in segments])[level]
     local = np.clip(times - np.asarray(starts, dtype=float)[level], 0.0, duration)
     return one.state_at(local)
@@ -291,7 +290,7 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     pe, ve, ae = seg.end_state()
     # The ego never reverses, so with a monotone view the farthest one is from the segment's
     # end.
-    monotone = getattr(vis, "monotone", False)
+    monotone = vis.monotone
     g = None if monotone else np.maximum(
         np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), g_parent[:, None])
     g_end = np.maximum(vis.fov_end(pe), g_parent) if g is None else g[:, -1]
@@ -303,7 +302,7 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     v_top, a_top = peak_state(seg, v_hi, a_hi)
     top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
-    sure = top <= (h_end if getattr(vis, "range_nonincreasing", False)
+    sure = top <= (h_end if vis.range_nonincreasing
                    else np.maximum(g_parent, world.h0)) - gap
     t_end = start + local[-1]
     ahead = top - pe
@@ -370,7 +369,7 @@ def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig
                                   lim.a_min, cfg.min_gap)
     xs, us = world.braking_from_now()
     for x, u in zip(xs, us, strict=True):
-        ok &= fallback_clear_of_seen(p, v, zero, 0.0, np.float64(x), np.float64(u), lim.v_max,
+        ok &= fallback_clear_of_seen(p, v, zero, 0.0, np.asarray(x), np.asarray(u), lim.v_max,
                                      lim.a_min, env.a_min, cfg.min_gap)
     return ok
 
@@ -401,7 +400,7 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
     p = positions(tl)
     dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
     for x, u in zip(xs, us, strict=True):
-        low = other_lower(np.float64(x), np.float64(u), tl, env.a_min) - cfg.min_gap - MARGIN
+        low = other_lower(np.asarray(x), np.asarray(u), tl, env.a_min) - cfg.min_gap - MARGIN
         d = low - p
         chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
         bracket = p[:, 1:] <= low[:-1]
@@ -409,7 +408,7 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
         s = min(T, u / -env.a_min)  # the other's lowest state at T: braking since now
         x_t = x + u * s + 0.5 * env.a_min * s * s
         u_t = max(u + env.a_min * T, 0.0)
-        ok &= fallback_clear_of_seen(pe, ve, ae, 0.0, np.float64(x_t), np.float64(u_t),
+        ok &= fallback_clear_of_seen(pe, ve, ae, 0.0, np.asarray(x_t), np.asarray(u_t),
                                      lim.v_max, lim.a_min, env.a_min, cfg.min_gap)
     return ok
 
@@ -453,8 +452,7 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         rep = lambda x: np.repeat(x, q)  # noqa: E731
         quart = quartic_actions(rep(par_p), rep(par_v), rep(par_a), v_f.ravel(), t_f.ravel(), T)
         brake = brake_actions(par_p, par_v, lim.a_min, T)
-        seg = Segments(*(np.concatenate([getattr(quart, k), getattr(brake, k)])
-                         for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
+        seg = Segments.concat([quart, brake], T)
         parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
         _, v_hi, _, a_hi = ext = extrema(seg)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)

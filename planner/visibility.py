@@ -13,7 +13,7 @@ say is taken to have neither.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -23,10 +23,17 @@ from planner.errors import checked_number as _num
 
 
 class Visibility(Protocol):
-    """What the planner asks of a model; `monotone` and `range_nonincreasing` (see above) are
-    optional."""
+    """What the planner asks of a model (`monotone`, `range_nonincreasing`: see above; a model
+    that cannot promise either says False)."""
 
-    kind: str
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def monotone(self) -> bool: ...
+
+    @property
+    def range_nonincreasing(self) -> bool: ...
 
     def fov_end(self, p: Any) -> Any: ...
 
@@ -100,12 +107,16 @@ class TableVisibility:
 
     points: tuple[tuple[float, float], ...]
     kind: str = "table"
+    _xp: np.ndarray = field(init=False, repr=False, compare=False)
+    _fp: np.ndarray = field(init=False, repr=False, compare=False)
+    monotone: bool = field(init=False, repr=False, compare=False)
+    range_nonincreasing: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         pts = self.points
         if not isinstance(pts, list | tuple) or not 1 <= len(pts) <= 10000:
             raise ConfigError("visibility.points", "must be a list of 1 to 10000 [p_ego, fov_end]")
-        clean = []
+        clean: list[tuple[float, float]] = []
         for i, pt in enumerate(pts):
             if not isinstance(pt, list | tuple) or len(pt) != 2:
                 raise ConfigError(f"visibility.points.{i}", "must be a pair [p_ego, fov_end]")
@@ -116,26 +127,21 @@ class TableVisibility:
             if clean and p <= clean[-1][0]:
                 raise ConfigError(f"visibility.points.{i}.0", "p_ego must increase strictly")
             clean.append((p, f))
+        xp = np.array([q[0] for q in clean])
+        fp = np.array([q[1] for q in clean])
+        dp, df = np.diff(xp), np.diff(fp)
+        # (a frozen dataclass sets its derived fields once, here)
         object.__setattr__(self, "points", tuple(clean))
-        object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
-        object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
-        dp, df = np.diff(self._xp), np.diff(self._fp)  # type: ignore[attr-defined]
-        object.__setattr__(self, "_monotone", bool(np.all(df >= 0.0)))
+        object.__setattr__(self, "_xp", xp)
+        object.__setattr__(self, "_fp", fp)
+        object.__setattr__(self, "monotone", bool(np.all(df >= 0.0)))
         # Beyond the ends fov_end is held, so the range shrinks there; between points it never
         # grows where fov_end rises no faster than p (slopes at most 1).
-        object.__setattr__(self, "_range_nonincreasing", bool(np.all(df <= dp)))
+        object.__setattr__(self, "range_nonincreasing", bool(np.all(df <= dp)))
 
     def fov_end(self, p: Any) -> Any:
-        out = np.interp(p, self._xp, self._fp)  # type: ignore[attr-defined]
+        out = np.interp(p, self._xp, self._fp)
         return out if np.ndim(p) else float(out)
-
-    @property
-    def monotone(self) -> bool:
-        return self._monotone  # type: ignore[attr-defined]
-
-    @property
-    def range_nonincreasing(self) -> bool:
-        return self._range_nonincreasing  # type: ignore[attr-defined]
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "table", "points": [list(q) for q in self.points]}

@@ -4,13 +4,12 @@ Request models check shapes and types and bound the size of the work a request m
 physical ranges are checked once more when the request becomes planner objects
 (`service.convert`), so both layers name the offending field.
 
-The configuration model is generated from `planner.PlannerConfig`, so a field added there is
-accepted here without a second list to keep in sync.
+The configuration model takes its defaults from `planner.PlannerConfig`; a test holds its
+fields to the planner's, so that one added there cannot be missing here.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -20,11 +19,10 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
-    create_model,
 )
 
-from planner import Limits, PlannerConfig
-from planner.config import MAX_BINS, MAX_LEVELS, MAX_SAMPLES
+from planner import PlannerConfig
+from planner.config import MAX_BINS, MAX_HORIZON, MAX_LEVELS, MAX_SAMPLES
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
@@ -40,39 +38,49 @@ class Strict(BaseModel):
     model_config = STRICT
 
 
-class LimitsIn(Strict):
-    """Velocity [m/s] and acceleration [m/s²] bounds; omitted fields keep their defaults."""
-
-    v_max: float = Field(None, description="[m/s], > 0")  # type: ignore[assignment]
-    a_min: float = Field(None, description="[m/s²], < 0")  # type: ignore[assignment]
-    a_max: float = Field(None, description="[m/s²], > 0")  # type: ignore[assignment]
+_D = PlannerConfig()  # the defaults, from the planner itself
 
 
-_BOUNDS = {"levels": MAX_LEVELS, "bins": MAX_BINS, "samples": MAX_SAMPLES}
+class EgoLimitsIn(Strict):
+    """The ego's bounds: velocity [m/s], acceleration [m/s²]; omitted fields keep these
+    defaults."""
+
+    v_max: float = Field(_D.ego_limits.v_max, gt=0.0, le=100.0, description="[m/s]")
+    a_min: float = Field(_D.ego_limits.a_min, ge=-30.0, lt=0.0, description="[m/s²]")
+    a_max: float = Field(_D.ego_limits.a_max, gt=0.0, le=30.0, description="[m/s²]")
 
 
-def _config_model() -> type[Strict]:
-    base = PlannerConfig()
-    spec: dict[str, Any] = {}
-    for f in fields(PlannerConfig):
-        default = getattr(base, f.name)
-        if isinstance(default, Limits):
-            spec[f.name] = (LimitsIn | None, None)
-        elif isinstance(default, bool):
-            spec[f.name] = (bool, default)
-        elif isinstance(default, int):
-            spec[f.name] = (Annotated[int, Field(ge=1, le=_BOUNDS.get(f.name, 10**6))], default)
-        elif isinstance(default, float):
-            spec[f.name] = (float, default)
-        else:  # pragma: no cover - a new kind of field needs a wire type here
-            raise TypeError(f"no wire type for PlannerConfig.{f.name}")
-    model = create_model("ConfigIn", __base__=Strict, __doc__=(
-        "Planner configuration; every field optional, the paper's values as defaults "
-        "(see `GET /v1/defaults`)."), **spec)
-    return model
+class EnvLimitsIn(Strict):
+    """What the planner assumes of the others: velocity [m/s], acceleration [m/s²]; omitted
+    fields keep these defaults."""
+
+    v_max: float = Field(_D.env_limits.v_max, gt=0.0, le=100.0, description="[m/s]")
+    a_min: float = Field(_D.env_limits.a_min, ge=-30.0, lt=0.0, description="[m/s²]")
+    a_max: float = Field(_D.env_limits.a_max, gt=0.0, le=30.0, description="[m/s²]")
 
 
-ConfigIn = _config_model()
+class ConfigIn(Strict):
+    """Planner configuration; every field optional, the defaults are the planner's (`GET
+    /v1/defaults`). Bounds that tie fields together (v_des ≤ ego_limits.v_max, t_p < horizon,
+    dt_out and qp_dt dividing t_p) are checked once the fields themselves are valid."""
+
+    v_des: float = Field(_D.v_des, ge=0.0, le=100.0, description="desired speed [m/s]")
+    lambda_v: float = Field(_D.lambda_v, ge=0.0, le=1e6, description="speed-error weight")
+    t_p: float = Field(_D.t_p, ge=0.01, le=2.0, description="planning cycle [s]")
+    horizon: float = Field(_D.horizon, gt=0.01, le=MAX_HORIZON, description="[s]")
+    levels: int = Field(_D.levels, ge=1, le=MAX_LEVELS)
+    bins: int = Field(_D.bins, ge=1, le=MAX_BINS)
+    samples: int = Field(_D.samples, ge=2, le=MAX_SAMPLES)
+    min_gap: float = Field(_D.min_gap, ge=0.0, le=100.0, description="standstill gap [m]")
+    ego_limits: EgoLimitsIn = Field(default_factory=EgoLimitsIn)
+    env_limits: EnvLimitsIn = Field(default_factory=EnvLimitsIn)
+    dt_out: float = Field(_D.dt_out, ge=0.001, le=2.0, description="output step [s]")
+    j_min: float = Field(_D.j_min, ge=-1000.0, lt=0.0, description="[m/s³]")
+    j_max: float = Field(_D.j_max, gt=0.0, le=1000.0, description="[m/s³]")
+    qp_dt: float = Field(_D.qp_dt, ge=0.01, le=2.0, description="QP grid [s]")
+    qp_w_ref: float = Field(_D.qp_w_ref, ge=0.0, le=1e6)
+    qp_w_jerk: float = Field(_D.qp_w_jerk, ge=0.01, le=1e6)
+    qp_time_limit: float = Field(_D.qp_time_limit, gt=0.0, le=10.0, description="[s]")
 
 
 class CrestIn(Strict):
@@ -194,7 +202,7 @@ class PlanRequest(Strict):
     """A stateless plan request."""
 
     planner: PlannerName = "contingency"
-    config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
+    config: ConfigIn = Field(default_factory=ConfigIn)
     visibility: VisibilityIn = Field(default_factory=_observed)
     observation: ObservationIn
     hidden_lower: float | None = Field(
@@ -208,7 +216,7 @@ class SessionCreate(Strict):
     """Opens a planning session that keeps the hidden-participant tracker between calls."""
 
     planner: PlannerName = "contingency"
-    config: ConfigIn = Field(default_factory=ConfigIn)  # type: ignore[valid-type]
+    config: ConfigIn = Field(default_factory=ConfigIn)
     visibility: VisibilityIn = Field(default_factory=_observed)
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC + " — for every plan of "

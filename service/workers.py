@@ -165,10 +165,10 @@ class _WorkerState:
             spec, obs = self.specs[key], _observation(plain)
             if sid is None:
                 planner = self._cached(spec)
-            else:
-                planner = self.sessions.get(sid)
-                if planner is None:  # e.g. this worker replaced a failed one
-                    planner = self.sessions[sid] = spec.build()
+            elif sid in self.sessions:
+                planner = self.sessions[sid]
+            else:  # e.g. this worker replaced a failed one
+                planner = self.sessions[sid] = spec.build()
             return True, _plan_json(planner, obs, _hidden(hidden))
         except ConfigError as exc:
             return False, (exc.field, exc.reason)

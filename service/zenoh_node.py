@@ -117,10 +117,8 @@ class ZenohNode:
                 (f"{p}/v1/sessions/*", self._on_session, "queryable"),
                 (f"{p}/v1/sessions/*/plan", self._on_session_plan, "queryable"),
                 (f"{p}/v1/sessions/*/observation", self._on_observation, "subscriber")):
-            if kind == "queryable":
-                entity = self._session.declare_queryable(key)
-            else:
-                entity = self._session.declare_subscriber(key)
+            entity: Any = self._session.declare_queryable(key) if kind == "queryable" else \
+                self._session.declare_subscriber(key)
             self._declared.append(entity)
             thread = threading.Thread(target=self._drain, args=(entity.handler, handle),
                                       name=f"hopeplan-zenoh-{key}", daemon=True)

@@ -170,7 +170,8 @@ class HttpConnection:
         return version, int(code), headers
 
     def _chunked(self) -> bytes:
-        chunks, total = [], 0
+        chunks: list[bytes] = []
+        total = 0
         while True:
             size_text = self._line().split(b";", 1)[0].strip()
             if not _HEX.fullmatch(size_text):

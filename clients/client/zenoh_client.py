@@ -30,6 +30,11 @@ __all__ = ["PlanStream", "Subscription", "ZenohClient", "open_peer", "wait_alive
 
 log = logging.getLogger("hopeplan.zenoh_client")
 
+# Runs at interpreter exit before non-daemon threads are joined (see ZenohClient); private,
+# but stable since Python 3.9 and what concurrent.futures registers its own cleanup with.
+_register_early_exit: Callable[[Callable[[], None]], None] = \
+    threading._register_atexit  # type: ignore[attr-defined]
+
 JSON = zenoh.Encoding.APPLICATION_JSON
 _KEY_SYNTAX = set("/*$?#")  # what would make a session id address other keys than its own
 
@@ -91,8 +96,14 @@ class PlanStream:
         self.session_id = session_id
         self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
         key = client._session_key(session_id, "")
-        self._subs = [client._subscribe(f"{key}/{kind}", lambda s, k=kind: self._inbox.put(
-            (k, s.payload.to_bytes()))) for kind in ("plan", "error")]
+        self._subs = [client._subscribe(f"{key}/{kind}", self._arrival(kind))
+                      for kind in ("plan", "error")]
+
+    def _arrival(self, kind: str) -> Callable[[zenoh.Sample], None]:
+        def arrived(sample: zenoh.Sample) -> None:
+            self._inbox.put((kind, sample.payload.to_bytes()))
+
+        return arrived
 
     def __enter__(self) -> PlanStream:
         return self
@@ -143,7 +154,13 @@ class ZenohClient:
         # process's exit. `threading._register_atexit` (what concurrent.futures uses) runs
         # before that join.
         ref = weakref.ref(self)
-        threading._register_atexit(lambda: (c := ref()) is not None and c.close())
+
+        def close_at_exit() -> None:
+            client = ref()
+            if client is not None:
+                client.close()
+
+        _register_early_exit(close_at_exit)
 
     def __enter__(self) -> ZenohClient:
         return self

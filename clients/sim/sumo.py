@@ -263,7 +263,8 @@ class SumoEgo:
                        if best[0] == cur), [cur])
         for nxt in normal[normal.index(cur) + 1 if cur in normal else 1:]:
             seq += [*self._via(seq[-1], nxt), nxt]
-        starts, d = {}, 0.0
+        starts: dict[str, float] = {}
+        d = 0.0
         for item in seq:
             starts.setdefault(item, d)
             d += float(traci.lane.getLength(item))
@@ -428,7 +429,7 @@ def run_sumo(sumocfg: Path, ego_id: str, visibility: dict[str, Any],
     if libsumo:
         import libsumo as traci
     else:
-        import traci  # type: ignore[no-redef]
+        import traci
     args = [sumo_binary(), "-c", str(sumocfg), "--no-step-log", "true",
             "--duration-log.disable", "true", "--no-warnings", "true"]
     traci.start(args)

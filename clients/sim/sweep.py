@@ -67,8 +67,8 @@ def build_scenario(v0: float, r_max: float, r_crest: float, p_crest: float,
         x = lead.ahead
         if x > fov0:
             continue
-        ok = fallback_clear_of_seen(np.float64(0.0), np.float64(v0), np.float64(0.0), 0.0,
-                                    np.float64(x), np.float64(lead.v), cfg.ego_limits.v_max,
+        ok = fallback_clear_of_seen(np.asarray(0.0), np.asarray(v0), np.asarray(0.0), 0.0,
+                                    np.asarray(x), np.asarray(lead.v), cfg.ego_limits.v_max,
                                     cfg.ego_limits.a_min, env.a_min, cfg.min_gap)
         if not bool(ok):
             return None
@@ -101,8 +101,8 @@ def braking_now_is_safe(v0: float, fov0: float, leads: list[tuple[float, float]]
     lim, env = cfg.ego_limits, cfg.env_limits
     if v0 * v0 / (-2 * lim.a_min) > fov0 - cfg.min_gap - 1e-3:
         return False
-    return all(bool(fallback_clear_of_seen(np.float64(0.0), np.float64(v0), np.float64(0.0),
-                                           0.0, np.float64(x), np.float64(u), lim.v_max,
+    return all(bool(fallback_clear_of_seen(np.asarray(0.0), np.asarray(v0), np.asarray(0.0),
+                                           0.0, np.asarray(x), np.asarray(u), lim.v_max,
                                            lim.a_min, env.a_min, cfg.min_gap))
                for x, u in leads)
 
