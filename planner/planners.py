@@ -210,11 +210,11 @@ class Planner:
         notes += self._ego_notes(obs)
         vis, view = self.view(obs)
         if obs.contacts:  # nothing to plan: brake, and say why
-            notes.append(BeliefWarning("contact", f"vehicles[{obs.contacts[0]}] overlaps the "
+            notes.append(BeliefWarning("contact", f"vehicle {obs.contacts[0]}: it overlaps the "
                                        "ego in its lane (its rear is behind the ego's front, "
                                        "its front ahead of the ego's rear)"))
             plan = braking_plan(cfg, obs, nearest, Status.FALLBACK,
-                                f"contact with vehicles[{', '.join(obs.contacts)}]", t_start)
+                                f"contact with vehicle {', '.join(obs.contacts)}", t_start)
             plan.tracked, plan.warnings, plan.visibility = tracked, tuple(notes), view
             plan.ignored = obs.ignored
             if self._smoother is not None:

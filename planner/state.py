@@ -66,7 +66,8 @@ class EgoState:
 @dataclass(frozen=True, slots=True)
 class VehicleObs:
     """A seen participant: rear position `p` [m] and velocity `v` [m/s]; optionally its `lane`
-    and `length` [m]."""
+    and `length` [m]. Its errors name its own fields (`v`); `vehicle` names them as the `i`-th
+    of an observation's list (`vehicles.3.v`)."""
 
     id: str
     p: float
@@ -76,15 +77,24 @@ class VehicleObs:
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not 1 <= len(self.id) <= 128:
-            raise ConfigError("vehicles.id", "must be a string of 1 to 128 characters")
-        object.__setattr__(self, "p", _num(f"vehicles[{self.id}].p", self.p))
-        object.__setattr__(self, "v", _num(f"vehicles[{self.id}].v", self.v, 0.0, 100.0))
-        object.__setattr__(self, "lane", _lane(f"vehicles[{self.id}].lane", self.lane))
-        object.__setattr__(self, "length", _length(f"vehicles[{self.id}].length", self.length))
+            raise ConfigError("id", "must be a string of 1 to 128 characters")
+        object.__setattr__(self, "p", _num("p", self.p))
+        object.__setattr__(self, "v", _num("v", self.v, 0.0, 100.0))
+        object.__setattr__(self, "lane", _lane("lane", self.lane))
+        object.__setattr__(self, "length", _length("length", self.length))
 
     @property
     def front(self) -> float:
         return self.p + (self.length or 0.0)
+
+
+def vehicle(i: int, vid: str, p: float, v: float, lane: Lane = None,
+            length: float | None = None) -> VehicleObs:
+    """The `i`-th vehicle of an observation; a bad field is named `vehicles.{i}.{field}`."""
+    try:
+        return VehicleObs(vid, p, v, lane, length)
+    except ConfigError as exc:
+        raise ConfigError(f"vehicles.{i}.{exc.field}", exc.reason) from None
 
 
 @dataclass(frozen=True, slots=True)

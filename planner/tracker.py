@@ -299,7 +299,7 @@ class HiddenTracker:
         for vid, (_, u) in now.items():
             if u > self.env.v_max:
                 warnings.append(BeliefWarning(
-                    "speed_above_limit", f"vehicles[{vid}].v = {u} m/s exceeds env_limits.v_max "
+                    "speed_above_limit", f"vehicle {vid}: its speed {u} m/s exceeds env_limits.v_max "
                     f"= {self.env.v_max} m/s; assumed possible for every participant from now "
                     "on"))
                 if u > self.limits.v_max:
@@ -317,13 +317,13 @@ class HiddenTracker:
             if before is not None:
                 if not before.admits(t, x, u, env):
                     warnings.append(BeliefWarning(
-                        "implausible_motion", f"vehicles[{vid}] at {x} m, {u} m/s is outside "
+                        "implausible_motion", f"vehicle {vid}: at {x} m, {u} m/s it is outside "
                         f"what env_limits allow since it was seen at t = {before.t_seen} s"))
             elif not (_inside(pieces, x, POSITION_SLACK) or any(
                     tr.lower(t, env) - POSITION_SLACK <= x <= tr.upper(t, env)
                     for tr in self._tracked.values())):
                 warnings.append(BeliefWarning(
-                    "unexpected_participant", f"vehicles[{vid}] appeared at {x} m, where no "
+                    "unexpected_participant", f"vehicle {vid}: it appeared at {x} m, where no "
                     "participant could hide"))
         for vid, tr in previous.items():
             if vid not in now:

@@ -13,10 +13,10 @@ from planner import (
     Planner,
     PlannerConfig,
     Variant,
-    VehicleObs,
     Visibility,
     visibility_from_dict,
 )
+from planner.state import vehicle
 from service.errors import InvalidInput, from_planner
 from service.schemas import MAX_TRAJECTORY_SAMPLES, MAX_TREE_WORK, ObservationIn
 
@@ -83,7 +83,8 @@ def observation(obs: ObservationIn, prefix: str = "") -> Observation:
         return Observation(
             t=obs.t,
             ego=EgoState(obs.ego.p, obs.ego.v, obs.ego.a, obs.ego.lane, obs.ego.length),
-            vehicles=tuple(VehicleObs(v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles),
+            vehicles=tuple(vehicle(i, v.id, v.p, v.v, v.lane, v.length)
+                           for i, v in enumerate(obs.vehicles)),
             fov_end=obs.fov_end,
         )
     except HopeplanError as exc:

@@ -4,13 +4,25 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import Field, ValidationError
 
 from clients.sim.errors import ScenarioError
 from planner import ENV_DEFAULT, ConfigError, Limits, PlannerConfig, visibility_from_dict
+from service.errors import from_validation
+from service.schemas import (
+    ACCEL_MAX,
+    MAX_VEHICLES,
+    ConfigIn,
+    EnvLimitsIn,
+    Position,
+    Speed,
+    Strict,
+    VisibilityIn,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,83 +93,90 @@ def assumption_notes(environment: Limits, cfg: PlannerConfig) -> list[str]:
     return notes
 
 
-def _num(where: str, value: Any, lo: float = -1e7, hi: float = 1e7) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not math.isfinite(value) or not lo <= value <= hi:
-        raise ScenarioError(f"{where}: must be a finite number in [{lo}, {hi}], got {value!r}")
-    return float(value)
+class ScenarioEgoIn(Strict):
+    p: Position = Field(description="front position [m]")
+    v: Speed = Field(description="speed [m/s]")
+    a: Annotated[float, Field(ge=-ACCEL_MAX, le=ACCEL_MAX)] = Field(
+        0.0, description="acceleration [m/s²]")
 
 
-def _only(where: str, data: Any, allowed: set[str], required: set[str]) -> dict[str, Any]:
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{where or 'scenario'}: must be an object")
-    prefix = f"{where}." if where else ""
-    for key in sorted(set(data) - allowed):
-        raise ScenarioError(f"{prefix}{key}: is not a known field")
-    for key in sorted(required - set(data)):
-        raise ScenarioError(f"{prefix}{key}: is required")
-    return data
+Command = Annotated[list[float], Field(min_length=2, max_length=2,
+                                       description="[t_start (s, 0 to 3600), a (m/s², ±100)]")]
+
+
+class ScenarioVehicleIn(Strict):
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    p: Position = Field(description="rear position [m]")
+    v: Speed = Field(description="speed [m/s]")
+    accel: Annotated[list[Command], Field(min_length=1, max_length=1000)] = Field(
+        default_factory=lambda: [[0.0, 0.0]],
+        description="piecewise-constant acceleration commands, clipped to the environment")
+
+
+class ScenarioIn(Strict):
+    """A scenario file (docs/CONTRACTS.md): the wire's own models for its visibility, its
+    environment and its planner section, so that both are checked alike."""
+
+    name: Annotated[str, Field(min_length=1, max_length=200)]
+    duration: float = Field(gt=0.0, le=3600.0, description="[s]")
+    dt: float = Field(0.02, ge=1e-3, le=1.0, description="simulation step [s]")
+    ego: ScenarioEgoIn
+    visibility: VisibilityIn
+    environment: EnvLimitsIn = Field(default_factory=EnvLimitsIn)
+    vehicles: Annotated[list[ScenarioVehicleIn], Field(max_length=MAX_VEHICLES)] = Field(
+        default_factory=list)
+    planner: ConfigIn = Field(default_factory=ConfigIn)
+
+
+def _refused(exc: ValidationError) -> ScenarioError:
+    """Every offending field in one line (the wire's field paths)."""
+    errors = from_validation(list(exc.errors())).errors
+    return ScenarioError("; ".join(f"{e['field']}: {e['message']}" for e in errors))
 
 
 def scenario_from_dict(data: Any) -> Scenario:
-    """Validate a scenario document; raises ScenarioError naming the first bad field."""
-    d = _only("", data, {"name", "duration", "dt", "ego", "visibility", "environment",
-                         "vehicles", "planner"}, {"name", "duration", "ego", "visibility"})
-    if not isinstance(d["name"], str) or not d["name"]:
-        raise ScenarioError("name: must be a non-empty string")
-    duration = _num("duration", d["duration"], 0.0, 3600.0)
-    dt = _num("dt", d.get("dt", 0.02), 1e-3, 1.0)
-    ego = _only("ego", d["ego"], {"p", "v", "a"}, {"p", "v"})
-    ego_state = {"p": _num("ego.p", ego["p"]), "v": _num("ego.v", ego["v"], 0.0, 100.0),
-                 "a": _num("ego.a", ego.get("a", 0.0), -30.0, 30.0)}
-    vis = d["visibility"]  # the world's view: how far the ego sees from where it is
+    """Validate a scenario document; raises ScenarioError naming every bad field (and, of what
+    ties fields together, the first that does not hold)."""
+    try:
+        doc = ScenarioIn.model_validate(data)
+    except ValidationError as exc:
+        raise _refused(exc) from None
+    vis = doc.visibility.model_dump()
+    planner_doc = doc.planner.model_dump(exclude_unset=True)
     try:
         if visibility_from_dict(vis).kind == "observed":
             raise ConfigError("visibility.kind", "must describe the world's view (crest, range "
                                                  "or table): 'observed' is a planner's choice")
-        cfg = PlannerConfig.from_dict(d.get("planner", {}))
-    except ConfigError as exc:
-        where = "visibility" if exc.field.startswith("visibility") else "planner"
-        field_name = exc.field if where == "visibility" else f"planner.{exc.field}"
-        raise ScenarioError(f"{field_name}: {exc.reason}") from None
-    env_doc = d.get("environment", {})
-    try:
-        environment = Limits.from_dict(env_doc, "environment.", ENV_DEFAULT)
     except ConfigError as exc:
         raise ScenarioError(f"{exc.field}: {exc.reason}") from None
-    steps = round(cfg.t_p / dt)
-    if steps < 1 or abs(steps * dt - cfg.t_p) > 1e-9:
-        raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, got {dt}")
-    raw = d.get("vehicles", [])
-    if not isinstance(raw, list) or len(raw) > 64:
-        raise ScenarioError("vehicles: must be a list of at most 64 vehicles")
+    try:
+        cfg = PlannerConfig.from_dict(planner_doc)
+    except ConfigError as exc:
+        raise ScenarioError(f"planner.{exc.field}: {exc.reason}") from None
+    environment = Limits(**doc.environment.model_dump())
+    steps = round(cfg.t_p / doc.dt)
+    if steps < 1 or abs(steps * doc.dt - cfg.t_p) > 1e-9:
+        raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, "
+                            f"got {doc.dt}")
     vehicles = []
-    for i, vd in enumerate(raw):
-        w = f"vehicles[{i}]"
-        vd = _only(w, vd, {"id", "p", "v", "accel"}, {"id", "p", "v"})
-        if not isinstance(vd["id"], str) or not vd["id"]:
-            raise ScenarioError(f"{w}.id: must be a non-empty string")
-        accel = vd.get("accel", [[0.0, 0.0]])
-        if not isinstance(accel, list) or not accel:
-            raise ScenarioError(f"{w}.accel: must be a non-empty list of [t_start, a]")
-        cmds = []
-        for k, cmd in enumerate(accel):
-            if not isinstance(cmd, list) or len(cmd) != 2:
-                raise ScenarioError(f"{w}.accel[{k}]: must be a pair [t_start, a]")
-            cmds.append((_num(f"{w}.accel[{k}][0]", cmd[0], 0.0, 3600.0),
-                         _num(f"{w}.accel[{k}][1]", cmd[1], -100.0, 100.0)))
+    for i, vd in enumerate(doc.vehicles):
+        cmds = tuple((float(t), float(a)) for t, a in vd.accel)
+        for k, (t_start, a) in enumerate(cmds):
+            if not (0.0 <= t_start <= 3600.0 and -100.0 <= a <= 100.0):
+                raise ScenarioError(f"vehicles.{i}.accel.{k}: must be [t_start in [0, 3600] s, "
+                                    "a in [-100, 100] m/s²]")
         if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
-            raise ScenarioError(f"{w}.accel: start times must not decrease")
-        v0 = _num(f"{w}.v", vd["v"], 0.0, 100.0)
-        if v0 > environment.v_max:
-            raise ScenarioError(f"{w}.v: {v0} m/s exceeds the world's environment.v_max = "
-                                f"{environment.v_max} m/s (raise it to simulate a faster world)")
-        vehicles.append(VehicleSpec(vd["id"], _num(f"{w}.p", vd["p"]), v0, tuple(cmds)))
+            raise ScenarioError(f"vehicles.{i}.accel: start times must not decrease")
+        if vd.v > environment.v_max:
+            raise ScenarioError(f"vehicles.{i}.v: {vd.v} m/s exceeds the world's "
+                                f"environment.v_max = {environment.v_max} m/s (raise it to "
+                                "simulate a faster world)")
+        vehicles.append(VehicleSpec(vd.id, vd.p, vd.v, cmds))
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise ScenarioError("vehicles: ids must be unique")
-    return Scenario(d["name"], duration, dt, ego_state, dict(vis), tuple(vehicles),
-                    dict(d.get("planner", {})), environment)
+    return Scenario(doc.name, doc.duration, doc.dt, doc.ego.model_dump(), vis, tuple(vehicles),
+                    planner_doc, environment)
 
 
 CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}

@@ -16,9 +16,9 @@ from planner import (
     Planner,
     PlannerConfig,
     PlanningSession,
-    VehicleObs,
     visibility_from_dict,
 )
+from planner.state import vehicle
 
 
 class Session(Protocol):
@@ -48,8 +48,8 @@ def observation_from_dict(obs: dict[str, Any]) -> Observation:
         t=need(obs, "t", ""),
         ego=EgoState(need(ego, "p", "ego."), need(ego, "v", "ego."), ego.get("a", 0.0),
                      ego.get("lane"), ego.get("length")),
-        vehicles=tuple(VehicleObs(need(v, "id", f"vehicles[{i}]."), need(v, "p", f"vehicles[{i}]."),
-                                  need(v, "v", f"vehicles[{i}]."), v.get("lane"), v.get("length"))
+        vehicles=tuple(vehicle(i, need(v, "id", f"vehicles.{i}."), need(v, "p", f"vehicles.{i}."),
+                               need(v, "v", f"vehicles.{i}."), v.get("lane"), v.get("length"))
                        for i, v in enumerate(vehicles)),
         fov_end=obs.get("fov_end"),
     )

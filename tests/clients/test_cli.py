@@ -51,13 +51,13 @@ RANGE = '"visibility": {"kind": "range", "r": 40}'
     ("content", "needle"),
     [
         ("{not json", "not valid JSON"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}}', "visibility: is required"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}}', "visibility: Field required"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0}, ' + RANGE + '}', "ego.v"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "colour": 1, ' + RANGE + '}',
          "colour"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "dt": 0.03, ' + RANGE + '}', "dt"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "vehicles": '
-         '[{"id": "a", "p": 1, "v": -3}], ' + RANGE + '}', "vehicles[0].v"),
+         '[{"id": "a", "p": 1, "v": -3}], ' + RANGE + '}', "vehicles.0.v"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "planner": {"bins": 0}, '
          + RANGE + '}', "planner.bins"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SERVICE_STACK = {"fastapi", "uvicorn", "pydantic", "starlette", "httptools", "uvloop"}
+SERVICE_STACK = {"fastapi", "uvicorn", "pydantic_settings", "starlette", "httptools", "uvloop"}
 
 # Makes the named top-level modules unimportable in a child interpreter, as if not installed.
 BLOCK = """
@@ -42,10 +42,11 @@ def run(code: str, blocked: set[str]) -> subprocess.CompletedProcess[str]:
 
 def test_the_planner_and_the_client_extra_pull_in_no_service_stack():
     groups = extras()
-    assert names(groups[""]) == {"numpy", "scipy", "casadi", "osqp"}
-    assert names(groups["client"]) & SERVICE_STACK == set()
+    wheels = {n.replace("_", "-") for n in SERVICE_STACK}
+    assert names(groups[""]) == {"numpy", "scipy", "casadi", "osqp", "pydantic"}
+    assert names(groups["client"]) & wheels == set()
     assert "hopeplan" not in names(groups["client"])
-    assert SERVICE_STACK - {"starlette"} <= names(groups["service"])
+    assert wheels - {"starlette"} <= names(groups["service"])
 
 
 def test_the_clients_work_without_the_service_installed():
@@ -56,10 +57,10 @@ def test_the_clients_work_without_the_service_installed():
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
 
 
-def test_simulate_needs_only_the_planner():
+def test_simulate_needs_only_the_planner_and_pydantic():
     done = run("from clients.cli import main\n"
                "raise SystemExit(main(['simulate', 'crest-free', '--no-smoothing']))\n",
-               SERVICE_STACK | {"service", "matplotlib", "zenoh", "orjson"})
+               SERVICE_STACK | {"matplotlib", "zenoh", "orjson"})
     assert done.returncode == 0, done.stderr
     assert "crest-free" in done.stdout
 

@@ -227,7 +227,7 @@ def test_a_speed_above_the_limit_widens_the_assumptions_and_is_reported() -> Non
     tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
     belief = tracker.update(0.0, (0.0, 60.0), [("fast", 30.0, 25.0)], ahead_of=0.0)
     assert [w.code for w in belief.warnings] == ["speed_above_limit"]
-    assert "vehicles[fast].v" in belief.warnings[0].message
+    assert "vehicle fast: its speed" in belief.warnings[0].message
     assert tracker.v_max == 25.0
     belief = tracker.update(0.2, (1.0, 31.0), [], ahead_of=1.0)  # it went on at 25 m/s
     assert belief.tracked[0].p_max >= 30.0 + 25.0 * 0.2

@@ -103,7 +103,7 @@ def test_a_vehicle_overlapping_the_ego_is_a_contact_and_the_plan_brakes():
 def test_lanes_and_lengths_are_validated_naming_the_field():
     with pytest.raises(ConfigError) as err:
         VehicleObs("a", 1.0, 1.0, length=-1.0)
-    assert err.value.field == "vehicles[a].length"
+    assert err.value.field == "length"
     with pytest.raises(ConfigError) as err:
         EgoState(0.0, 1.0, lane=True)  # type: ignore[arg-type]
     assert err.value.field == "ego.lane"

@@ -385,7 +385,7 @@ def test_session_keeps_a_vehicle_that_left_the_view_and_says_what_did_not_fit(re
                                        "vehicles": [{"id": "lead", "p": 44.0, "v": 10.0},
                                                     {"id": "fast", "p": 85.0, "v": 30.0}]})
         assert [w["code"] for w in fast["warnings"]] == ["speed_above_limit"]
-        assert "vehicles[fast].v" in fast["warnings"][0]["message"]
+        assert "vehicle fast: its speed" in fast["warnings"][0]["message"]
         assert fast["hidden"]["tracked"] == []
     finally:
         rest.delete_session(sid)

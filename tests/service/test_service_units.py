@@ -52,14 +52,32 @@ def test_settings_read_hopeplan_environment_variables():
     assert Settings.from_env({}).zenoh_multicast is False
 
 
-@pytest.mark.parametrize(("env", "name"), [({"HOPEPLAN_PORT": "eighty"}, "HOPEPLAN_PORT"),
-                                           ({"HOPEPLAN_ZENOH_MULTICAST": "maybe"},
-                                            "HOPEPLAN_ZENOH_MULTICAST"),
-                                           ({"HOPEPLAN_DEADLINE_MS": "-1"}, "deadline_ms"),
-                                           ({"HOPEPLAN_ZENOH_PREFIX": "a/*"}, "zenoh_prefix")])
-def test_bad_settings_name_the_variable(env, name):
-    with pytest.raises(ValueError, match=name):
+@pytest.mark.parametrize("env", [{"HOPEPLAN_PORT": "eighty"}, {"HOPEPLAN_ZENOH_MULTICAST": "maybe"},
+                                 {"HOPEPLAN_DEADLINE_MS": "-1"}, {"HOPEPLAN_ZENOH_PREFIX": "a/*"},
+                                 {"HOPEPLAN_PORT": "70000"}])
+def test_bad_settings_name_the_flag_and_the_variable(env):
+    (var,) = env
+    flag = "--" + var.removeprefix("HOPEPLAN_").lower().replace("_", "-")
+    with pytest.raises(ValueError, match=f"{flag} / {var}: "):
         Settings.from_env(env)
+
+
+def test_settings_of_a_given_environment_ignore_the_processs(monkeypatch):
+    monkeypatch.setenv("HOPEPLAN_PORT", "9001")
+    assert Settings.from_env({}).port == 8000
+    assert Settings.from_env().port == Settings().port == 9001
+
+
+def test_every_setting_has_its_flag_and_the_old_spelling_still_works(monkeypatch):
+    for name in Settings.model_fields:
+        monkeypatch.delenv(f"HOPEPLAN_{name.upper()}", raising=False)
+    assert settings_from_args(["--session-ttl-s", "5"]).session_ttl_s == 5.0
+    assert settings_from_args(["--session-ttl", "7"]).session_ttl_s == 7.0
+    monkeypatch.setenv("HOPEPLAN_DEADLINE_MS", "150")
+    assert settings_from_args([]).deadline_ms == 150.0  # the environment over the default
+    assert settings_from_args(["--deadline-ms", "90"]).deadline_ms == 90.0  # the flag over it
+    with pytest.raises(SystemExit, match="--max-sessions / HOPEPLAN_MAX_SESSIONS"):
+        settings_from_args(["--max-sessions", "0"])
 
 
 def test_serve_flags(monkeypatch):

@@ -64,7 +64,7 @@ def test_vehicle_commands_are_clipped_to_the_environment_limits():
 @pytest.mark.parametrize(
     ("doc", "field"),
     [({"ego": {"p": 0, "v": 1}}, "t"), ({"t": 0, "ego": {"p": 0}}, "ego.v"),
-     ({"t": 0, "ego": {"p": 0, "v": 1}, "vehicles": [{"id": "a", "p": 3}]}, "vehicles[0].v")],
+     ({"t": 0, "ego": {"p": 0, "v": 1}, "vehicles": [{"id": "a", "p": 3}]}, "vehicles.0.v")],
 )
 def test_in_process_observation_missing_a_field_names_it(doc, field):
     with pytest.raises(ConfigError) as err:

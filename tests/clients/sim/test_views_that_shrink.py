@@ -99,7 +99,7 @@ def test_a_speeder_widens_the_assumptions_and_is_reported():
     trace = run("speeder-behind-occluder")
     first = trace["cycles"][0]["warnings"]
     assert [w["code"] for w in first] == ["speed_above_limit"]
-    assert "vehicles[fast].v" in first[0]["message"]
+    assert "vehicle fast: its speed" in first[0]["message"]
     notes = trace["summary"]["assumptions"]
     assert len(notes) == 1 and "env_limits.v_max" in notes[0] and "optimistic" in notes[0]
     assert not trace["summary"]["collision"]
@@ -109,7 +109,7 @@ def test_a_vehicle_faster_than_its_own_world_is_refused_naming_the_field():
     doc = {"name": "x", "duration": 1.0, "ego": {"p": 0.0, "v": 5.0},
            "visibility": {"kind": "range", "r": 50.0},
            "vehicles": [{"id": "a", "p": 30.0, "v": 100.0}]}
-    with pytest.raises(ScenarioError, match=r"vehicles\[0\]\.v: .*environment\.v_max"):
+    with pytest.raises(ScenarioError, match=r"vehicles\.0\.v: .*environment\.v_max"):
         scenario_from_dict(doc)
     with pytest.raises(ScenarioError, match=r"environment\.a_min"):
         scenario_from_dict({**doc, "environment": {"a_min": 1.0}, "vehicles": []})
