@@ -299,9 +299,9 @@ class HiddenTracker:
         for vid, (_, u) in now.items():
             if u > self.env.v_max:
                 warnings.append(BeliefWarning(
-                    "speed_above_limit", f"vehicle {vid}: its speed {u} m/s exceeds env_limits.v_max "
-                    f"= {self.env.v_max} m/s; assumed possible for every participant from now "
-                    "on"))
+                    "speed_above_limit", f"vehicle {vid}: its speed {u} m/s exceeds "
+                    f"env_limits.v_max = {self.env.v_max} m/s; assumed possible for every "
+                    "participant from now on"))
                 if u > self.limits.v_max:
                     self.limits = replace(self.limits, v_max=u)
         env = self.limits
