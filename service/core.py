@@ -10,6 +10,7 @@ import contextlib
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
@@ -27,13 +28,15 @@ _WARM_UP_OBS = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
 
 
 class PlanningService:
-    def __init__(self, settings: Settings) -> None:
+    """`clock()` measures the sessions' lifetimes (the monotonic clock unless a test's own)."""
+
+    def __init__(self, settings: Settings, clock: Callable[[], float] = time.monotonic) -> None:
         self.settings = settings
         self.deadline_s = settings.deadline_ms / 1e3
         self.pool = PlanPool(settings.workers, settings.worker_niceness)
         self._spec = _SpecCache()
         self.sessions = SessionStore(settings.max_sessions, settings.session_ttl_s,
-                                     lambda s: self.pool.close_session(s.id, s.worker))
+                                     lambda s: self.pool.close_session(s.id, s.worker), clock)
 
     def start(self) -> None:
         spec = planner_spec("contingency", {}, {"kind": "crest"}, True)

@@ -29,10 +29,14 @@ class PlanJob:
 
 
 class ServiceSession:
-    """One session: its planner spec, its worker, its deadline [s] (None: none), its tracker."""
+    """One session: its planner spec, its worker, its deadline [s] (None: none), its tracker.
+
+    `clock()` gives the time [s] its last use is measured in (the store's clock).
+    """
 
     def __init__(self, sid: str, spec: PlannerSpec, worker: int,
-                 deadline_s: float | None = None, entries: tuple[float, ...] = ()) -> None:
+                 deadline_s: float | None = None, entries: tuple[float, ...] = (),
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.id = sid
         self.spec = spec
         self.worker = worker
@@ -40,7 +44,8 @@ class ServiceSession:
         self.entries = entries
         self._session = SessionTracker(spec.visibility, spec.config.env_limits, entries)
         self._lock = threading.Lock()
-        self.last_used = time.monotonic()
+        self._clock = clock
+        self.last_used = clock()
 
     def advance(self, obs: Observation) -> PlanJob:
         """Update the tracker with `obs`; 409 (nothing changes) unless `t` increases."""
@@ -49,7 +54,7 @@ class ServiceSession:
                 job = PlanJob(obs, self._session.observe(obs))
             except ConfigError as exc:
                 raise Conflict(exc.field, exc.reason) from None
-            self.last_used = time.monotonic()
+            self.last_used = self._clock()
         return job
 
     def describe(self) -> dict[str, Any]:
@@ -68,7 +73,7 @@ class ServiceSession:
                           "tracked": raw["tracked"], "t": raw["t"]}
             return {"id": self.id, **self.describe(), "t": self._session.last_t,
                     "hidden": hidden,
-                    "expires_in": max(0.0, ttl - (time.monotonic() - self.last_used))}
+                    "expires_in": max(0.0, ttl - (self._clock() - self.last_used))}
 
 
 def _finite(x: Any) -> Any:
@@ -78,17 +83,20 @@ def _finite(x: Any) -> Any:
 class SessionStore:
     """Sessions by id, each expiring `ttl` seconds after its last use; at most `capacity`.
 
-    `on_close(session)` is called for every session that is deleted or expires.
+    `on_close(session)` is called for every session that is deleted or expires. `clock()` is
+    the time [s] lifetimes are measured in: the monotonic clock, or a test's own.
     """
 
     def __init__(self, capacity: int, ttl: float,
-                 on_close: Callable[[ServiceSession], None] = lambda s: None) -> None:
+                 on_close: Callable[[ServiceSession], None] = lambda s: None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.capacity = capacity
         self.ttl = ttl
         self._on_close = on_close
+        self._clock = clock
         self._sessions: dict[str, ServiceSession] = {}
         self._lock = threading.Lock()
-        self._last_purge = time.monotonic()
+        self._last_purge = clock()
 
     def __len__(self) -> int:
         return len(self._sessions)
@@ -107,7 +115,7 @@ class SessionStore:
                                               "reached; delete one or wait for one to expire")
             sid = sid or secrets.token_hex(8)
             session = self._sessions[sid] = ServiceSession(sid, spec, worker(), deadline_s,
-                                                           entries)
+                                                           entries, self._clock)
         for s in expired:
             self._on_close(s)
         return session
@@ -116,7 +124,7 @@ class SessionStore:
         with self._lock:
             # expired sessions (this one included) go at most once a second, so that their
             # planners are freed even when no session is created
-            now = time.monotonic()
+            now = self._clock()
             expired = self._purge() if now - self._last_purge > min(1.0, self.ttl) else []
             session = self._sessions.get(sid)
             if session is not None and now - session.last_used > self.ttl:
@@ -137,6 +145,6 @@ class SessionStore:
 
     def _purge(self) -> list[ServiceSession]:
         """Remove the expired sessions (lock held); the caller reports them closed."""
-        now = self._last_purge = time.monotonic()
+        now = self._last_purge = self._clock()
         gone = [k for k, s in self._sessions.items() if now - s.last_used > self.ttl]
         return [self._sessions.pop(k) for k in gone]

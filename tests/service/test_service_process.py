@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import signal
 import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -108,25 +107,20 @@ def test_a_lock_step_session_has_no_deadline_whatever_the_services(strict):
 
 
 def test_session_limit_and_time_to_live(strict):
+    """The limit and lifetime reach the running service; how sessions expire is tested
+    against a clock of the test's own (tests/service/test_service_units.py)."""
     with RestClient(strict.url) as client:
         ids = [client.create_session(smoothing=False)["id"] for _ in range(3)]
         r = httpx.post(f"{strict.url}/v1/sessions", content=b"{}",
                        headers={"content-type": "application/json"})
         assert r.status_code == 503
         assert r.json()["field"] == "sessions"
-        # use one, let the others expire
-        for _ in range(4):
-            time.sleep(0.5)
-            client.session_plan(ids[0], {"t": time.monotonic(), "ego": {"p": 0.0, "v": 1.0},
-                                         "fov_end": 40.0})
-        for sid in ids[1:]:
-            with pytest.raises(ServiceError) as info:
-                client.session(sid)
-            assert info.value.status == 404
-        assert client.session(ids[0])["id"] == ids[0]
-        fresh = client.create_session(smoothing=False)["id"]
-        client.delete_session(fresh)
-        client.delete_session(ids[0])
+        client.session_plan(ids[0], {"t": 0.0, "ego": {"p": 0.0, "v": 1.0}, "fov_end": 40.0})
+        assert 0.0 < client.session(ids[0])["expires_in"] <= 1.5  # --session-ttl 1.5
+        client.delete_session(ids[1])
+        fresh = client.create_session(smoothing=False)["id"]  # room again
+        for sid in (fresh, ids[0], ids[2]):
+            client.delete_session(sid)
 
 
 def test_sigterm_stops_everything_cleanly_even_under_load():
@@ -137,6 +131,8 @@ def test_sigterm_stops_everything_cleanly_even_under_load():
             got: list[Any] = []
             z.subscribe_plans("shutdown-test", got.append)
             client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}, "fov_end": 50.0})
+
+            answered = threading.Semaphore(0)
 
             def hammer() -> None:  # plans in flight while the signal arrives
                 obs = json.dumps({"observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0},
@@ -149,11 +145,13 @@ def test_sigterm_stops_everything_cleanly_even_under_load():
                                       headers={"content-type": "application/json"})
                         except httpx.HTTPError:
                             return
+                        answered.release()
 
             threads = [threading.Thread(target=hammer) for _ in range(3)]
             for t in threads:
                 t.start()
-            time.sleep(0.5)
+            for _ in threads:  # three answers back: the plans that follow are in flight
+                assert answered.acquire(timeout=30.0)
             assert svc.stop(timeout=5.0) == 0  # raises if it has not exited 5 s after SIGTERM
             for t in threads:
                 t.join(10.0)

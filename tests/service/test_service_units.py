@@ -319,22 +319,59 @@ def test_pool_deadline_gives_the_fallback_in_time():
         pool.close()
 
 
+class FakeClock:
+    """A clock that moves only when the test moves it."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
 def test_expired_sessions_are_closed_even_without_new_sessions():
     from service.errors import NotFound
     from service.sessions import SessionStore
 
+    clock = FakeClock()
     closed: list[str] = []
-    store = SessionStore(10, 0.05, lambda s: closed.append(s.id))
+    store = SessionStore(10, 5.0, lambda s: closed.append(s.id), clock)
     spec = planner_spec("contingency", {}, {"kind": "crest"}, False)
     store.create(spec, lambda: 0, "a")
     store.create(spec, lambda: 0, "b")
     keep = store.create(spec, lambda: 0, "c")
-    time.sleep(0.1)
-    keep.advance(Observation(0.0, EgoState(0.0, 1.0)))
+    clock.now += 4.0
+    keep.advance(Observation(0.0, EgoState(0.0, 1.0)))  # a use renews its lifetime
+    assert store.get("a").id == "a" and closed == []  # 4 s unused of 5: still alive
+    clock.now += 1.5
     assert store.get("c") is keep
     assert sorted(closed) == ["a", "b"] and len(store) == 1
     with pytest.raises(NotFound):
         store.get("a")
+    assert keep.info(store.ttl)["expires_in"] == pytest.approx(3.5)
+    clock.now += 3.6
+    with pytest.raises(NotFound):  # the one asked for goes at once, whatever the purge interval
+        store.get("c")
+    assert closed == ["a", "b", "c"] and len(store) == 0
+
+
+def test_a_full_store_makes_room_by_expiring_before_it_refuses():
+    from service.errors import Unavailable
+    from service.sessions import SessionStore
+
+    clock = FakeClock()
+    closed: list[str] = []
+    store = SessionStore(2, 5.0, lambda s: closed.append(s.id), clock)
+    spec = planner_spec("contingency", {}, {"kind": "crest"}, False)
+    store.create(spec, lambda: 0, "a")
+    clock.now += 3.0
+    store.create(spec, lambda: 0, "b")
+    with pytest.raises(Unavailable) as err:
+        store.create(spec, lambda: 0, "c")
+    assert err.value.field == "sessions"
+    clock.now += 2.5  # "a" is 5.5 s unused, "b" 2.5 s
+    store.create(spec, lambda: 0, "c")
+    assert closed == ["a"] and len(store) == 2
 
 
 # The planning routes' fast path (service.app.PlanRoutes), as raw ASGI ------------------------
