@@ -18,10 +18,11 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/hopeplan compare --out results
 
-## Lint, type-check and the whole test suite (on up to four cores: the closed loops are
+## Lint, format check, type-check and the whole test suite (on up to four cores: the closed loops are
 ## CPU-bound).
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 	$(PY) -m pytest -q -n auto --maxprocesses 4
 
@@ -30,6 +31,7 @@ typecheck: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/hadolint docker/Dockerfile
 
 bench: $(STAMP)

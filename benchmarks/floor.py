@@ -28,8 +28,7 @@ KEY = "hopeplan/v1/plan"
 
 
 def asgi_echo(body: bytes) -> Any:
-    headers = [(b"content-type", b"application/json"),
-               (b"content-length", str(len(body)).encode())]
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
 
     async def app(scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] == "lifespan":
@@ -110,8 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     listener = socket.create_server(("127.0.0.1", args.tcp_port))
     threading.Thread(target=tcp_echo, args=(listener, body), daemon=True).start()
     token = session.liveliness().declare_token("hopeplan/v1/alive")
-    server = uvicorn.Server(uvicorn.Config(asgi_echo(body), host="127.0.0.1", port=args.port,
-                                           log_level="warning", access_log=False))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            asgi_echo(body), host="127.0.0.1", port=args.port, log_level="warning", access_log=False
+        )
+    )
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: None)
     try:

@@ -56,8 +56,12 @@ def _states(scenario: str, planner: str) -> tuple[Any, list[dict[str, Any]]]:
 
 
 def _planner(sc: Any, variant: str, smoothing: bool) -> Planner:
-    return Planner(PlannerConfig.from_dict(sc.planner_config()),
-                   visibility_from_dict(sc.visibility), variant, smoothing=smoothing)
+    return Planner(
+        PlannerConfig.from_dict(sc.planner_config()),
+        visibility_from_dict(sc.visibility),
+        variant,
+        smoothing=smoothing,
+    )
 
 
 def _inputs(cyc: dict[str, Any]) -> tuple[Any, float]:
@@ -66,8 +70,11 @@ def _inputs(cyc: dict[str, Any]) -> tuple[Any, float]:
     return observation_from_dict(cyc["observation"]), lower
 
 
-def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], more: int,
-            best: dict[tuple[int, int], float]) -> np.ndarray:
+def best_of(
+    loops: list[tuple[Any, str, list[dict[str, Any]]]],
+    more: int,
+    best: dict[tuple[int, int], float],
+) -> np.ndarray:
     """Per nominal state `(loop, cycle)`, the least `solve_ms` of `best` (a first replay's)
     and of `more` further replays of every loop (each through a fresh planner, so warm starts
     are as in the loop): the solve's own cost, with what other processes on the machine add
@@ -84,8 +91,9 @@ def best_of(loops: list[tuple[Any, str, list[dict[str, Any]]]], more: int,
     return np.array(sorted(best.values()))
 
 
-def run(report: Callable[[str], None] = print, quick: bool = False,
-        repeats: int = 3) -> dict[str, Any]:
+def run(
+    report: Callable[[str], None] = print, quick: bool = False, repeats: int = 3
+) -> dict[str, Any]:
     """Replay the closed-loop states of both scenarios; print and return the figures."""
     planners = ("contingency",) if quick else PLANNERS
     rows: list[dict[str, Any]] = []
@@ -117,11 +125,17 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
             sm = plan.smoothing
             if plan.status == "nominal" and sm["solve_ms"] > 0:
                 first[(li, ci)] = sm["solve_ms"]
-            row: dict[str, Any] = {"scenario": name, "planner": variant,
-                                   "status": str(plan.status), "plan_ms": plan_ms,
-                                   "added_cpu_ms": added_cpu_ms,
-                                   "applied": sm["applied"], "qp_status": sm["status"],
-                                   "solve_ms": sm["solve_ms"], "reason": sm["reason"]}
+            row: dict[str, Any] = {
+                "scenario": name,
+                "planner": variant,
+                "status": str(plan.status),
+                "plan_ms": plan_ms,
+                "added_cpu_ms": added_cpu_ms,
+                "applied": sm["applied"],
+                "qp_status": sm["status"],
+                "solve_ms": sm["solve_ms"],
+                "reason": sm["reason"],
+            }
             if plan.branch is not None:
                 p, v, a = plan.branch.sample(times)
                 j_branch = Trajectory.from_samples(cfg.dt_out, times, p, v, a).jerk_cost()
@@ -134,8 +148,9 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
     solved = [r["solve_ms"] for r in nominal if r["solve_ms"] > 0]
     share = float(np.mean([r["applied"] for r in nominal])) if nominal else 0.0
     red = [x for r in nominal if (x := _reduction(r["j_served"], r["j_branch"])) is not None]
-    red_rob = [x for r in nominal
-               if (x := _reduction(r["j_served"], r["j_branch_robust"])) is not None]
+    red_rob = [
+        x for r in nominal if (x := _reduction(r["j_served"], r["j_branch_robust"])) is not None
+    ]
     # States whose branch is practically jerk-free (cruising) make the ratio meaningless.
     sig = [r for r in nominal if r["j_branch"] >= SIGNIFICANT_JERK]
     red_sig = [1.0 - r["j_served"] / r["j_branch"] for r in sig]
@@ -165,31 +180,43 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
         "jerk_states_robust": len(red_rob),
         "not_served": reasons,
     }
-    report(f"smoothing QP over {out['states']} states ({out['nominal']} nominal) of "
-           f"{', '.join(SCENARIOS)} x {', '.join(planners)}")
-    report(f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
-           f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms")
+    report(
+        f"smoothing QP over {out['states']} states ({out['nominal']} nominal) of "
+        f"{', '.join(SCENARIOS)} x {', '.join(planners)}"
+    )
+    report(
+        f"  QP solve time      p50 {out['solve_ms_p50']:.3f} ms   p99 "
+        f"{out['solve_ms_p99']:.3f} ms   max {out['solve_ms_max']:.3f} ms"
+    )
     if repeats > 1:
         best = best_of(loops, repeats - 1, first)
         out["solve_ms_best_p50"] = float(np.percentile(best, 50))
         out["solve_ms_best_p99"] = float(np.percentile(best, 99))
-        report(f"  QP solve time, per state the best of {repeats} replays: p50 "
-               f"{out['solve_ms_best_p50']:.3f} ms   p99 {out['solve_ms_best_p99']:.3f} ms")
-    report(f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms;   CPU time smoothing adds to a "
-           f"plan (reference, bounds, QP, checks) p50 {out['added_cpu_ms_p50']:.2f} ms   p99 "
-           f"{out['added_cpu_ms_p99']:.2f} ms")
+        report(
+            f"  QP solve time, per state the best of {repeats} replays: p50 "
+            f"{out['solve_ms_best_p50']:.3f} ms   p99 {out['solve_ms_best_p99']:.3f} ms"
+        )
+    report(
+        f"  plan time (total)  p50 {out['plan_ms_p50']:.2f} ms;   CPU time smoothing adds to a "
+        f"plan (reference, bounds, QP, checks) p50 {out['added_cpu_ms_p50']:.2f} ms   p99 "
+        f"{out['added_cpu_ms_p99']:.2f} ms"
+    )
     report(f"  smoothed plan served in {100 * share:.1f} % of nominal cycles")
     if red:
         med = out["jerk_reduction_median"]
-        report(f"  ∫j² reduction, median over {len(red)} states: {100 * med:.1f} %"
-               f" (against the branch as sampled), "
-               f"{100 * out['jerk_reduction_median_robust_branch']:.1f} % over {len(red_rob)}"
-               " states (against the branch sampled with right limits at joints)")
+        report(
+            f"  ∫j² reduction, median over {len(red)} states: {100 * med:.1f} %"
+            f" (against the branch as sampled), "
+            f"{100 * out['jerk_reduction_median_robust_branch']:.1f} % over {len(red_rob)}"
+            " states (against the branch sampled with right limits at joints)"
+        )
     if red_sig:
-        report(f"  ∫j² reduction, median over the {len(red_sig)} states whose branch has "
-               f"∫j² ≥ {SIGNIFICANT_JERK:g} m²/s⁵: "
-               f"{100 * out['jerk_reduction_median_significant']:.1f} %;   of the summed ∫j² "
-               f"over all nominal states: {100 * (total_red or 0.0):.1f} %")
+        report(
+            f"  ∫j² reduction, median over the {len(red_sig)} states whose branch has "
+            f"∫j² ≥ {SIGNIFICANT_JERK:g} m²/s⁵: "
+            f"{100 * out['jerk_reduction_median_significant']:.1f} %;   of the summed ∫j² "
+            f"over all nominal states: {100 * (total_red or 0.0):.1f} %"
+        )
     for why, count in sorted(reasons.items(), key=lambda kv: -kv[1]):
         report(f"  not served ({count}): {why}")
     return out
@@ -198,8 +225,12 @@ def run(report: Callable[[str], None] = print, quick: bool = False,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the contingency planner only")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="replays for the per-state best solve time (1: none; default 3)")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="replays for the per-state best solve time (1: none; default 3)",
+    )
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")

@@ -40,8 +40,12 @@ from clients.client.rest import RestClient
 from clients.client.zenoh_client import ZenohClient
 from clients.testing import RunningService, free_port, start_service, wait_ready
 
-OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
-                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+OBS: dict[str, Any] = {
+    "t": 1.2,
+    "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+    "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}],
+    "fov_end": 50.0,
+}
 LIGHT = {"levels": 3, "bins": 8, "samples": 16}
 TINY = {"levels": 1, "bins": 1, "samples": 2}  # a plan of ~0.2 ms: no idle time between calls
 RATE_HZ = 5.0
@@ -89,14 +93,28 @@ def echo_server(body: bytes) -> Iterator[tuple[str, str, int]]:
         path, log_path = Path(tmp) / "plan.json", Path(tmp) / "echo.log"
         path.write_bytes(body)
         endpoint = f"tcp/127.0.0.1:{zport}"
-        cmd = [sys.executable, "-m", "benchmarks.floor", "--port", str(port),
-               "--zenoh-listen", endpoint, "--tcp-port", str(tport), "--body", str(path)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "benchmarks.floor",
+            "--port",
+            str(port),
+            "--zenoh-listen",
+            endpoint,
+            "--tcp-port",
+            str(tport),
+            "--body",
+            str(path),
+        ]
         with log_path.open("wb") as log:
-            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL,
-                                    cwd=Path(__file__).resolve().parents[1])
-        echo = RunningService(f"http://127.0.0.1:{port}", endpoint, "hopeplan", proc, cmd,
-                              log_path)
+            proc = subprocess.Popen(
+                cmd,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                cwd=Path(__file__).resolve().parents[1],
+            )
+        echo = RunningService(f"http://127.0.0.1:{port}", endpoint, "hopeplan", proc, cmd, log_path)
         try:
             wait_ready(proc, echo.url, endpoint, timeout=30.0, log=echo.log)
             yield echo.url, endpoint, tport
@@ -109,9 +127,12 @@ def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
     it), after the same idle gap: what the machine and the libraries cost by themselves; and a
     plain TCP echo of the same bytes (`tcp`), what the machine costs without the libraries."""
     request = orjson.dumps({"observation": OBS})
-    with echo_server(body) as (url, endpoint, tport), RestClient(url) as rest, \
-            ZenohClient(endpoint) as z, \
-            socket.create_connection(("127.0.0.1", tport), timeout=10.0) as sock:
+    with (
+        echo_server(body) as (url, endpoint, tport),
+        RestClient(url) as rest,
+        ZenohClient(endpoint) as z,
+        socket.create_connection(("127.0.0.1", tport), timeout=10.0) as sock,
+    ):
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
         def tcp() -> None:
@@ -119,9 +140,11 @@ def floors(body: bytes, gap_ms: float, n: int) -> dict[str, dict[str, float]]:
             if len(recv_frame(sock)) != len(body):
                 raise ConnectionError("the TCP echo closed or answered short")
 
-        return {"rest": idle_round_trips(lambda: rest.plan(OBS), gap_ms, n),
-                "zenoh": idle_round_trips(lambda: z.plan(OBS), gap_ms, n),
-                "tcp": idle_round_trips(tcp, gap_ms, n)}
+        return {
+            "rest": idle_round_trips(lambda: rest.plan(OBS), gap_ms, n),
+            "zenoh": idle_round_trips(lambda: z.plan(OBS), gap_ms, n),
+            "tcp": idle_round_trips(tcp, gap_ms, n),
+        }
 
 
 def healthz_under_load(url: str, n: int, loaders: int = 2) -> dict[str, float]:
@@ -164,8 +187,14 @@ def closed_loop_states() -> list[dict[str, Any]]:
     return [c["observation"] for c in trace["cycles"]]
 
 
-def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], seconds: float,
-                     smoothing: bool, states: list[dict[str, Any]]) -> dict[str, Any]:
+def sessions_at_rate(
+    client: ZenohClient,
+    n: int,
+    config: dict[str, Any],
+    seconds: float,
+    smoothing: bool,
+    states: list[dict[str, Any]],
+) -> dict[str, Any]:
     """`n` sessions each publishing an OBS every 1/RATE_HZ s for `seconds` (the closed-loop
     `states` in order); the latency from publication to the PLAN received."""
     tag = f"b{os.getpid()}x{n}r{next(_RUNS)}"
@@ -186,7 +215,7 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
         doc = orjson.loads(sample.payload.to_bytes())
         k = round(doc["t0"] * RATE_HZ)
         with lock:
-            got[(key[len(head):-len("/plan")], k)] = now
+            got[(key[len(head) : -len("/plan")], k)] = now
             if "deadline" in doc.get("reason", ""):
                 late[0] += 1
 
@@ -216,20 +245,33 @@ def sessions_at_rate(client: ZenohClient, n: int, config: dict[str, Any], second
     with lock:
         lat = [(got[k] - t) * 1e3 if k in got else float("inf") for k, t in sent.items()]
         missing = sum(k not in got for k in sent)
-    return {"n": n, "p50": _pct(lat, 50), "p99": _pct(lat, 99), "missing": missing,
-            "late": late[0], "ok": missing == 0 and late[0] == 0
-            and _pct(lat, 99) <= P99_LIMIT_MS}
+    return {
+        "n": n,
+        "p50": _pct(lat, 50),
+        "p99": _pct(lat, 99),
+        "missing": missing,
+        "late": late[0],
+        "ok": missing == 0 and late[0] == 0 and _pct(lat, 99) <= P99_LIMIT_MS,
+    }
 
 
-def max_sessions(client: ZenohClient, config: dict[str, Any], smoothing: bool,
-                 ladder: list[int], seconds: float, states: list[dict[str, Any]],
-                 report: Callable[[str], None]) -> tuple[int, list[dict[str, Any]]]:
+def max_sessions(
+    client: ZenohClient,
+    config: dict[str, Any],
+    smoothing: bool,
+    ladder: list[int],
+    seconds: float,
+    states: list[dict[str, Any]],
+    report: Callable[[str], None],
+) -> tuple[int, list[dict[str, Any]]]:
     best, rows = 0, []
     for n in ladder:
         row = sessions_at_rate(client, n, config, seconds, smoothing, states)
         rows.append(row)
-        report(f"    {n:4d} sessions: p50 {row['p50']:7.1f} ms  p99 {row['p99']:7.1f} ms  "
-               f"late {row['late']}  missing {row['missing']}  {'ok' if row['ok'] else 'over'}")
+        report(
+            f"    {n:4d} sessions: p50 {row['p50']:7.1f} ms  p99 {row['p99']:7.1f} ms  "
+            f"late {row['late']}  missing {row['missing']}  {'ok' if row['ok'] else 'over'}"
+        )
         if not row["ok"]:
             break
         best = n
@@ -252,8 +294,10 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         report("  round trip minus plan time   p50 ms   p99 ms   (plan p50 ms)  target p50")
         for key, target in (("rest", 2.0), ("zenoh", 1.0)):
             r = out[key]
-            report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})"
-                   f"        ≤ {target:g}")
+            report(
+                f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})"
+                f"        ≤ {target:g}"
+            )
         report("    back to back (a ~0.2 ms plan, so no idle wake-up in between):")
         for key in ("rest_tiny", "zenoh_tiny"):
             r = out[key]
@@ -263,23 +307,32 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         report("    default configuration:")
         ladder = [1, 2, 4, 8, 16, 24, 32, 40, 50, 56, 64, 72] if not quick else [1, 2, 4, 8]
         out["sessions_default"], out["sessions_default_rows"] = max_sessions(
-            z, {}, True, ladder, seconds, states, report)
+            z, {}, True, ladder, seconds, states, report
+        )
         report(f"    light configuration {LIGHT}, no smoothing:")
         ladder = [8, 16, 32, 50, 64, 96, 128, 160, 192] if not quick else [8, 16, 32, 50]
         out["sessions_light"], out["sessions_light_rows"] = max_sessions(
-            z, LIGHT, False, ladder, seconds, states, report)
+            z, LIGHT, False, ladder, seconds, states, report
+        )
     gap = out["rest"]["plan_p50"]
     out["floor"] = floors(orjson.dumps(plan_doc), gap, n)
-    report(f"  the floor: an echo server on the same stack answering the same PLAN at once, "
-           f"after the same idle gap ({gap:.1f} ms)")
+    report(
+        f"  the floor: an echo server on the same stack answering the same PLAN at once, "
+        f"after the same idle gap ({gap:.1f} ms)"
+    )
     for key in ("rest", "zenoh"):
         f, r = out["floor"][key], out[key]
-        report(f"    {key + ' echo':<26} {f['p50']:7.2f}  {f['p99']:7.2f}   service overhead / "
-               f"floor (p50): {r['p50'] / f['p50']:.2f}")
+        report(
+            f"    {key + ' echo':<26} {f['p50']:7.2f}  {f['p99']:7.2f}   service overhead / "
+            f"floor (p50): {r['p50'] / f['p50']:.2f}"
+        )
     f = out["floor"]["tcp"]
     report(f"    {'tcp echo (no library)':<26} {f['p50']:7.2f}  {f['p99']:7.2f}")
-    with start_service(["--workers", "0"]) as svc, RestClient(svc.url) as rest, \
-            ZenohClient(svc.zenoh) as z:
+    with (
+        start_service(["--workers", "0"]) as svc,
+        RestClient(svc.url) as rest,
+        ZenohClient(svc.zenoh) as z,
+    ):
         out["rest_inline"] = round_trips(lambda: rest.plan(OBS), n)
         out["zenoh_inline"] = round_trips(lambda: z.plan(OBS), n)
         out["healthz_under_load_inline"] = healthz_under_load(svc.url, n // 2)
@@ -288,13 +341,17 @@ def run(report: Callable[[str], None] = print, quick: bool = False) -> dict[str,
         r = out[key]
         report(f"    {key:<26} {r['p50']:7.2f}  {r['p99']:7.2f}   ({r['plan_p50']:6.1f})")
     report("  /healthz while plans run      p50 ms   p99 ms")
-    for key, label in (("healthz_under_load_workers", "planning workers"),
-                       ("healthz_under_load_inline", "in the service process")):
+    for key, label in (
+        ("healthz_under_load_workers", "planning workers"),
+        ("healthz_under_load_inline", "in the service process"),
+    ):
         r = out[key]
         report(f"    {label:<26} {r['p50']:7.2f}  {r['p99']:7.2f}")
-    report(f"  concurrent sessions at {RATE_HZ:g} Hz with p99 ≤ {P99_LIMIT_MS:g} ms: "
-           f"{out['sessions_default']} (default configuration), "
-           f"{out['sessions_light']} (light configuration)")
+    report(
+        f"  concurrent sessions at {RATE_HZ:g} Hz with p99 ≤ {P99_LIMIT_MS:g} ms: "
+        f"{out['sessions_default']} (default configuration), "
+        f"{out['sessions_light']} (light configuration)"
+    )
     return out
 
 

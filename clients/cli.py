@@ -65,14 +65,17 @@ def json_arg(flag: str, text: str) -> Any:
         raw = path.read_text(encoding="utf-8") if path.is_file() else text
         return json.loads(raw)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"{flag}: neither a JSON document nor a file holding one ({exc})"
-                            ) from None
+        raise ScenarioError(
+            f"{flag}: neither a JSON document nor a file holding one ({exc})"
+        ) from None
 
 
 def _deadline_needs_a_service(args: argparse.Namespace) -> None:
     if args.deadline_ms is not None and args.transport == "inproc":
-        raise ScenarioError("--deadline-ms: only with --transport rest or zenoh (in process the "
-                            "simulator waits for every plan)")
+        raise ScenarioError(
+            "--deadline-ms: only with --transport rest or zenoh (in process the "
+            "simulator waits for every plan)"
+        )
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -90,9 +93,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         told = json_arg("--planner-visibility", args.planner_visibility)
         visibility_from_dict(told)  # a bad model is refused here, naming its field
     with _transport(args) as transport:
-        trace = simulate(scenario, args.planner, smoothing=not args.no_smoothing,
-                         transport=transport, progress=_progress(scenario.name),
-                         planner_visibility=told)
+        trace = simulate(
+            scenario,
+            args.planner,
+            smoothing=not args.no_smoothing,
+            transport=transport,
+            progress=_progress(scenario.name),
+            planner_visibility=told,
+        )
     if sys.stderr.isatty():
         print(file=sys.stderr)
     print(HEADER)
@@ -115,32 +123,52 @@ def cmd_sumo(args: argparse.Namespace) -> int:
 
     cfg, shipped_vis = sumo.scenario_files(args.config)
     if args.visibility is None and shipped_vis is None:
-        raise ScenarioError("--visibility: is required for a SUMO configuration of your own "
-                            "(e.g. '{\"kind\": \"range\", \"r\": 50}')")
+        raise ScenarioError(
+            "--visibility: is required for a SUMO configuration of your own "
+            '(e.g. \'{"kind": "range", "r": 50}\')'
+        )
     visibility = json_arg("--visibility", args.visibility or str(shipped_vis))
     if visibility_from_dict(visibility).kind == "observed":
-        raise ScenarioError("--visibility: must model the world's view (crest, range or "
-                            "table); 'observed' is for --planner-visibility")
-    told = json_arg("--planner-visibility", args.planner_visibility) \
-        if args.planner_visibility else None
+        raise ScenarioError(
+            "--visibility: must model the world's view (crest, range or "
+            "table); 'observed' is for --planner-visibility"
+        )
+    told = (
+        json_arg("--planner-visibility", args.planner_visibility)
+        if args.planner_visibility
+        else None
+    )
     config = json_arg("--config", args.planner_config) if args.planner_config else {}
     args.transport = {"inprocess": "inproc"}.get(args.transport, args.transport)
     _deadline_needs_a_service(args)
     with _transport(args) as transport:
-        trace = sumo.run_sumo(cfg, args.ego, visibility, transport, args.planner, config,
-                              smoothing=not args.no_smoothing, until=args.until,
-                              libsumo=not args.traci, progress=_progress(cfg.stem),
-                              planner_visibility=told)
+        trace = sumo.run_sumo(
+            cfg,
+            args.ego,
+            visibility,
+            transport,
+            args.planner,
+            config,
+            smoothing=not args.no_smoothing,
+            until=args.until,
+            libsumo=not args.traci,
+            progress=_progress(cfg.stem),
+            planner_visibility=told,
+        )
     if sys.stderr.isatty():
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
     s = trace["summary"]["sumo"]
-    print(f"SUMO: {s['collisions']} collisions involving {args.ego}, {s['teleports']} "
-          f"teleports, {s['arrived']} arrived")
+    print(
+        f"SUMO: {s['collisions']} collisions involving {args.ego}, {s['teleports']} "
+        f"teleports, {s['arrived']} arrived"
+    )
     if not s.get("counts_collisions", True):
-        print("note: the SUMO configuration's collision.action is 'none': SUMO counts no "
-              "collisions (use 'warn')")
+        print(
+            "note: the SUMO configuration's collision.action is 'none': SUMO counts no "
+            "collisions (use 'warn')"
+        )
     for line in notes(trace):
         print(line)
     if args.out:
@@ -171,8 +199,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """The benchmarks of a source checkout (`benchmarks/` is not part of the package)."""
     root = Path(__file__).resolve().parents[1]
     if not (root / "benchmarks" / "plan.py").is_file():
-        raise ScenarioError("bench: the benchmarks live in the source tree (benchmarks/), not "
-                            "in the installed package: run it from a checkout (make bench)")
+        raise ScenarioError(
+            "bench: the benchmarks live in the source tree (benchmarks/), not "
+            "in the installed package: run it from a checkout (make bench)"
+        )
     if str(root) not in sys.path:
         sys.path.insert(0, str(root))
     from benchmarks.plan import run
@@ -190,46 +220,72 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--transport", choices=("inproc", "rest", "zenoh"), default="inproc")
     sim.add_argument("--url", help="REST base URL of a running service (else one is started)")
     sim.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
-    sim.add_argument("--deadline-ms", type=float, default=None,
-                     help="with rest or zenoh: a plan later than this is braking (default: "
-                          "none; the simulator waits for every plan, lock-step)")
+    sim.add_argument(
+        "--deadline-ms",
+        type=float,
+        default=None,
+        help="with rest or zenoh: a plan later than this is braking (default: "
+        "none; the simulator waits for every plan, lock-step)",
+    )
     sim.add_argument("--no-smoothing", action="store_true", help="serve the tree's branch as is")
-    sim.add_argument("--planner-visibility", metavar="JSON_OR_FILE",
-                     help="the visibility model the planner is told, e.g. '{\"kind\": "
-                          "\"observed\"}' (only the view's end each observation brings); "
-                          "default: the scenario's own")
+    sim.add_argument(
+        "--planner-visibility",
+        metavar="JSON_OR_FILE",
+        help='the visibility model the planner is told, e.g. \'{"kind": '
+        "\"observed\"}' (only the view's end each observation brings); "
+        "default: the scenario's own",
+    )
     sim.add_argument("--out", help="write the trace (JSON) here")
     sim.add_argument("--plot", help="write a velocity/acceleration figure (PNG) here")
     sm = sub.add_parser("sumo", help="drive a SUMO vehicle with the planner (lock-step)")
-    sm.add_argument("config", help="a SUMO configuration (.sumocfg) or a shipped scenario "
-                                   "(crest, traffic, merge)")
+    sm.add_argument(
+        "config",
+        help="a SUMO configuration (.sumocfg) or a shipped scenario (crest, traffic, merge)",
+    )
     sm.add_argument("--ego", default="ego", help="the SUMO vehicle to drive (default ego)")
-    sm.add_argument("--visibility", metavar="JSON_OR_FILE",
-                    help="the view's model in route coordinates (a shipped scenario has its "
-                         "own)")
-    sm.add_argument("--planner-visibility", metavar="JSON_OR_FILE",
-                    help="what the planner is told (default: the same model)")
+    sm.add_argument(
+        "--visibility",
+        metavar="JSON_OR_FILE",
+        help="the view's model in route coordinates (a shipped scenario has its own)",
+    )
+    sm.add_argument(
+        "--planner-visibility",
+        metavar="JSON_OR_FILE",
+        help="what the planner is told (default: the same model)",
+    )
     sm.add_argument("--planner", choices=PLANNERS, default="contingency")
-    sm.add_argument("--config", dest="planner_config", metavar="JSON_OR_FILE",
-                    help="planner configuration fields (docs/CONTRACTS.md)")
-    sm.add_argument("--transport", choices=("inprocess", "inproc", "rest", "zenoh"),
-                    default="inprocess")
+    sm.add_argument(
+        "--config",
+        dest="planner_config",
+        metavar="JSON_OR_FILE",
+        help="planner configuration fields (docs/CONTRACTS.md)",
+    )
+    sm.add_argument(
+        "--transport", choices=("inprocess", "inproc", "rest", "zenoh"), default="inprocess"
+    )
     sm.add_argument("--url", help="REST base URL of a running service (else one is started)")
     sm.add_argument("--zenoh-connect", help="Zenoh endpoint of a running service")
-    sm.add_argument("--deadline-ms", type=float, default=None,
-                    help="with rest or zenoh: a plan later than this is braking (default: "
-                         "none, lock-step)")
+    sm.add_argument(
+        "--deadline-ms",
+        type=float,
+        default=None,
+        help="with rest or zenoh: a plan later than this is braking (default: none, lock-step)",
+    )
     sm.add_argument("--no-smoothing", action="store_true")
     sm.add_argument("--until", type=float, help="stop at this simulation time [s]")
-    sm.add_argument("--traci", action="store_true",
-                    help="run SUMO as a process over TraCI (default: libsumo, in process)")
+    sm.add_argument(
+        "--traci",
+        action="store_true",
+        help="run SUMO as a process over TraCI (default: libsumo, in process)",
+    )
     sm.add_argument("--out", help="write the trace (JSON) here")
     sm.add_argument("--plot", help="write a figure of the run (PNG) here")
     cmp_ = sub.add_parser("compare", help="both paper scenarios × three planners")
     cmp_.add_argument("--out", default="results", help="directory for traces and the figure")
     cmp_.add_argument("--no-smoothing", action="store_true")
-    sub.add_parser("serve", help="REST and Zenoh planning service (see `hopeplan serve -h`)",
-                   add_help=False)
+    sub.add_parser(
+        "serve", help="REST and Zenoh planning service (see `hopeplan serve -h`)", add_help=False
+    )
     bench = sub.add_parser("bench", help="performance figures")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions")
     bench.add_argument("--only", choices=("plan", "smoothing", "transport"), default=None)
@@ -237,10 +293,20 @@ def parser() -> argparse.ArgumentParser:
 
 
 # Which extra brings a module the command needs (pyproject.toml).
-EXTRAS = {"fastapi": "service", "uvicorn": "service", "pydantic": "service",
-          "starlette": "service", "httptools": "service", "uvloop": "service",
-          "zenoh": "client", "orjson": "client", "matplotlib": "plot", "traci": "sumo",
-          "libsumo": "sumo", "sumolib": "sumo"}
+EXTRAS = {
+    "fastapi": "service",
+    "uvicorn": "service",
+    "pydantic": "service",
+    "starlette": "service",
+    "httptools": "service",
+    "uvloop": "service",
+    "zenoh": "client",
+    "orjson": "client",
+    "matplotlib": "plot",
+    "traci": "sumo",
+    "libsumo": "sumo",
+    "sumolib": "sumo",
+}
 
 
 def missing_extra(exc: ModuleNotFoundError) -> str | None:
@@ -249,8 +315,10 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
     extra = EXTRAS.get(top)
     if extra is None:
         return None
-    return (f"hopeplan: error: this needs the '{extra}' extra ({top} is not installed): "
-            f"pip install 'hopeplan[{extra}]'")
+    return (
+        f"hopeplan: error: this needs the '{extra}' extra ({top} is not installed): "
+        f"pip install 'hopeplan[{extra}]'"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -270,8 +338,12 @@ def _main(argv: list[str] | None = None) -> int:
         return cmd_serve(argparse.Namespace(), argv[1:])
     args = parser().parse_args(argv)
     try:
-        handler = {"simulate": cmd_simulate, "sumo": cmd_sumo, "compare": cmd_compare,
-                   "bench": cmd_bench}
+        handler = {
+            "simulate": cmd_simulate,
+            "sumo": cmd_sumo,
+            "compare": cmd_compare,
+            "bench": cmd_bench,
+        }
         return handler[args.command](args)
     except (ScenarioError, ConfigError, HopeplanError, SumoError) as exc:
         print(f"hopeplan: error: {exc}", file=sys.stderr)

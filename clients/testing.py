@@ -30,8 +30,16 @@ from clients.client.zenoh_client import wait_alive
 
 DOCKERFILE = Path(__file__).resolve().parents[1] / "docker" / "Dockerfile"
 # The image's command, for installs without the source tree (a test keeps both equal).
-DEFAULT_COMMAND = ("hopeplan", "serve", "--host", "0.0.0.0", "--port", "8000",
-                   "--zenoh-listen", "tcp/0.0.0.0:7447")
+DEFAULT_COMMAND = (
+    "hopeplan",
+    "serve",
+    "--host",
+    "0.0.0.0",
+    "--port",
+    "8000",
+    "--zenoh-listen",
+    "tcp/0.0.0.0:7447",
+)
 
 
 def dockerfile_command(path: Path = DOCKERFILE) -> list[str]:
@@ -57,8 +65,9 @@ def dockerfile_command(path: Path = DOCKERFILE) -> list[str]:
     return entry + cmd
 
 
-def service_command(host: str, port: int, zenoh_listen: str,
-                    extra: Sequence[str] = ()) -> list[str]:
+def service_command(
+    host: str, port: int, zenoh_listen: str, extra: Sequence[str] = ()
+) -> list[str]:
     """The image's command with the address flags overridden, ready to run here."""
     try:
         base = dockerfile_command()
@@ -86,14 +95,20 @@ def service_command(host: str, port: int, zenoh_listen: str,
 def _resolve_hopeplan() -> list[str]:
     """`hopeplan` of this environment; before the CLI exists, its `serve` is service.main."""
     if importlib.util.find_spec("clients.cli") is None:
-        return [sys.executable, "-c", "import sys; from service.main import main; "
-                "sys.exit(main(sys.argv[2:]))"]
+        return [
+            sys.executable,
+            "-c",
+            "import sys; from service.main import main; sys.exit(main(sys.argv[2:]))",
+        ]
     script = Path(sys.executable).parent / "hopeplan"
     if script.exists():
         return [str(script)]
     found = shutil.which("hopeplan")
-    return [found] if found else [sys.executable, "-c",
-                                  "import sys; from clients.cli import main; sys.exit(main())"]
+    return (
+        [found]
+        if found
+        else [sys.executable, "-c", "import sys; from clients.cli import main; sys.exit(main())"]
+    )
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -129,17 +144,24 @@ class RunningService:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(5.0)
-                raise RuntimeError(f"the service did not exit within {timeout} s of SIGTERM"
-                                   f"\n{self.log()[-2000:]}") from None
+                raise RuntimeError(
+                    f"the service did not exit within {timeout} s of SIGTERM\n{self.log()[-2000:]}"
+                ) from None
         self.exit_code = self.process.returncode
         return self.exit_code
 
 
 @contextlib.contextmanager
-def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
-                  env: Mapping[str, str] | None = None, startup_timeout: float = 60.0,
-                  stop_timeout: float = 5.0, prefix: str = "hopeplan",
-                  zenoh: bool = True) -> Iterator[RunningService]:
+def start_service(
+    extra_args: Sequence[str] = (),
+    *,
+    host: str = "127.0.0.1",
+    env: Mapping[str, str] | None = None,
+    startup_timeout: float = 60.0,
+    stop_timeout: float = 5.0,
+    prefix: str = "hopeplan",
+    zenoh: bool = True,
+) -> Iterator[RunningService]:
     """Run `hopeplan serve` (the image's command) on free loopback ports until the block ends.
 
     Waits for `/healthz` and (with `zenoh`) the Zenoh liveliness token; on exit sends SIGTERM
@@ -156,12 +178,15 @@ def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
     root = str(Path(__file__).resolve().parents[1])
     child_env = {**os.environ, **(env or {})}
     child_env["PYTHONPATH"] = os.pathsep.join(
-        p for p in (root, child_env.get("PYTHONPATH", "")) if p)
+        p for p in (root, child_env.get("PYTHONPATH", "")) if p
+    )
     with os.fdopen(fd, "wb") as log_file:
-        proc = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, env=child_env)
-    svc = RunningService(f"http://{host}:{port}", listen if zenoh else "", prefix, proc, cmd,
-                         log_path)
+        proc = subprocess.Popen(
+            cmd, stdout=log_file, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=child_env
+        )
+    svc = RunningService(
+        f"http://{host}:{port}", listen if zenoh else "", prefix, proc, cmd, log_path
+    )
     try:
         wait_ready(proc, svc.url, svc.zenoh, prefix, startup_timeout, svc.log)
         yield svc
@@ -173,9 +198,14 @@ def start_service(extra_args: Sequence[str] = (), *, host: str = "127.0.0.1",
                 log_path.unlink()
 
 
-def wait_ready(process: subprocess.Popen[Any], url: str, zenoh: str = "",
-               prefix: str = "hopeplan", timeout: float = 30.0,
-               log: Callable[[], str] = lambda: "") -> None:
+def wait_ready(
+    process: subprocess.Popen[Any],
+    url: str,
+    zenoh: str = "",
+    prefix: str = "hopeplan",
+    timeout: float = 30.0,
+    log: Callable[[], str] = lambda: "",
+) -> None:
     """Until `url` answers `/healthz` (and, with a `zenoh` endpoint, its liveliness token is
     seen); RuntimeError, with the end of `log()`, if `process` exits or time runs out."""
     end = time.monotonic() + timeout

@@ -61,8 +61,9 @@ class Trajectory:
     j: np.ndarray
 
     @classmethod
-    def from_samples(cls, dt: float, t: np.ndarray, p: np.ndarray, v: np.ndarray,
-                     a: np.ndarray) -> Trajectory:
+    def from_samples(
+        cls, dt: float, t: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> Trajectory:
         """The samples; speeds a rounding error below zero (a stop) are served as zero, so that
         a simulator following the plan never reports a negative speed."""
         v = np.where((v < 0.0) & (v >= -SPEED_ROUNDING), 0.0, v)
@@ -92,8 +93,9 @@ class Plan:
     plan_ms: float
     levels: list[dict[str, int]]
     reason: str = ""
-    smoothing: dict[str, Any] = field(default_factory=lambda: not_applied(
-        SmoothingStatus.DISABLED, "smoothing is off"))
+    smoothing: dict[str, Any] = field(
+        default_factory=lambda: not_applied(SmoothingStatus.DISABLED, "smoothing is off")
+    )
     branch: Branch | None = None
     tracked: tuple[TrackedBound, ...] = ()
     warnings: tuple[BeliefWarning, ...] = ()
@@ -141,13 +143,20 @@ def plan_view(visibility: Visibility, obs: Observation) -> tuple[Visibility, dic
     return visibility, {**visibility.to_dict(), "fov_end": fov}
 
 
-def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float, status: Status,
-                 reason: str, t_start: float | None = None) -> Plan:
+def braking_plan(
+    config: PlannerConfig,
+    obs: Observation,
+    hidden_lower: float,
+    status: Status,
+    reason: str,
+    t_start: float | None = None,
+) -> Plan:
     """Braking at the ego's `a_min` from the observed state over the horizon: the fallback."""
     times = output_times(config)
     ego = obs.ego
-    seg = brake_actions(np.array([ego.p]), np.array([ego.v]), config.ego_limits.a_min,
-                        config.horizon)
+    seg = brake_actions(
+        np.array([ego.p]), np.array([ego.v]), config.ego_limits.a_min, config.horizon
+    )
     p, v, a = (x[0] for x in seg.state_at(times[None, :]))
     traj = Trajectory.from_samples(config.dt_out, obs.t + times, p, v, a)
     plan_ms = 0.0 if t_start is None else (time.perf_counter() - t_start) * 1e3
@@ -157,22 +166,35 @@ def braking_plan(config: PlannerConfig, obs: Observation, hidden_lower: float, s
 class Planner:
     """One planner variant with its configuration and visibility model (stateless per plan)."""
 
-    def __init__(self, config: PlannerConfig | None = None, visibility: Visibility | None = None,
-                 variant: Variant | str = Variant.CONTINGENCY, smoothing: bool = True) -> None:
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        visibility: Visibility | None = None,
+        variant: Variant | str = Variant.CONTINGENCY,
+        smoothing: bool = True,
+    ) -> None:
         self.config = config or PlannerConfig()
         self.visibility = visibility or DEFAULT_VISIBILITY
         try:
             self.variant = Variant(variant)
         except ValueError:
-            raise ConfigError("planner", f"must be one of {[v.value for v in Variant]}, "
-                                         f"got {variant!r}") from None
+            raise ConfigError(
+                "planner", f"must be one of {[v.value for v in Variant]}, got {variant!r}"
+            ) from None
         self.smoothing = smoothing
         self._times = output_times(self.config)
         # The smoothing QP is set up once; it re-checks what each variant checks (the safety
         # filter's first-level check included, so that what is served passes the filter).
-        self._smoother = Smoother(
-            self.config, self.visibility, prepare=self.variant is Variant.CONTINGENCY,
-            first_level=self.variant is not Variant.HOPE_ONLY) if smoothing else None
+        self._smoother = (
+            Smoother(
+                self.config,
+                self.visibility,
+                prepare=self.variant is Variant.CONTINGENCY,
+                first_level=self.variant is not Variant.HOPE_ONLY,
+            )
+            if smoothing
+            else None
+        )
 
     def fov_end(self, obs: Observation) -> float:
         return observed_fov_end(obs, self.visibility)
@@ -180,15 +202,22 @@ class Planner:
     def view(self, obs: Observation) -> tuple[Visibility, dict[str, Any]]:
         return plan_view(self.visibility, obs)
 
-    def world(self, obs: Observation, hidden_lower: float,
-              tracked: tuple[TrackedBound, ...] = ()) -> World:
+    def world(
+        self, obs: Observation, hidden_lower: float, tracked: tuple[TrackedBound, ...] = ()
+    ) -> World:
         x = np.array([v.p for v in obs.ahead], dtype=float)
         u = np.array([v.v for v in obs.ahead], dtype=float)
-        return World(x, u, float(hidden_lower), np.array([b.p_min for b in tracked], dtype=float),
-                     np.array([b.v_min for b in tracked], dtype=float))
+        return World(
+            x,
+            u,
+            float(hidden_lower),
+            np.array([b.p_min for b in tracked], dtype=float),
+            np.array([b.v_min for b in tracked], dtype=float),
+        )
 
-    def plan(self, obs: Observation, hidden_lower: float | None = None,
-             belief: Belief | None = None) -> Plan:
+    def plan(
+        self, obs: Observation, hidden_lower: float | None = None, belief: Belief | None = None
+    ) -> Plan:
         """Plan from an observation and what is believed of the participants not seen: a
         session's `belief` (`SessionTracker.observe`), else `hidden_lower`, the lower end of
         the hidden set (without it, the set starts at the view's end)."""
@@ -202,24 +231,36 @@ class Planner:
         else:
             h0 = float(hidden_lower)
             if h0 < obs.ego.p:
-                raise ConfigError("hidden_lower", f"must not lie behind the ego front "
-                                                  f"({h0} < ego.p = {obs.ego.p})")
+                raise ConfigError(
+                    "hidden_lower",
+                    f"must not lie behind the ego front ({h0} < ego.p = {obs.ego.p})",
+                )
         world = self.world(obs, h0, tracked)
         nearest = min([h0, *(b.p_min for b in tracked)])
         cfg, ego = self.config, obs.ego
         notes += self._ego_notes(obs)
         vis, view = self.view(obs)
         if obs.contacts:  # nothing to plan: brake, and say why
-            notes.append(BeliefWarning("contact", f"vehicle {obs.contacts[0]}: it overlaps the "
-                                       "ego in its lane (its rear is behind the ego's front, "
-                                       "its front ahead of the ego's rear)"))
-            plan = braking_plan(cfg, obs, nearest, Status.FALLBACK,
-                                f"contact with vehicle {', '.join(obs.contacts)}", t_start)
+            notes.append(
+                BeliefWarning(
+                    "contact",
+                    f"vehicle {obs.contacts[0]}: it overlaps the "
+                    "ego in its lane (its rear is behind the ego's front, "
+                    "its front ahead of the ego's rear)",
+                )
+            )
+            plan = braking_plan(
+                cfg,
+                obs,
+                nearest,
+                Status.FALLBACK,
+                f"contact with vehicle {', '.join(obs.contacts)}",
+                t_start,
+            )
             plan.tracked, plan.warnings, plan.visibility = tracked, tuple(notes), view
             plan.ignored = obs.ignored
             if self._smoother is not None:
-                plan.smoothing = not_applied(SmoothingStatus.SKIPPED, "nothing to smooth: "
-                                                                      "contact")
+                plan.smoothing = not_applied(SmoothingStatus.SKIPPED, "nothing to smooth: contact")
             return plan
         checks = CONTINGENCY if self.variant is Variant.CONTINGENCY else HOPE_ONLY
         result: TreeResult = build_tree(ego.p, ego.v, ego.a, world, cfg, vis, checks)
@@ -227,13 +268,18 @@ class Planner:
         if branch is None:
             last = result.levels[-1]
             status = Status.FALLBACK
-            reason = (f"no branch survived level {len(result.levels) - 1}: of "
-                      f"{last.candidates} candidates {last.feasible} feasible, {last.hope} "
-                      f"hoped-for, {last.prepared} prepared and safe")
+            reason = (
+                f"no branch survived level {len(result.levels) - 1}: of "
+                f"{last.candidates} candidates {last.feasible} feasible, {last.hope} "
+                f"hoped-for, {last.prepared} prepared and safe"
+            )
         elif self.variant is Variant.SAFETY_FILTER and not bool(
-                _first_level(branch.segments[0], world, cfg)[0]):
-            status, reason = Status.INTERVENTION, \
-                "first segment + braking may collide with a reachable participant"
+            _first_level(branch.segments[0], world, cfg)[0]
+        ):
+            status, reason = (
+                Status.INTERVENTION,
+                "first segment + braking may collide with a reachable participant",
+            )
             branch = None
         smoothing = not_applied(SmoothingStatus.DISABLED, "smoothing is off")
         profile = None
@@ -244,10 +290,14 @@ class Planner:
             smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
         if branch is None:
             if not self.braking_is_safe(obs, world):
-                notes.append(BeliefWarning(
-                    "unsafe_state", "braking now at ego_limits.a_min may not stay clear of "
-                    "every participant that can be where the ego cannot see or brake hard "
-                    "ahead: the state is unsafe already"))
+                notes.append(
+                    BeliefWarning(
+                        "unsafe_state",
+                        "braking now at ego_limits.a_min may not stay clear of "
+                        "every participant that can be where the ego cannot see or brake hard "
+                        "ahead: the state is unsafe already",
+                    )
+                )
             plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
@@ -260,27 +310,50 @@ class Planner:
             p, v, a = branch.sample(self._times)
         traj = Trajectory.from_samples(cfg.dt_out, obs.t + self._times, p, v, a)
         plan_ms = (time.perf_counter() - t_start) * 1e3
-        return Plan(status, obs.t, traj, nearest, plan_ms, [s.to_dict() for s in result.levels],
-                    reason, smoothing=smoothing, branch=branch, tracked=tracked,
-                    warnings=tuple(notes), visibility=view, ignored=obs.ignored)
+        return Plan(
+            status,
+            obs.t,
+            traj,
+            nearest,
+            plan_ms,
+            [s.to_dict() for s in result.levels],
+            reason,
+            smoothing=smoothing,
+            branch=branch,
+            tracked=tracked,
+            warnings=tuple(notes),
+            visibility=view,
+            ignored=obs.ignored,
+        )
 
     def braking_is_safe(self, obs: Observation, world: World) -> bool:
         """Whether braking now at `a_min` stays clear of every evolution of the world (exactly;
         no other motion can be safer)."""
-        return bool(braking_clear(np.array([obs.ego.p]), np.array([obs.ego.v]), world,
-                                  self.config)[0])
+        return bool(
+            braking_clear(np.array([obs.ego.p]), np.array([obs.ego.v]), world, self.config)[0]
+        )
 
     def _ego_notes(self, obs: Observation) -> list[BeliefWarning]:
         lim, ego = self.config.ego_limits, obs.ego
         out = []
         if ego.v > lim.v_max + 1e-9:
-            out.append(BeliefWarning("ego_outside_limits", f"ego.v = {ego.v} m/s exceeds "
-                                     f"ego_limits.v_max = {lim.v_max} m/s: only braking is "
-                                     "planned"))
+            out.append(
+                BeliefWarning(
+                    "ego_outside_limits",
+                    f"ego.v = {ego.v} m/s exceeds "
+                    f"ego_limits.v_max = {lim.v_max} m/s: only braking is "
+                    "planned",
+                )
+            )
         if not lim.a_min - 1e-9 <= ego.a <= lim.a_max + 1e-9:
-            out.append(BeliefWarning("ego_outside_limits", f"ego.a = {ego.a} m/s² is outside "
-                                     f"ego_limits [{lim.a_min}, {lim.a_max}] m/s²: only braking "
-                                     "is planned"))
+            out.append(
+                BeliefWarning(
+                    "ego_outside_limits",
+                    f"ego.a = {ego.a} m/s² is outside "
+                    f"ego_limits [{lim.a_min}, {lim.a_max}] m/s²: only braking "
+                    "is planned",
+                )
+            )
         return out
 
 
@@ -293,8 +366,9 @@ class SessionTracker:
     `t`) and changes nothing.
     """
 
-    def __init__(self, visibility: Visibility, env: Limits,
-                 entries: tuple[float, ...] = ()) -> None:
+    def __init__(
+        self, visibility: Visibility, env: Limits, entries: tuple[float, ...] = ()
+    ) -> None:
         self.visibility = visibility
         self.env = env
         self.entries = entries
@@ -307,8 +381,9 @@ class SessionTracker:
         fov = observed_fov_end(obs, self.visibility)
         if self.tracker is None:
             self.tracker = HiddenTracker(self.env, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
-        belief = self.tracker.update(obs.t, (obs.ego.p, fov),
-                                     [(v.id, v.p, v.v) for v in obs.ahead], ahead_of=obs.ego.p)
+        belief = self.tracker.update(
+            obs.t, (obs.ego.p, fov), [(v.id, v.p, v.v) for v in obs.ahead], ahead_of=obs.ego.p
+        )
         self.last_t = obs.t
         return belief
 

@@ -53,8 +53,7 @@ def hold_time(v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float) -> np.n
     rate = np.abs(a)
     # Below this rate the bound lies more than 1e9 s away: never within a hold.
     moving = rate * 1e9 > room
-    t = np.divide(room, rate, out=np.full(np.broadcast(room, rate).shape, np.inf),
-                  where=moving)
+    t = np.divide(room, rate, out=np.full(np.broadcast(room, rate).shape, np.inf), where=moving)
     return np.clip(t, 0.0, t_hold)
 
 
@@ -76,8 +75,9 @@ def other_brake_phases(u: np.ndarray, a_min_env: float) -> list[tuple[np.ndarray
     return [(u / -a_min_env, np.zeros_like(u) + a_min_env)]
 
 
-def ego_stop_position(p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float,
-                      a_min: float) -> np.ndarray:
+def ego_stop_position(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float, a_min: float
+) -> np.ndarray:
     """Where the ego fallback comes to rest (closed form)."""
     if t_hold == 0.0:
         return p + v * v / (-2.0 * a_min)
@@ -132,8 +132,15 @@ def min_gap_profiles(
 
 
 def fallback_gap_min(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float,
-    x: np.ndarray, u: np.ndarray, v_max: float, a_min: float, a_min_env: float,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_hold: float,
+    x: np.ndarray,
+    u: np.ndarray,
+    v_max: float,
+    a_min: float,
+    a_min_env: float,
 ) -> np.ndarray:
     """`min over τ ≥ 0` of the gap between a participant braking from `(x, u)` and the ego
     fallback, valid when the environment brakes at least as hard as the ego can
@@ -162,17 +169,26 @@ def fallback_gap_min(
     # Ego position when the other comes to rest.
     s1 = np.minimum(t_o, t_a)
     s2 = np.clip(t_o - t_hold, 0.0, t_b)
-    pe_o = np.where(t_o <= t_a, p + s1 * (v + 0.5 * a * s1),
-                    np.where(t_o <= t_hold, p_a + v_h * (t_o - t_a),
-                             p_h + s2 * (v_h + 0.5 * a_min * s2)))
+    pe_o = np.where(
+        t_o <= t_a,
+        p + s1 * (v + 0.5 * a * s1),
+        np.where(t_o <= t_hold, p_a + v_h * (t_o - t_a), p_h + s2 * (v_h + 0.5 * a_min * s2)),
+    )
     x_s = x + 0.5 * u * t_o
     return np.minimum(d, x_s - pe_o)
 
 
 def fallback_clear_of_seen(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float,
-    x: np.ndarray, u: np.ndarray,
-    v_max: float, a_min: float, a_min_env: float, gap: float,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_hold: float,
+    x: np.ndarray,
+    u: np.ndarray,
+    v_max: float,
+    a_min: float,
+    a_min_env: float,
+    gap: float,
 ) -> np.ndarray:
     """Ego fallback from `(p, v, a)` stays behind a participant braking from `(x, u)`.
 
@@ -190,20 +206,26 @@ def fallback_clear_of_seen(
         return clear
     pb, vb, ab = (np.broadcast_to(z, shape)[open_] for z in (p, v, a))
     if a_min_env <= a_min and np.all(ab >= a_min_env):
-        gmin = fallback_gap_min(pb, vb, ab, t_hold, x_b[open_], u_b[open_], v_max, a_min,
-                                a_min_env)
+        gmin = fallback_gap_min(pb, vb, ab, t_hold, x_b[open_], u_b[open_], v_max, a_min, a_min_env)
     else:
         ego = (pb, vb, ego_fallback_phases(vb, ab, t_hold, v_max, a_min))
-        gmin = min_gap_profiles(ego, (x_b[open_], u_b[open_],
-                                      other_brake_phases(u_b[open_], a_min_env)))
+        gmin = min_gap_profiles(
+            ego, (x_b[open_], u_b[open_], other_brake_phases(u_b[open_], a_min_env))
+        )
     clear = np.array(clear, dtype=bool, ndmin=1)
     clear[np.atleast_1d(open_)] = gmin >= need
     return clear.reshape(shape)
 
 
 def fallback_clear_of_hidden(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, h: np.ndarray,
-    v_max: float, a_min: float, gap: float,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_hold: float,
+    h: np.ndarray,
+    v_max: float,
+    a_min: float,
+    gap: float,
 ) -> np.ndarray:
     """Ego fallback comes to rest at least `gap` behind the hidden lower bound `h`."""
     return ego_stop_position(p, v, a, t_hold, v_max, a_min) <= h - gap - MARGIN

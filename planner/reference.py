@@ -169,8 +169,9 @@ def brake_trace(t0: float, p: float, v: float, a_brake: float) -> list[Piece]:
     return [Piece(t0, t0 + t_stop, (p, v, 0.5 * a_brake)), Piece(t0 + t_stop, math.inf, (p_stop,))]
 
 
-def fallback_trace(p: float, v: float, a: float, t_hold: float, v_max: float,
-                   a_min: float) -> list[Piece]:
+def fallback_trace(
+    p: float, v: float, a: float, t_hold: float, v_max: float, a_min: float
+) -> list[Piece]:
     """Hold `a` for `t_hold` (velocity held in `[0, v_max]`), then brake at `a_min` to rest."""
     v = min(max(v, 0.0), v_max)
     if a < 0.0:
@@ -182,8 +183,11 @@ def fallback_trace(p: float, v: float, a: float, t_hold: float, v_max: float,
     p1 = p + v * t_a + 0.5 * a * t_a * t_a
     v1 = min(max(v + a * t_a, 0.0), v_max)
     p2 = p1 + v1 * (t_hold - t_a)
-    return [Piece(0.0, t_a, (p, v, 0.5 * a)), Piece(t_a, t_hold, (p1, v1)),
-            *brake_trace(t_hold, p2, v1, a_min)]
+    return [
+        Piece(0.0, t_a, (p, v, 0.5 * a)),
+        Piece(t_a, t_hold, (p1, v1)),
+        *brake_trace(t_hold, p2, v1, a_min),
+    ]
 
 
 def trace_at(trace: list[Piece], t: float) -> float:
@@ -230,10 +234,10 @@ def min_gap(lead: list[Piece], ego: list[Piece], t_lo: float, t_hi: float) -> fl
         cl = poly_shift(list(pl.c), lo - pl.t0)
         ce = poly_shift(list(pe.c), lo - pe.t0)
         n = max(len(cl), len(ce))
-        diff = [(cl[k] if k < len(cl) else 0.0) - (ce[k] if k < len(ce) else 0.0)
-                for k in range(n)]
-        best = min(best, poly_min_from(diff, 0.0) if math.isinf(hi)
-                   else poly_min(diff, 0.0, hi - lo))
+        diff = [(cl[k] if k < len(cl) else 0.0) - (ce[k] if k < len(ce) else 0.0) for k in range(n)]
+        best = min(
+            best, poly_min_from(diff, 0.0) if math.isinf(hi) else poly_min(diff, 0.0, hi - lo)
+        )
     return best
 
 
@@ -294,12 +298,15 @@ class RefSegment:
 
     def trace(self, t0: float = 0.0) -> list[Piece]:
         p1, v1, _ = self.state(self.tau1)
-        return [Piece(t0, t0 + self.tau1, tuple(self.pos_poly)),
-                Piece(t0 + self.tau1, t0 + self.T, (p1, v1))]
+        return [
+            Piece(t0, t0 + self.tau1, tuple(self.pos_poly)),
+            Piece(t0 + self.tau1, t0 + self.T, (p1, v1)),
+        ]
 
 
-def quartic_segment(p0: float, v0: float, a0: float, v_f: float, t_f: float,
-                    T: float) -> RefSegment:
+def quartic_segment(
+    p0: float, v0: float, a0: float, v_f: float, t_f: float, T: float
+) -> RefSegment:
     c3, c4 = quartic_c3_c4(v0, a0, v_f, t_f)
     return RefSegment("quartic", p0, v0, a0, c3, c4, min(t_f, T), T, v_f, t_f)
 
@@ -361,8 +368,7 @@ def segment_cost(seg: RefSegment, a_prev: float, cfg: PlannerConfig) -> float:
     return j2 + cfg.lambda_v * e2 + jumps / cfg.dt_out
 
 
-def hope(seg: RefSegment, start: float, world: World, cfg: PlannerConfig,
-         rec: Recorder) -> bool:
+def hope(seg: RefSegment, start: float, world: World, cfg: PlannerConfig, rec: Recorder) -> bool:
     """Exact: no contact with any seen participant moving at constant velocity."""
     ok = True
     for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
@@ -394,8 +400,15 @@ def stop_position(p: float, v: float, a: float, t_hold: float, cfg: PlannerConfi
     return fallback_trace(p, v, a, t_hold, lim.v_max, lim.a_min)[-1].c[0]
 
 
-def prepare(seg: RefSegment, start: float, g_parent: float, world: World, cfg: PlannerConfig,
-            vis: Visibility, rec: Recorder) -> tuple[bool, float]:
+def prepare(
+    seg: RefSegment,
+    start: float,
+    g_parent: float,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    rec: Recorder,
+) -> tuple[bool, float]:
     """From every planning instant: hold one cycle, brake; clear of the hoped-for world.
 
     `g` is the farthest view end along the branch so far: hidden participants stand at
@@ -410,8 +423,10 @@ def prepare(seg: RefSegment, start: float, g_parent: float, world: World, cfg: P
         stop = stop_position(p, v, a, cfg.t_p, cfg)
         ok = rec.at_least(max(g, world.h0) - cfg.min_gap - MARGIN, stop, "prepare hidden") and ok
         ego = fallback_trace(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-        leads = [(x + u * (start + t), u)
-                 for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+        leads = [
+            (x + u * (start + t), u)
+            for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)
+        ]
         for x, u in zip(world.tracked_x.tolist(), world.tracked_v.tolist(), strict=True):
             x_t = trace_at(brake_trace(0.0, x, u, env.a_min), start + t)
             leads.append((max(x_t, g), max(u + env.a_min * (start + t), 0.0)))
@@ -429,8 +444,11 @@ def first_level(seg: RefSegment, world: World, cfg: PlannerConfig, rec: Recorder
     ego = seg.trace() + brake_trace(seg.T, p, min(v, lim.v_max), lim.a_min)
     stop = ego[-1].c[0]
     ok = rec.at_least(world.h0 - cfg.min_gap - MARGIN, stop, "first-level hidden")
-    leads = zip([*world.x.tolist(), *world.tracked_x.tolist()],
-                [*world.u.tolist(), *world.tracked_v.tolist()], strict=True)
+    leads = zip(
+        [*world.x.tolist(), *world.tracked_x.tolist()],
+        [*world.u.tolist(), *world.tracked_v.tolist()],
+        strict=True,
+    )
     for x, u in leads:
         gap = min_gap(brake_trace(0.0, x, u, env.a_min), ego, 0.0, math.inf)
         ok = rec.at_least(gap, cfg.min_gap + MARGIN, "first-level seen") and ok
@@ -495,8 +513,11 @@ def _prune(cands: list[Node], bins: int, rec: Recorder) -> list[Node]:
                 rec.ambiguities.append(f"end velocity {c.end[1]!r} on a bin edge")
             b = min(math.floor(x), bins - 1)
         kept = best.get(b)
-        if kept is not None and _distinct(kept, c) and \
-                abs(kept.cost - c.cost) <= COST_TIE * max(1.0, abs(c.cost)):
+        if (
+            kept is not None
+            and _distinct(kept, c)
+            and abs(kept.cost - c.cost) <= COST_TIE * max(1.0, abs(c.cost))
+        ):
             rec.ambiguities.append(f"cost tie in bin {b}: {kept.cost!r} vs {c.cost!r}")
         if kept is None or c.cost < kept.cost:
             best[b] = c
@@ -516,9 +537,16 @@ def _distinct(a: Node, b: Node) -> bool:
     return False
 
 
-def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig,
-                   vis: Visibility, checks: Checks,
-                   bands: Mapping[str, float] | None = None) -> ReferenceResult:
+def reference_tree(
+    p0: float,
+    v0: float,
+    a0: float,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    checks: Checks,
+    bands: Mapping[str, float] | None = None,
+) -> ReferenceResult:
     """The tree of `planner.tree.build_tree`, one candidate at a time, in scalar math.
 
     `bands` (see `Recorder`) marks decisions within a margin above their threshold as
@@ -532,9 +560,17 @@ def reference_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerCo
         proposals: list[tuple[Node, RefSegment]] = []
         for par in parents:
             _, pv, pa = par.end
-            v_f, t_f = sample_targets(np.array([pv]), np.array([pa]), cfg.samples, cfg.v_des,
-                                      lim.v_max, lim.a_min, lim.a_max,
-                                      t_min=min(cfg.t_p, T), t_max=cfg.horizon)
+            v_f, t_f = sample_targets(
+                np.array([pv]),
+                np.array([pa]),
+                cfg.samples,
+                cfg.v_des,
+                lim.v_max,
+                lim.a_min,
+                lim.a_max,
+                t_min=min(cfg.t_p, T),
+                t_max=cfg.horizon,
+            )
             for vf, tf in zip(v_f[0].tolist(), t_f[0].tolist(), strict=True):
                 proposals.append((par, quartic_segment(*par.end, vf, tf, T)))
         for par in parents:

@@ -52,17 +52,32 @@ class Segments:
         return int(self.p0.shape[0])
 
     def take(self, idx: np.ndarray) -> Segments:
-        return Segments(self.p0[idx], self.v0[idx], self.a0[idx], self.c3[idx], self.c4[idx],
-                        self.tau1[idx], self.T)
+        return Segments(
+            self.p0[idx],
+            self.v0[idx],
+            self.a0[idx],
+            self.c3[idx],
+            self.c4[idx],
+            self.tau1[idx],
+            self.T,
+        )
 
     @classmethod
     def concat(cls, parts: Sequence[Segments], T: float) -> Segments:
         """The rows of `parts`, one batch after the other, with the duration `T`."""
+
         def join(get: Callable[[Segments], np.ndarray]) -> np.ndarray:
             return np.concatenate([get(part) for part in parts])
 
-        return cls(join(lambda s: s.p0), join(lambda s: s.v0), join(lambda s: s.a0),
-                   join(lambda s: s.c3), join(lambda s: s.c4), join(lambda s: s.tau1), T)
+        return cls(
+            join(lambda s: s.p0),
+            join(lambda s: s.v0),
+            join(lambda s: s.a0),
+            join(lambda s: s.c3),
+            join(lambda s: s.c4),
+            join(lambda s: s.tau1),
+            T,
+        )
 
     @property
     def v1(self) -> np.ndarray:
@@ -82,13 +97,15 @@ class Segments:
         `state_at`'s numbers without the acceleration."""
         return self._advance(np.broadcast_to(t, (len(self), np.size(t))))[0]
 
-    def _advance(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                               tuple[np.ndarray, ...]]:
+    def _advance(
+        self, t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
         """`(p, v, s, (a0, c3, c4, tau1))` at local times `t` (`[n]` or `[n, m]`), with
         `s = min(t, tau1)` and the coefficients shaped to broadcast against `t`."""
         col = (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
-        p0, v0, a0, c3, c4, tau1 = (col(x) for x in
-                                    (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1))
+        p0, v0, a0, c3, c4, tau1 = (
+            col(x) for x in (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1)
+        )
         s = np.minimum(t, tau1)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
         p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
@@ -112,8 +129,7 @@ def quartic_actions(
 
 def brake_actions(p0: np.ndarray, v0: np.ndarray, a_min: float, T: float) -> Segments:
     zeros = np.zeros_like(p0)
-    return Segments(p0, v0, np.full_like(p0, a_min), zeros, zeros,
-                    np.minimum(v0 / -a_min, T), T)
+    return Segments(p0, v0, np.full_like(p0, a_min), zeros, zeros, np.minimum(v0 / -a_min, T), T)
 
 
 def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -147,12 +163,22 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         r1 = np.where(quad, np.where(disc >= 0, (-B - sq) / (2 * A), -1.0), lin)
         r2 = np.where(quad & (disc >= 0), (-B + sq) / (2 * A), -1.0)
     v1, v2 = v_at(clamp(r1)), v_at(clamp(r2))
-    return (np.minimum(np.minimum(v1, v2), v_end), np.maximum(np.maximum(v1, v2), v_end),
-            np.minimum(a_star, a_end), np.maximum(a_star, a_end))
+    return (
+        np.minimum(np.minimum(v1, v2), v_end),
+        np.maximum(np.maximum(v1, v2), v_end),
+        np.minimum(a_star, a_end),
+        np.maximum(a_star, a_end),
+    )
 
 
-def feasible(seg: Segments, v_max: float, a_min: float, a_max: float, tol: float = 1e-9,
-             ext: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+def feasible(
+    seg: Segments,
+    v_max: float,
+    a_min: float,
+    a_max: float,
+    tol: float = 1e-9,
+    ext: tuple[np.ndarray, ...] | None = None,
+) -> np.ndarray:
     """Velocity in `[0, v_max]` and acceleration in `[a_min, a_max]` over the whole segment
     (exact, by its `extrema`, or `ext` if computed already; the start state is the parent's
     end, checked already)."""
@@ -160,8 +186,9 @@ def feasible(seg: Segments, v_max: float, a_min: float, a_max: float, tol: float
     return (v_lo >= -tol) & (v_hi <= v_max + tol) & (a_lo >= a_min - tol) & (a_hi <= a_max + tol)
 
 
-def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
-         dt_jump: float) -> np.ndarray:
+def cost(
+    seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray, dt_jump: float
+) -> np.ndarray:
     """`∫ j² + λ (v - v_des)² dt` over the segment, in closed form.
 
     Acceleration jumps (into braking, and out of it at standstill) cost `Δa² / dt_jump`.
@@ -171,8 +198,15 @@ def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
     jerk = tau * (36 * c3**2 + tau * (144 * c3 * c4 + tau * (192 * c4**2)))
     # ∫ (k0 + k1 t + k2 t² + k3 t³)² dt, by the coefficients of the squared polynomial.
     k0, k1, k2, k3 = seg.v0 - v_des, seg.a0, 3 * c3, 4 * c4
-    q = (k0 * k0, 2 * k0 * k1, k1 * k1 + 2 * k0 * k2, 2 * (k0 * k3 + k1 * k2),
-         k2 * k2 + 2 * k1 * k3, 2 * k2 * k3, k3 * k3)
+    q = (
+        k0 * k0,
+        2 * k0 * k1,
+        k1 * k1 + 2 * k0 * k2,
+        2 * (k0 * k3 + k1 * k2),
+        k2 * k2 + 2 * k1 * k3,
+        2 * k2 * k3,
+        k3 * k3,
+    )
     vel = q[6] / 7
     for n in range(5, -1, -1):
         vel = vel * tau + q[n] / (n + 1)
@@ -184,9 +218,17 @@ def cost(seg: Segments, v_des: float, lambda_v: float, a_prev: np.ndarray,
     return jerk + lambda_v * vel + jumps / dt_jump
 
 
-def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v_max: float,
-                   a_min: float, a_max: float, t_min: float, t_max: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def sample_targets(
+    v0: np.ndarray,
+    a0: np.ndarray,
+    samples: int,
+    v_des: float,
+    v_max: float,
+    a_min: float,
+    a_max: float,
+    t_min: float,
+    t_max: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """The `Q = samples` end conditions `(v_f, t_f)` per parent, shape `[n, Q]`.
 
     Half spread `v_f` over `[0, v_max]` (plus the parent's own speed, to hold it), each
@@ -197,8 +239,11 @@ def sample_targets(v0: np.ndarray, a0: np.ndarray, samples: int, v_des: float, v
     n_grid = max(n_vel // 2, 1)
     grid = _linspace(0.0, v_max, n_grid)
     v0c, a0c = v0[:, None], a0[:, None]
-    v_f = np.concatenate([np.broadcast_to(grid[:-1], (len(v0), n_grid - 1)), v0c], axis=1) \
-        if n_grid > 1 else v0c
+    v_f = (
+        np.concatenate([np.broadcast_to(grid[:-1], (len(v0), n_grid - 1)), v0c], axis=1)
+        if n_grid > 1
+        else v0c
+    )
     dv = v_f - v0c
     a_ref = np.where(dv >= 0, a_max, -a_min)
     base = np.abs(dv) / a_ref + np.abs(a0c) / a_ref

@@ -154,8 +154,12 @@ class SmoothingResult:
 
     def to_dict(self) -> dict[str, Any]:
         """The PLAN document's `smoothing` field."""
-        return {"applied": self.applied, "status": str(self.status),
-                "solve_ms": round(self.solve_ms, 4), "reason": self.reason}
+        return {
+            "applied": self.applied,
+            "status": str(self.status),
+            "solve_ms": round(self.solve_ms, 4),
+            "reason": self.reason,
+        }
 
 
 def not_applied(status: SmoothingStatus, reason: str) -> dict[str, Any]:
@@ -189,15 +193,19 @@ def _room(s: np.ndarray) -> np.ndarray:
     return np.where(s >= 0.0, np.maximum(s - QP_MARGIN, 0.0), s - QP_MARGIN)
 
 
-def _split(s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
-           ) -> tuple[np.ndarray, np.ndarray]:
+def _split(
+    s: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Budgets `(b, r)` for the `δq` and `δw` rows from a slack `s` (see the module doc)."""
     s = _room(s)
     ce = np.maximum(c, C_FLOOR)
     alpha = ce / (ce + t_p)
     # A negative slack (the reference fails the check) asks the QP to gain it back, linearly.
-    r = np.where(s >= 0, a_brake * (np.sqrt(c * c + 2.0 * alpha * np.maximum(s, 0.0) / a_brake)
-                                    - c), alpha * s / ce)
+    r = np.where(
+        s >= 0,
+        a_brake * (np.sqrt(c * c + 2.0 * alpha * np.maximum(s, 0.0) / a_brake) - c),
+        alpha * s / ce,
+    )
     return (1.0 - alpha) * s, r
 
 
@@ -248,8 +256,9 @@ def _psd_solve(S: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class Smoother:
     """The smoothing QP of one configuration: set up once, updated and re-solved per cycle."""
 
-    def __init__(self, cfg: PlannerConfig, visibility: Visibility, *, prepare: bool,
-                 first_level: bool) -> None:
+    def __init__(
+        self, cfg: PlannerConfig, visibility: Visibility, *, prepare: bool, first_level: bool
+    ) -> None:
         self.cfg = cfg
         self.visibility = visibility
         self.prepare = prepare
@@ -282,7 +291,12 @@ class Smoother:
         tp = cfg.t_p
         nv = 4 * n + 3
         x = ca.SX.sym("x", nv)
-        dp, dv, da, dj = x[0:n + 1], x[n + 1:2 * n + 2], x[2 * n + 2:3 * n + 3], x[3 * n + 3:]
+        dp, dv, da, dj = (
+            x[0 : n + 1],
+            x[n + 1 : 2 * n + 2],
+            x[2 * n + 2 : 3 * n + 3],
+            x[3 * n + 3 :],
+        )
         jref = ca.SX.sym("jref", n)
         vres = ca.SX.sym("vres", 3 * n)  # v_ref - v_des at the Gauss nodes of every piece
         trap = np.zeros(n + 1)
@@ -299,11 +313,16 @@ class Smoother:
         ni = len(inst)
         dq = dp[inst] + tp * dv[inst] + tp**2 / 2 * da[inst]
         blocks: list[tuple[str, Any, range]] = [
-            ("dyn_p", dp[1:] - dp[:-1] - H * dv[:-1] - H**2 / 2 * da[:-1] - H**3 / 6 * dj,
-             range(n)),
+            (
+                "dyn_p",
+                dp[1:] - dp[:-1] - H * dv[:-1] - H**2 / 2 * da[:-1] - H**3 / 6 * dj,
+                range(n),
+            ),
             ("dyn_v", dv[1:] - dv[:-1] - H * da[:-1] - H**2 / 2 * dj, range(n)),
             ("dyn_a", da[1:] - da[:-1] - H * dj, range(n)),
-            ("init_p", dp[0], range(1)), ("init_v", dv[0], range(1)), ("init_a", da[0], range(1)),
+            ("init_p", dp[0], range(1)),
+            ("init_v", dv[0], range(1)),
+            ("init_a", da[0], range(1)),
             ("v", dv[1:], range(1, n + 1)),
             ("a", da[1:], range(1, n + 1)),
             ("j", dj, range(n)),
@@ -328,8 +347,9 @@ class Smoother:
         def csc(expr: Any) -> sp.csc_matrix:
             dm = ca.Function("f", [], [expr])()["o0"]
             colind, row = dm.sparsity().get_ccs()
-            return sp.csc_matrix((np.array(dm.nonzeros()), np.array(row), np.array(colind)),
-                                 shape=dm.shape)
+            return sp.csc_matrix(
+                (np.array(dm.nonzeros()), np.array(row), np.array(colind)), shape=dm.shape
+            )
 
         hess, grad = ca.hessian(cost, x)
         P = sp.triu(csc(hess), format="csc")
@@ -365,10 +385,20 @@ class Smoother:
         self._solver = osqp.OSQP()
         l0 = np.zeros(self.m)
         u0 = np.zeros(self.m)
-        self._solver.setup(self.P, np.zeros(nv), self.A, l0, u0, verbose=False,
-                           eps_abs=OSQP_STAGES[-1][0], eps_rel=OSQP_STAGES[-1][0],
-                           polishing=False,
-                           warm_starting=True, time_limit=cfg.qp_time_limit, max_iter=4000)
+        self._solver.setup(
+            self.P,
+            np.zeros(nv),
+            self.A,
+            l0,
+            u0,
+            verbose=False,
+            eps_abs=OSQP_STAGES[-1][0],
+            eps_rel=OSQP_STAGES[-1][0],
+            polishing=False,
+            warm_starting=True,
+            time_limit=cfg.qp_time_limit,
+            max_iter=4000,
+        )
         self._deadline = 0.0
 
     # One cycle --------------------------------------------------------------------------------
@@ -393,8 +423,9 @@ class Smoother:
                 return settled
         return ref
 
-    def _settle(self, ref: JerkProfile, k: int, ego: tuple[float, float, float],
-                a_b: np.ndarray) -> JerkProfile | None:
+    def _settle(
+        self, ref: JerkProfile, k: int, ego: tuple[float, float, float], a_b: np.ndarray
+    ) -> JerkProfile | None:
         """`ref` with the pieces `k-2`, `k-1` brought to rest at knot `k`, and from there the
         branch's knot accelerations `a_b` again (see `reference`)."""
         h1, h2 = self.h[k - 2], self.h[k - 1]
@@ -408,12 +439,12 @@ class Smoother:
             return None
         j = ref.j.copy()
         j[k - 2], j[k - 1] = j1, j2
-        j[k:] = np.diff(np.concatenate([[0.0], a_b[k + 1:]])) / self.h[k:]
+        j[k:] = np.diff(np.concatenate([[0.0], a_b[k + 1 :]])) / self.h[k:]
         out = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         _, v_fine, _ = out.state_at(np.linspace(self.t[k - 2], self.t[k], 41))
-        if np.min(out.v[k - 2:]) < -1e-12 or np.min(v_fine) < -1e-9:
+        if np.min(out.v[k - 2 :]) < -1e-12 or np.min(v_fine) < -1e-9:
             return None
-        moving = np.flatnonzero(a_b[k + 1:] != 0.0)
+        moving = np.flatnonzero(a_b[k + 1 :] != 0.0)
         rest = slice(k, k + 1 + (int(moving[0]) if moving.size else a_b.size))
         out.v[rest] = 0.0  # exactly at rest while the branch is
         out.a[rest] = 0.0
@@ -421,12 +452,17 @@ class Smoother:
 
     def linear_cost(self, ref: JerkProfile) -> np.ndarray:
         """The cost's linear term `q` (in the deviations from `ref`)."""
-        vres = (ref.v[:-1, None] + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
-                + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2 - self.cfg.v_des)
+        vres = (
+            ref.v[:-1, None]
+            + ref.a[:-1, None] * (self.h[:, None] * _GL_X)
+            + 0.5 * ref.j[:, None] * (self.h[:, None] * _GL_X) ** 2
+            - self.cfg.v_des
+        )
         return self._q_jref @ ref.j + self._q_vres @ vres.ravel()
 
-    def bounds(self, ref: JerkProfile, world: World, vis: Visibility | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(
+        self, ref: JerkProfile, world: World, vis: Visibility | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Row bounds `(lo, hi)`, as deviations from the reference.
 
         The bounds keep `QP_MARGIN` from the true ones, except where the margin alone would
@@ -446,8 +482,9 @@ class Smoother:
         lo = np.where(self._margin_lo & (lo <= meets), np.minimum(lo, 0.0), lo)
         return lo, hi
 
-    def _margined_bounds(self, ref: JerkProfile, world: World, vis: Visibility
-                         ) -> tuple[np.ndarray, np.ndarray]:
+    def _margined_bounds(
+        self, ref: JerkProfile, world: World, vis: Visibility
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The row bounds, `QP_MARGIN` inside the true ones (the budgets through `_room`)."""
         cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
         tp, gap, brake = cfg.t_p, cfg.min_gap, -lim.a_min
@@ -468,8 +505,9 @@ class Smoother:
             xs, us = world.braking_from_now()
             for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 during = tk <= T0 + 1e-9
-                low = other_lower(np.asarray(x), np.asarray(uu),
-                                  np.maximum(tk - cfg.dt_out, 0.0), env.a_min)
+                low = other_lower(
+                    np.asarray(x), np.asarray(uu), np.maximum(tk - cfg.dt_out, 0.0), env.a_min
+                )
                 p_hi = np.where(during, np.minimum(p_hi, low - gap - MARGIN - eps), p_hi)
             pe, ve = ref.p[k1], ref.v[k1]
             slack = world.h0 - gap - MARGIN - (pe + ve * ve / (2 * brake))
@@ -477,18 +515,27 @@ class Smoother:
                 s_ = min(T0, uu / -env.a_min)
                 x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
                 u_t = max(uu + env.a_min * T0, 0.0)
-                ego_ph = ego_fallback_phases(np.asarray(ve), np.asarray(ref.a[k1]), 0.0,
-                                             lim.v_max, lim.a_min)
-                gmin = min_gap_profiles((np.asarray(pe), np.asarray(ve), ego_ph),
-                                        (np.asarray(x_t), np.asarray(u_t),
-                                         other_brake_phases(np.asarray(u_t), env.a_min)))
+                ego_ph = ego_fallback_phases(
+                    np.asarray(ve), np.asarray(ref.a[k1]), 0.0, lim.v_max, lim.a_min
+                )
+                gmin = min_gap_profiles(
+                    (np.asarray(pe), np.asarray(ve), ego_ph),
+                    (
+                        np.asarray(x_t),
+                        np.asarray(u_t),
+                        other_brake_phases(np.asarray(u_t), env.a_min),
+                    ),
+                )
                 slack = min(slack, float(gmin) - gap - MARGIN)
             c0 = max(ve, 0.0) / brake
             ce = max(c0, C_FLOOR)
             alpha = ce / (ce + tp)
             s0 = float(_room(np.asarray(slack)))
-            r0 = brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0) if s0 >= 0 \
+            r0 = (
+                brake * (math.sqrt(c0 * c0 + 2.0 * alpha * s0 / brake) - c0)
+                if s0 >= 0
                 else alpha * s0 / ce
+            )
             p_hi[k1 - 1] = min(p_hi[k1 - 1], pe + (1.0 - alpha) * s0)
             v_hi[k1 - 1] = min(v_hi[k1 - 1], ve + r0)
         hi[self.sl["v"]] = v_hi - v
@@ -517,8 +564,9 @@ class Smoother:
             lo[rows_a] = np.maximum(lo[rows_a], da_lo)
         return lo, hi
 
-    def _prepare_budgets(self, ref: JerkProfile, world: World, vis: Visibility
-                         ) -> tuple[np.ndarray, ...]:
+    def _prepare_budgets(
+        self, ref: JerkProfile, world: World, vis: Visibility
+    ) -> tuple[np.ndarray, ...]:
         """Per planning instant: bounds of the `δq`, `δq - δp`, `δw` rows, the reference's
         `w`, and a floor for `δa` (see the module doc)."""
         cfg, lim, env = self.cfg, self.cfg.ego_limits, self.cfg.env_limits
@@ -547,16 +595,21 @@ class Smoother:
         da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
         rest = s_pos - 0.5 * tp * tp * da_floor
         ct = tp + c
-        r_move = np.where(rest >= 0, brake * (np.sqrt(ct * ct + 2.0 * np.maximum(rest, 0.0)
-                                                      / brake) - ct), rest / ct)
+        r_move = np.where(
+            rest >= 0,
+            brake * (np.sqrt(ct * ct + 2.0 * np.maximum(rest, 0.0) / brake) - ct),
+            rest / ct,
+        )
         moving = sig >= 1.0
         r = np.where(moving, r_move, r)
         da_lo = np.where(moving, -da_floor, -np.inf)
         ti = self.t[k]
         # Seen participants at their predicted states; tracked ones braking since now (not
         # raised to the branch's view: a budget may be smaller than the check allows).
-        lows = [(x + uu * ti, np.full_like(ti, uu))
-                for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+        lows = [
+            (x + uu * ti, np.full_like(ti, uu))
+            for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True)
+        ]
         lows += list(zip(*world.tracked_at(ti, env.a_min), strict=True))
         for X, U in lows:
             ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
@@ -575,14 +628,18 @@ class Smoother:
             for r, (kind, i) in enumerate(self._tags):
                 if kind.startswith("init"):
                     continue
-                step = knots if kind not in ("q", "q_rel", "w") else (
-                    knots // per_inst if per_inst and knots % per_inst == 0 else -10**9)
+                step = (
+                    knots
+                    if kind not in ("q", "q_rel", "w")
+                    else (knots // per_inst if per_inst and knots % per_inst == 0 else -(10**9))
+                )
                 out[r] = index.get((kind, i + step), -1)
             self._shift_maps[knots] = out
         return self._shift_maps[knots]
 
-    def _warm_start(self, t0: float | None, ego: tuple[float, float, float],
-                    ref: JerkProfile) -> np.ndarray | None:
+    def _warm_start(
+        self, t0: float | None, ego: tuple[float, float, float], ref: JerkProfile
+    ) -> np.ndarray | None:
         """Start from the previous cycle's solution, shifted by the time elapsed since.
 
         Returns the previous cycle's active rows, shifted likewise (None: no usable history).
@@ -609,9 +666,15 @@ class Smoother:
         self._solver.warm_start(x=x, y=y)
         return has & active_prev[np.maximum(rows, 0)]
 
-    def _solve_working_set(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                           t0: float | None, ego: tuple[float, float, float], ref: JerkProfile
-                           ) -> tuple[_Solution, np.ndarray]:
+    def _solve_working_set(
+        self,
+        q: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        t0: float | None,
+        ego: tuple[float, float, float],
+        ref: JerkProfile,
+    ) -> tuple[_Solution, np.ndarray]:
         """Solve with OSQP seeing only the rows likely to be active, and the polish all rows.
 
         Rows left out are loose to OSQP (infinite bounds), so a single penalty `rho` suits the
@@ -630,15 +693,15 @@ class Smoother:
         if shift is not None:
             working |= shift
         self._deadline = time.perf_counter() + self.cfg.qp_time_limit
-        sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf),
-                          lo, hi)
+        sol = self._solve(q, np.where(working, lo, -np.inf), np.where(working, hi, np.inf), lo, hi)
         if sol.status is not SmoothingStatus.SOLVED or sol.x is None:
             return sol, working
         ax = self.A @ sol.x
         return sol, working & ((ax > hi - ACTIVE_TOL) | (ax < lo + ACTIVE_TOL))
 
-    def _polish(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
-                y: np.ndarray) -> tuple[np.ndarray | None, bool]:
+    def _polish(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray | None, bool]:
         """Exact solution in the jerks alone by an active-set method, started from the active
         set guessed from OSQP's iterate `(x, y)`.
 
@@ -693,9 +756,15 @@ class Smoother:
             return None, False
         return self._M @ dj, certified
 
-    def _on_set(self, dj0: np.ndarray, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                lower: np.ndarray, upper: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _on_set(
+        self,
+        dj0: np.ndarray,
+        z0: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The minimiser with the rows of `lower`/`upper` held at those bounds: `(dj, λ,
         rows)`, from the unconstrained minimiser `dj0` and its rows `z0 = AM dj0`; rows that
         depend on the others leave the sets (in place)."""
@@ -711,16 +780,29 @@ class Smoother:
         return dj0 - lam @ GP, lam, rows
 
     @staticmethod
-    def _wrong(lam: np.ndarray, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-               lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    def _wrong(
+        lam: np.ndarray,
+        rows: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> np.ndarray:
         """Which of `rows` (still in the sets) pull the wrong way: a mask over `rows`."""
         held = upper[rows] | lower[rows]
         wrong = np.where(upper[rows], lam < -DUAL_TOL, lam > DUAL_TOL)
         return wrong & held & (lo[rows] < hi[rows])
 
-    def _primal_active_set(self, dj: np.ndarray, dj0: np.ndarray, z0: np.ndarray,
-                           lo: np.ndarray, hi: np.ndarray, lower: np.ndarray,
-                           upper: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _primal_active_set(
+        self,
+        dj: np.ndarray,
+        dj0: np.ndarray,
+        z0: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> tuple[np.ndarray, bool]:
         """From the feasible `dj` whose held rows are `lower`/`upper` (at their bounds): the
         primal active-set method of `_polish`. Returns `(dj, certified)`."""
         free = self._free_rows
@@ -762,8 +844,9 @@ class Smoother:
             upper[worst] = lower[worst] = False
         return dj, False
 
-    def _solve(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray,
-               hi_all: np.ndarray) -> _Solution:
+    def _solve(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray, hi_all: np.ndarray
+    ) -> _Solution:
         """OSQP in stages of growing effort, each iterate followed by the exact polish.
 
         ADMM finds the active set long before it is accurate. So OSQP first runs a few
@@ -784,13 +867,17 @@ class Smoother:
             if left <= 0.0:
                 status = SmoothingStatus.TIME_LIMIT
                 break
-            self._solver.update_settings(eps_abs=eps, eps_rel=eps, time_limit=left,
-                                         max_iter=max_iter)
+            self._solver.update_settings(
+                eps_abs=eps, eps_rel=eps, time_limit=left, max_iter=max_iter
+            )
             res = self._solver.solve(raise_error=False)
             its += int(res.info.iter)
             status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
-            if status not in (SmoothingStatus.SOLVED, SmoothingStatus.MAX_ITER,
-                              SmoothingStatus.INACCURATE):
+            if status not in (
+                SmoothingStatus.SOLVED,
+                SmoothingStatus.MAX_ITER,
+                SmoothingStatus.INACCURATE,
+            ):
                 break
             y = np.array(res.y)
             x, certified = self._polish(q, lo_all, hi_all, np.array(res.x), y)
@@ -802,8 +889,14 @@ class Smoother:
         ms = (time.perf_counter() - t0) * 1e3
         return _Solution(status, None, its, ms, y)
 
-    def smooth(self, ego: tuple[float, float, float], branch: Branch, world: World,
-               t0: float | None = None, vis: Visibility | None = None) -> SmoothingResult:
+    def smooth(
+        self,
+        ego: tuple[float, float, float],
+        branch: Branch,
+        world: World,
+        t0: float | None = None,
+        vis: Visibility | None = None,
+    ) -> SmoothingResult:
         """Refine `branch` from the ego state `(p, v, a)` at time `t0`, under the visibility
         model `vis` the branch was planned with (default: the smoother's own).
 
@@ -818,8 +911,12 @@ class Smoother:
         if crossed.size:  # no point meets them; OSQP would refuse them (and print so)
             self._last = None
             kind, i = self._tags[int(crossed[0])]
-            return SmoothingResult(None, SmoothingStatus.INFEASIBLE, 0.0,
-                                   f"bounds cross (lower above upper) in row {kind}[{i}]")
+            return SmoothingResult(
+                None,
+                SmoothingStatus.INFEASIBLE,
+                0.0,
+                f"bounds cross (lower above upper) in row {kind}[{i}]",
+            )
         try:
             sol, working = self._solve_working_set(q, lo, hi, t0, ego, ref)
         except Exception as exc:  # a solver error is a failed solve: serve the branch
@@ -827,14 +924,14 @@ class Smoother:
             return SmoothingResult(None, SmoothingStatus.FAILED, 0.0, f"solver error: {exc}")
         if sol.status is not SmoothingStatus.SOLVED or sol.x is None or sol.y is None:
             self._last = None
-            return SmoothingResult(None, sol.status, sol.solve_ms,
-                                   f"solver status {sol.status}", sol.iterations)
+            return SmoothingResult(
+                None, sol.status, sol.solve_ms, f"solver status {sol.status}", sol.iterations
+            )
         n = self.n
-        j = ref.j + sol.x[3 * n + 3:]
+        j = ref.j + sol.x[3 * n + 3 :]
         self._last = (t0, j, sol.y, working)
         prof = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
-        why = verify(prof, world, self.cfg, vis, prepare=self.prepare,
-                     first_level=self.first_level)
+        why = verify(prof, world, self.cfg, vis, prepare=self.prepare, first_level=self.first_level)
         # Jerk within its limits, or within the branch's own where the branch jumps.
         j_lo = np.minimum(self.cfg.j_min, ref.j) - 1e-9
         j_hi = np.maximum(self.cfg.j_max, ref.j) + 1e-9
@@ -842,6 +939,7 @@ class Smoother:
             k = int(np.argmax(np.maximum(j_lo - j, j - j_hi)))
             why = f"jerk {j[k]:.3f} m/s³ outside its limits at t = {self.t[k]:.2f} s"
         if why:
-            return SmoothingResult(None, sol.status, sol.solve_ms, f"rejected: {why}",
-                                   sol.iterations)
+            return SmoothingResult(
+                None, sol.status, sol.solve_ms, f"rejected: {why}", sol.iterations
+            )
         return SmoothingResult(prof, sol.status, sol.solve_ms, "", sol.iterations)

@@ -88,8 +88,9 @@ class VehicleObs:
         return self.p + (self.length or 0.0)
 
 
-def vehicle(i: int, vid: str, p: float, v: float, lane: Lane = None,
-            length: float | None = None) -> VehicleObs:
+def vehicle(
+    i: int, vid: str, p: float, v: float, lane: Lane = None, length: float | None = None
+) -> VehicleObs:
     """The `i`-th vehicle of an observation; a bad field is named `vehicles.{i}.{field}`."""
     try:
         return VehicleObs(vid, p, v, lane, length)
@@ -130,8 +131,10 @@ class Observation:
         if self.fov_end is not None:
             object.__setattr__(self, "fov_end", _num("fov_end", self.fov_end))
             if self.fov_end < self.ego.p:
-                raise ConfigError("fov_end", f"must not lie behind the ego front "
-                                  f"({self.fov_end} < ego.p = {self.ego.p})")
+                raise ConfigError(
+                    "fov_end",
+                    f"must not lie behind the ego front ({self.fov_end} < ego.p = {self.ego.p})",
+                )
         ids = [v.id for v in self.vehicles]
         if len(set(ids)) != len(ids):
             raise ConfigError("vehicles", "ids must be unique")

@@ -102,8 +102,13 @@ class TrackedBound:
     t_seen: float
 
     def to_dict(self) -> dict[str, float | str]:
-        return {"id": self.id, "p_min": self.p_min, "v_min": self.v_min, "p_max": self.p_max,
-                "t_seen": self.t_seen}
+        return {
+            "id": self.id,
+            "p_min": self.p_min,
+            "v_min": self.v_min,
+            "p_max": self.p_max,
+            "t_seen": self.t_seen,
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,8 +135,7 @@ def brake_lower(x: float, u: float, tau: float, a_min: float) -> tuple[float, fl
     return x + u * s + 0.5 * a_min * s * s, max(u + a_min * tau, 0.0)
 
 
-def reach_upper(x: float, u: float, tau: float, a_max: float, v_cap: float
-                ) -> tuple[float, float]:
+def reach_upper(x: float, u: float, tau: float, a_max: float, v_cap: float) -> tuple[float, float]:
     """Position and speed after `tau` of accelerating at `a_max` from `(x, u)` up to `v_cap`
     (`u ≤ v_cap`): the highest a participant can be."""
     s = min(tau, max(v_cap - u, 0.0) / a_max)
@@ -165,13 +169,14 @@ class Tracked:
         return max(self.v_seen + env.a_min * (t - self.t_seen), 0.0)
 
     def lower(self, t: float, env: Limits) -> float:
-        return brake_lower(self.x_ref, self.v_lower(self.t_ref, env), t - self.t_ref,
-                           env.a_min)[0]
+        return brake_lower(self.x_ref, self.v_lower(self.t_ref, env), t - self.t_ref, env.a_min)[0]
 
     def upper(self, t: float, env: Limits) -> float:
         tau = t - self.t_seen + 2.0 * TIME_SLACK
-        return reach_upper(self.x_seen, self.v_seen, tau, env.a_max, self.v_cap(env))[0] \
+        return (
+            reach_upper(self.x_seen, self.v_seen, tau, env.a_max, self.v_cap(env))[0]
             + POSITION_SLACK
+        )
 
     def admits(self, t: float, x: float, u: float, env: Limits) -> bool:
         """Whether `(x, u)` at `t` lies in the reachable set (within the margins, and a stamp
@@ -180,13 +185,18 @@ class Tracked:
         slack_p = POSITION_SLACK + self.v_cap(env) * 2.0 * TIME_SLACK
         lo = self.lower(t, env) - slack_p
         v_lo = max(self.v_seen + env.a_min * (tau + 2.0 * TIME_SLACK), 0.0) - SPEED_SLACK
-        v_hi = reach_upper(self.x_seen, self.v_seen, tau + 2.0 * TIME_SLACK, env.a_max,
-                           self.v_cap(env))[1] + SPEED_SLACK
+        v_hi = (
+            reach_upper(
+                self.x_seen, self.v_seen, tau + 2.0 * TIME_SLACK, env.a_max, self.v_cap(env)
+            )[1]
+            + SPEED_SLACK
+        )
         return lo <= x <= self.upper(t, env) + slack_p and v_lo <= u <= v_hi
 
     def bound(self, t: float, env: Limits) -> TrackedBound:
-        return TrackedBound(self.id, self.lower(t, env), self.v_lower(t, env),
-                            self.upper(t, env), self.t_seen)
+        return TrackedBound(
+            self.id, self.lower(t, env), self.v_lower(t, env), self.upper(t, env), self.t_seen
+        )
 
 
 def _merge(intervals: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
@@ -274,8 +284,7 @@ class HiddenTracker:
     def belief(self) -> Belief:
         """The belief at the last update's time."""
         t = self.t if self.t is not None else 0.0
-        return Belief(self.lower, tuple(tr.bound(t, self.limits)
-                                        for tr in self._tracked.values()))
+        return Belief(self.lower, tuple(tr.bound(t, self.limits) for tr in self._tracked.values()))
 
     def update(
         self,
@@ -298,10 +307,14 @@ class HiddenTracker:
         warnings: list[BeliefWarning] = []
         for vid, (_, u) in now.items():
             if u > self.env.v_max:
-                warnings.append(BeliefWarning(
-                    "speed_above_limit", f"vehicle {vid}: its speed {u} m/s exceeds "
-                    f"env_limits.v_max = {self.env.v_max} m/s; assumed possible for every "
-                    "participant from now on"))
+                warnings.append(
+                    BeliefWarning(
+                        "speed_above_limit",
+                        f"vehicle {vid}: its speed {u} m/s exceeds "
+                        f"env_limits.v_max = {self.env.v_max} m/s; assumed possible for every "
+                        "participant from now on",
+                    )
+                )
                 if u > self.limits.v_max:
                     self.limits = replace(self.limits, v_max=u)
         env = self.limits
@@ -310,21 +323,31 @@ class HiddenTracker:
         if dt > 0:
             pieces += [(e, e + grow) for e in self.entries]
         t_prev = self.t if self.t is not None else t
-        previous = {vid: Tracked.seen(vid, t_prev, x, u)
-                    for vid, (x, u) in self._last_seen.items()}
+        previous = {vid: Tracked.seen(vid, t_prev, x, u) for vid, (x, u) in self._last_seen.items()}
         for vid, (x, u) in now.items():
             before = self._tracked.pop(vid, None) or previous.get(vid)
             if before is not None:
                 if not before.admits(t, x, u, env):
-                    warnings.append(BeliefWarning(
-                        "implausible_motion", f"vehicle {vid}: at {x} m, {u} m/s it is outside "
-                        f"what env_limits allow since it was seen at t = {before.t_seen} s"))
-            elif not (_inside(pieces, x, POSITION_SLACK) or any(
+                    warnings.append(
+                        BeliefWarning(
+                            "implausible_motion",
+                            f"vehicle {vid}: at {x} m, {u} m/s it is outside "
+                            f"what env_limits allow since it was seen at t = {before.t_seen} s",
+                        )
+                    )
+            elif not (
+                _inside(pieces, x, POSITION_SLACK)
+                or any(
                     tr.lower(t, env) - POSITION_SLACK <= x <= tr.upper(t, env)
-                    for tr in self._tracked.values())):
-                warnings.append(BeliefWarning(
-                    "unexpected_participant", f"vehicle {vid}: it appeared at {x} m, where no "
-                    "participant could hide"))
+                    for tr in self._tracked.values()
+                )
+            ):
+                warnings.append(
+                    BeliefWarning(
+                        "unexpected_participant",
+                        f"vehicle {vid}: it appeared at {x} m, where no participant could hide",
+                    )
+                )
         for vid, tr in previous.items():
             if vid not in now:
                 self._tracked[vid] = tr

@@ -49,8 +49,7 @@ class JerkProfile:
     j: np.ndarray
 
     @classmethod
-    def simulate(cls, t: np.ndarray, p0: float, v0: float, a0: float,
-                 j: np.ndarray) -> JerkProfile:
+    def simulate(cls, t: np.ndarray, p0: float, v0: float, a0: float, j: np.ndarray) -> JerkProfile:
         """Integrate the jerks exactly from `(p0, v0, a0)` (one knot after the other)."""
         t = np.asarray(t, dtype=float)
         j = np.asarray(j, dtype=float)
@@ -62,9 +61,11 @@ class JerkProfile:
         p[0], v[0], a[0] = p0, v0, a0
         pk, vk, ak = float(p0), float(v0), float(a0)
         for k, (hk, jk) in enumerate(zip(h.tolist(), j.tolist(), strict=True)):
-            pk, vk, ak = (pk + hk * (vk + hk * (0.5 * ak + hk * jk / 6.0)),
-                          vk + hk * (ak + 0.5 * hk * jk),
-                          ak + hk * jk)
+            pk, vk, ak = (
+                pk + hk * (vk + hk * (0.5 * ak + hk * jk / 6.0)),
+                vk + hk * (ak + 0.5 * hk * jk),
+                ak + hk * jk,
+            )
             p[k + 1], v[k + 1], a[k + 1] = pk, vk, ak
         return cls(t, p, v, a, j)
 
@@ -92,6 +93,7 @@ class JerkProfile:
 
 # Individual checks ------------------------------------------------------------------------------
 
+
 def feasible(prof: JerkProfile, lim: Limits, tol: float = 1e-9) -> bool:
     """`v ∈ [0, v_max]` and `a ∈ [a_min, a_max]` over the whole profile (same `tol` as the tree)."""
     lo_v, hi_v = -tol, lim.v_max + tol
@@ -110,8 +112,9 @@ def feasible(prof: JerkProfile, lim: Limits, tol: float = 1e-9) -> bool:
     return bool(np.all((v_star >= lo_v) & (v_star <= hi_v)))
 
 
-def _piece_roots(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, h: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _piece_roots(
+    c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, h: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The roots of `c0 + c1 s + c2 s²` inside `(0, h)`; `-1` where there is none."""
     with np.errstate(divide="ignore", invalid="ignore"):
         quad = np.abs(c2) > 1e-14
@@ -152,8 +155,10 @@ def prepare_instants(cfg: PlannerConfig) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _instants(starts: tuple[float, ...], durations: tuple[float, ...], t_p: float) -> np.ndarray:
-    out = [start + planning_instants(start, dur, t_p)
-           for start, dur in zip(starts, durations, strict=True)]
+    out = [
+        start + planning_instants(start, dur, t_p)
+        for start, dur in zip(starts, durations, strict=True)
+    ]
     times = np.unique(np.round(np.concatenate(out), 12))
     times.setflags(write=False)
     return times
@@ -165,24 +170,27 @@ def view_bounds(p_inst: np.ndarray, vis: Visibility) -> np.ndarray:
     return np.maximum.accumulate(np.asarray(vis.fov_end(p_inst), dtype=float))
 
 
-def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig,
-                    vis: Visibility) -> str:
+def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig, vis: Visibility) -> str:
     """`""` if prepare holds at every planning instant, else what failed and when."""
     lim, env = cfg.ego_limits, cfg.env_limits
     ti = prepare_instants(cfg)
     p, v, a = prof.state_at(ti)
     g = view_bounds(p, vis)
-    ok = fallback_clear_of_hidden(p, v, a, cfg.t_p, np.maximum(g, world.h0), lim.v_max,
-                                  lim.a_min, cfg.min_gap)
+    ok = fallback_clear_of_hidden(
+        p, v, a, cfg.t_p, np.maximum(g, world.h0), lim.v_max, lim.a_min, cfg.min_gap
+    )
     if not ok.all():
         return f"prepare (hidden) fails at t = {ti[np.argmin(ok)]:.2f} s"
     x_tr, v_tr = world.tracked_at(ti, env.a_min)
-    lows = [(x + u * ti, np.full_like(ti, u), "seen")
-            for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)]
+    lows = [
+        (x + u * ti, np.full_like(ti, u), "seen")
+        for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)
+    ]
     lows += [(np.maximum(x, g), u, "tracked") for x, u in zip(x_tr, v_tr, strict=True)]
     for x, u, kind in lows:
-        ok = fallback_clear_of_seen(p, v, a, cfg.t_p, x, u, lim.v_max, lim.a_min, env.a_min,
-                                    cfg.min_gap)
+        ok = fallback_clear_of_seen(
+            p, v, a, cfg.t_p, x, u, lim.v_max, lim.a_min, env.a_min, cfg.min_gap
+        )
         if not ok.all():
             return f"prepare ({kind}) fails at t = {ti[np.argmin(ok)]:.2f} s"
     return ""
@@ -197,8 +205,15 @@ def first_level_failure(prof: JerkProfile, world: World, cfg: PlannerConfig) -> 
     return "" if bool(ok[0]) else "first level fails"
 
 
-def verify(prof: JerkProfile, world: World, cfg: PlannerConfig, vis: Visibility, *,
-           prepare: bool, first_level: bool) -> str:
+def verify(
+    prof: JerkProfile,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    *,
+    prepare: bool,
+    first_level: bool,
+) -> str:
     """Run the checks a planner variant applies; `""` if all pass, else the first failure."""
     if not math.isclose(prof.duration, cfg.horizon, abs_tol=1e-9):
         return "profile does not cover the horizon"

@@ -71,8 +71,7 @@ class World:
     def braking_from_now(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and speeds of every participant whose worst case is to brake from now:
         the seen ones and the tracked ones."""
-        return (np.concatenate([self.x, self.tracked_x]),
-                np.concatenate([self.u, self.tracked_v]))
+        return (np.concatenate([self.x, self.tracked_x]), np.concatenate([self.u, self.tracked_v]))
 
     def tracked_at(self, tau: np.ndarray, a_min: float) -> tuple[np.ndarray, np.ndarray]:
         """The tracked participants' lowest positions and speeds at relative times `tau`
@@ -102,8 +101,13 @@ class LevelStats:
     kept: int
 
     def to_dict(self) -> dict[str, int]:
-        return {"candidates": self.candidates, "feasible": self.feasible, "hope": self.hope,
-                "prepared": self.prepared, "kept": self.kept}
+        return {
+            "candidates": self.candidates,
+            "feasible": self.feasible,
+            "hope": self.hope,
+            "prepared": self.prepared,
+            "kept": self.kept,
+        }
 
 
 @dataclass(slots=True)
@@ -114,8 +118,9 @@ class Branch:
     starts: list[float]
     cost: float
 
-    def sample(self, times: np.ndarray, joints: str = "left"
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sample(
+        self, times: np.ndarray, joints: str = "left"
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at relative `times`; at a joint between levels the `left` limit (the
         state the ego reaches; what is served) or the `right` one (the next level's start)."""
         return sample_branch(self.segments, self.starts, times, joints)
@@ -127,8 +132,9 @@ class TreeResult:
     levels: list[LevelStats] = field(default_factory=list)
 
 
-def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarray,
-                  joints: str = "left") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample_branch(
+    segments: list[Segments], starts: list[float], times: np.ndarray, joints: str = "left"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The branch's state at relative `times`. A time within 1e-9 s of a joint belongs to the
     level on the `joints` side of it (so a joint time that float rounding moves a hair is not
     read as the other level)."""
@@ -136,8 +142,11 @@ def sample_branch(segments: list[Segments], starts: list[float], times: np.ndarr
         raise ValueError(f"joints: must be 'left' or 'right', got {joints!r}")
     # Each time's level, at once: past the start of level k (by the joint rule), level k.
     tol = 1e-9 if joints == "left" else -1e-9
-    level = np.searchsorted(np.asarray(starts[1:], dtype=float) + tol, times,
-                            side="left" if joints == "left" else "right")
+    level = np.searchsorted(
+        np.asarray(starts[1:], dtype=float) + tol,
+        times,
+        side="left" if joints == "left" else "right",
+    )
     one = Segments.concat(segments, T=0.0).take(level)
     duration = np.array([seg.T for seg in segments])[level]
     local = np.clip(times - np.asarray(starts, dtype=float)[level], 0.0, duration)
@@ -158,8 +167,9 @@ def planning_instants(start: float, duration: float, t_p: float) -> np.ndarray:
     return local
 
 
-def brake_hope_gap(seg: Segments, start: float, x: float, u: float, cfg: PlannerConfig
-                   ) -> np.ndarray:
+def brake_hope_gap(
+    seg: Segments, start: float, x: float, u: float, cfg: PlannerConfig
+) -> np.ndarray:
     """Exactly, the least `x + u (start + t) - min_gap - p(t)` over a *brake action* (braking
     at `a_min` to rest, rows of `seg`): the gap to a participant at constant velocity is convex
     while the ego brakes and grows once it rests, so it is least where the ego's speed is the
@@ -170,8 +180,9 @@ def brake_hope_gap(seg: Segments, start: float, x: float, u: float, cfg: Planner
     return x + u * (start + t_star) - cfg.min_gap - p_star
 
 
-def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig,
-               brakes: np.ndarray | None = None) -> np.ndarray:
+def check_hope(
+    seg: Segments, start: float, world: World, cfg: PlannerConfig, brakes: np.ndarray | None = None
+) -> np.ndarray:
     """No contact with the seen participants at constant velocity (`seg` feasible).
 
     The gap `d(t) = x + u t - p(t)` is sampled every `t_p / 2`. Between two samples either of
@@ -223,16 +234,16 @@ def check_hope(seg: Segments, start: float, world: World, cfg: PlannerConfig,
     return ok
 
 
-def peak_state(seg: Segments, v_hi: np.ndarray, a_hi: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
+def peak_state(seg: Segments, v_hi: np.ndarray, a_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The highest speed and acceleration over the (feasible) segment, its start included:
     `extrema`'s `v_hi`, `a_hi` or the start's; the acceleration at least 0 (the one held after
     the quartic)."""
     return np.maximum(v_hi, seg.v0), np.maximum(np.maximum(a_hi, seg.a0), 0.0)
 
 
-def stop_bound(p_end: np.ndarray, v_top: np.ndarray, a_top: np.ndarray,
-               cfg: PlannerConfig) -> np.ndarray:
+def stop_bound(
+    p_end: np.ndarray, v_top: np.ndarray, a_top: np.ndarray, cfg: PlannerConfig
+) -> np.ndarray:
     """Where the fallback from any state of the segment comes to rest, at the most: from its
     end position `p_end` (the ego never reverses) at its `peak_state` `(v_top, a_top)`, as the
     stop position grows with each."""
@@ -247,10 +258,15 @@ def lead_bound(seg: Segments, p_end: np.ndarray, v_top: np.ndarray, u: float) ->
     return np.minimum(p_end, seg.p0 + np.maximum(v_top - u, 0.0) * seg.T)
 
 
-def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: World,
-                  cfg: PlannerConfig, vis: Visibility,
-                  peaks: tuple[np.ndarray, np.ndarray] | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def check_prepare(
+    seg: Segments,
+    start: float,
+    g_parent: np.ndarray,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    peaks: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Prepare at every planning instant of the segment (`seg` feasible); returns
     `(ok, g at the end)`.
 
@@ -291,8 +307,13 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     # The ego never reverses, so with a monotone view the farthest one is from the segment's
     # end.
     monotone = vis.monotone
-    g = None if monotone else np.maximum(
-        np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), g_parent[:, None])
+    g = (
+        None
+        if monotone
+        else np.maximum(
+            np.maximum.accumulate(vis.fov_end(seg.position_at(local)), axis=1), g_parent[:, None]
+        )
+    )
     g_end = np.maximum(vis.fov_end(pe), g_parent) if g is None else g[:, -1]
     h_end = np.maximum(g_end, world.h0)
     stop_end = ego_stop_position(pe, ve, ae, cfg.t_p, lim.v_max, lim.a_min)
@@ -302,8 +323,7 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     v_top, a_top = peak_state(seg, v_hi, a_hi)
     top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
-    sure = top <= (h_end if vis.range_nonincreasing
-                   else np.maximum(g_parent, world.h0)) - gap
+    sure = top <= (h_end if vis.range_nonincreasing else np.maximum(g_parent, world.h0)) - gap
     t_end = start + local[-1]
     ahead = top - pe
     for x, u in zip(world.x, world.u, strict=True):
@@ -317,10 +337,17 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     if rows.size == 0:
         return ok, g_end
     p, v, a = seg.take(rows).state_at(np.broadcast_to(local, (rows.size, m)))
-    g_rows = g[rows] if g is not None else np.maximum(
-        np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
-    full = np.all(fallback_clear_of_hidden(p, v, a, cfg.t_p, np.maximum(g_rows, world.h0),
-                                           lim.v_max, lim.a_min, cfg.min_gap), axis=1)
+    g_rows = (
+        g[rows]
+        if g is not None
+        else np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
+    )
+    full = np.all(
+        fallback_clear_of_hidden(
+            p, v, a, cfg.t_p, np.maximum(g_rows, world.h0), lim.v_max, lim.a_min, cfg.min_gap
+        ),
+        axis=1,
+    )
     t_abs = start + local
     for x, u in zip(world.x, world.u, strict=True):  # at its predicted state
         _narrow(full, p, v, a, x + u * t_abs, np.full(m, u), cfg)
@@ -331,52 +358,87 @@ def check_prepare(seg: Segments, start: float, g_parent: np.ndarray, world: Worl
     return ok, g_end
 
 
-def _narrow(full: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray, x: np.ndarray,
-            u: np.ndarray, cfg: PlannerConfig) -> None:
+def _narrow(
+    full: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray,
+    cfg: PlannerConfig,
+) -> None:
     """Clear `full` (rows) where the fallback from some instant (columns of `p, v, a`) meets a
     participant braking from `x` (per instant, or per row and instant) at speed `u`."""
     sub = np.flatnonzero(full)
     if sub.size:
         lim = cfg.ego_limits
-        clear = fallback_clear_of_seen(p[sub], v[sub], a[sub], cfg.t_p,
-                                       x[sub] if x.ndim == 2 else x, u, lim.v_max, lim.a_min,
-                                       cfg.env_limits.a_min, cfg.min_gap)
+        clear = fallback_clear_of_seen(
+            p[sub],
+            v[sub],
+            a[sub],
+            cfg.t_p,
+            x[sub] if x.ndim == 2 else x,
+            u,
+            lim.v_max,
+            lim.a_min,
+            cfg.env_limits.a_min,
+            cfg.min_gap,
+        )
         full[sub] = np.all(clear, axis=1)
 
 
-def check_first_level(seg: Segments, world: World, cfg: PlannerConfig,
-                      brakes: np.ndarray | None = None) -> np.ndarray:
+def check_first_level(
+    seg: Segments, world: World, cfg: PlannerConfig, brakes: np.ndarray | None = None
+) -> np.ndarray:
     """First segment, then braking now, against every evolution from the current observation.
     The rows flagged in `brakes` (brake actions: the segment and what follows are one braking
     from its start) are decided exactly (`braking_clear`)."""
     ok = first_level_clear(
-        seg.T, lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
-        seg.end_state(), world, cfg)
+        seg.T,
+        lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
+        seg.end_state(),
+        world,
+        cfg,
+    )
     if brakes is not None and brakes.any():
         ok[brakes] = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
     return ok
 
 
-def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig
-                  ) -> np.ndarray:
+def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig) -> np.ndarray:
     """Exactly, whether braking at `a_min` now from `(p, v)` stays clear of every evolution of
     the world: behind the hidden bound, and behind every seen and tracked participant braking
     from its state now (the whole trace, in closed form). No motion of the ego is safer."""
     lim, env = cfg.ego_limits, cfg.env_limits
     v = np.minimum(v, lim.v_max)
     zero = np.zeros_like(p)
-    ok = fallback_clear_of_hidden(p, v, zero, 0.0, np.full_like(p, world.h0), lim.v_max,
-                                  lim.a_min, cfg.min_gap)
+    ok = fallback_clear_of_hidden(
+        p, v, zero, 0.0, np.full_like(p, world.h0), lim.v_max, lim.a_min, cfg.min_gap
+    )
     xs, us = world.braking_from_now()
     for x, u in zip(xs, us, strict=True):
-        ok &= fallback_clear_of_seen(p, v, zero, 0.0, np.asarray(x), np.asarray(u), lim.v_max,
-                                     lim.a_min, env.a_min, cfg.min_gap)
+        ok &= fallback_clear_of_seen(
+            p,
+            v,
+            zero,
+            0.0,
+            np.asarray(x),
+            np.asarray(u),
+            lim.v_max,
+            lim.a_min,
+            env.a_min,
+            cfg.min_gap,
+        )
     return ok
 
 
-def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
-                      end: tuple[np.ndarray, np.ndarray, np.ndarray], world: World,
-                      cfg: PlannerConfig) -> np.ndarray:
+def first_level_clear(
+    T: float,
+    positions: Callable[[np.ndarray], np.ndarray],
+    end: tuple[np.ndarray, np.ndarray, np.ndarray],
+    world: World,
+    cfg: PlannerConfig,
+) -> np.ndarray:
     """First-level safety of any ego motion over `[0, T]` (rows: candidates), given its
     `positions(times)` (`[n, m]`) and its state `end` at `T`; the tree and the smoother share it.
     Seen and tracked participants alike may brake from their state now (`World.braking_from_now`).
@@ -390,8 +452,9 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
     """
     lim, env = cfg.ego_limits, cfg.env_limits
     pe, ve, ae = end
-    ok = fallback_clear_of_hidden(pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max,
-                                  lim.a_min, cfg.min_gap)
+    ok = fallback_clear_of_hidden(
+        pe, ve, ae, 0.0, np.full_like(pe, world.h0), lim.v_max, lim.a_min, cfg.min_gap
+    )
     xs, us = world.braking_from_now()
     if xs.size == 0:
         return ok
@@ -408,8 +471,18 @@ def first_level_clear(T: float, positions: Callable[[np.ndarray], np.ndarray],
         s = min(T, u / -env.a_min)  # the other's lowest state at T: braking since now
         x_t = x + u * s + 0.5 * env.a_min * s * s
         u_t = max(u + env.a_min * T, 0.0)
-        ok &= fallback_clear_of_seen(pe, ve, ae, 0.0, np.asarray(x_t), np.asarray(u_t),
-                                     lim.v_max, lim.a_min, env.a_min, cfg.min_gap)
+        ok &= fallback_clear_of_seen(
+            pe,
+            ve,
+            ae,
+            0.0,
+            np.asarray(x_t),
+            np.asarray(u_t),
+            lim.v_max,
+            lim.a_min,
+            env.a_min,
+            cfg.min_gap,
+        )
     return ok
 
 
@@ -421,8 +494,11 @@ def prune(v_end: np.ndarray, cum_cost: np.ndarray, bins: int) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     lo, hi = v_end.min(), v_end.max()
     width = (hi - lo) / bins
-    b = np.zeros(n, dtype=np.int64) if width <= 1e-12 else \
-        np.minimum(((v_end - lo) / width).astype(np.int64), bins - 1)
+    b = (
+        np.zeros(n, dtype=np.int64)
+        if width <= 1e-12
+        else np.minimum(((v_end - lo) / width).astype(np.int64), bins - 1)
+    )
     # One pass instead of a sort: each bin's lowest cost, then its first candidate at that cost.
     best = np.full(bins, np.inf)
     np.fmin.at(best, b, cum_cost)
@@ -432,8 +508,15 @@ def prune(v_end: np.ndarray, cum_cost: np.ndarray, bins: int) -> np.ndarray:
     return first[first < n]
 
 
-def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig,
-               vis: Visibility, checks: Checks) -> TreeResult:
+def build_tree(
+    p0: float,
+    v0: float,
+    a0: float,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    checks: Checks,
+) -> TreeResult:
     """Build the tree from the ego state and return the cheapest leaf's branch."""
     lim = cfg.ego_limits
     q = cfg.samples
@@ -447,8 +530,17 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
     t_max = cfg.horizon
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
         n_par = par_p.size
-        v_f, t_f = sample_targets(par_v, par_a, q, cfg.v_des, lim.v_max, lim.a_min, lim.a_max,
-                                  t_min=min(cfg.t_p, T), t_max=t_max)
+        v_f, t_f = sample_targets(
+            par_v,
+            par_a,
+            q,
+            cfg.v_des,
+            lim.v_max,
+            lim.a_min,
+            lim.a_max,
+            t_min=min(cfg.t_p, T),
+            t_max=t_max,
+        )
         rep = lambda x: np.repeat(x, q)  # noqa: E731
         quart = quartic_actions(rep(par_p), rep(par_v), rep(par_a), v_f.ravel(), t_f.ravel(), T)
         brake = brake_actions(par_p, par_v, lim.a_min, T)
@@ -456,8 +548,9 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
         _, v_hi, _, a_hi = ext = extrema(seg)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)
-        if start == 0.0 and not (lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9
-                                 and -1e-9 <= v0 <= lim.v_max + 1e-9):
+        if start == 0.0 and not (
+            lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9 and -1e-9 <= v0 <= lim.v_max + 1e-9
+        ):
             ok[: n_par * q] = False  # quartics would start outside the limits: only braking
         n_feas = int(ok.sum())
         rows = np.flatnonzero(ok)
@@ -467,8 +560,15 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         g_end = np.full(len(seg), -np.inf)
         if checks.prepare:
             rows = np.flatnonzero(ok)
-            ok_p, g_rows = check_prepare(seg.take(rows), start, par_g[parent[rows]], world,
-                                         cfg, vis, (v_hi[rows], a_hi[rows]))
+            ok_p, g_rows = check_prepare(
+                seg.take(rows),
+                start,
+                par_g[parent[rows]],
+                world,
+                cfg,
+                vis,
+                (v_hi[rows], a_hi[rows]),
+            )
             ok[rows] = ok_p
             g_end[rows] = g_rows
         if checks.first_level and start == 0.0:
@@ -477,8 +577,9 @@ def build_tree(p0: float, v0: float, a0: float, world: World, cfg: PlannerConfig
         # Costs and end states only for the candidates that passed (the rest is never kept).
         rows = np.flatnonzero(ok)
         valid = seg.take(rows)
-        cum = par_cost[parent[rows]] + cost(valid, cfg.v_des, cfg.lambda_v, par_a[parent[rows]],
-                                            cfg.dt_out)
+        cum = par_cost[parent[rows]] + cost(
+            valid, cfg.v_des, cfg.lambda_v, par_a[parent[rows]], cfg.dt_out
+        )
         p_end, v_end, a_end = valid.end_state()
         keep = prune(v_end, cum, cfg.bins)
         stats.append(LevelStats(len(seg), n_feas, n_hope, rows.size, int(keep.size)))

@@ -72,8 +72,12 @@ class CrestVisibility:
         return True  # the range is min(r_max, p_crest - p), then r_crest: it only shrinks
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": "crest", "r_max": self.r_max, "r_crest": self.r_crest,
-                "p_crest": self.p_crest}
+        return {
+            "kind": "crest",
+            "r_max": self.r_max,
+            "r_crest": self.r_crest,
+            "p_crest": self.p_crest,
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,8 +171,10 @@ class ObservedVisibility:
     kind: str = "observed"
 
     def fov_end(self, p: Any) -> Any:
-        raise ConfigError("fov_end", "is required with visibility kind 'observed' (there is no "
-                                     "model to compute it from)")
+        raise ConfigError(
+            "fov_end",
+            "is required with visibility kind 'observed' (there is no model to compute it from)",
+        )
 
     def at(self, fov_end: float, p_ego: float) -> RangeVisibility:
         """The model one plan uses: the range seen now, held."""
@@ -190,14 +196,22 @@ def visibility_from_dict(data: Any) -> Visibility:
     """Build a visibility model from its JSON form (see docs/CONTRACTS.md)."""
     if not isinstance(data, dict):
         raise ConfigError("visibility", "must be an object with a 'kind'")
-    kinds: dict[str, Any] = {"crest": CrestVisibility, "range": RangeVisibility,
-                             "table": TableVisibility, "observed": ObservedVisibility}
+    kinds: dict[str, Any] = {
+        "crest": CrestVisibility,
+        "range": RangeVisibility,
+        "table": TableVisibility,
+        "observed": ObservedVisibility,
+    }
     kind = data.get("kind")
     if kind not in kinds:
         raise ConfigError("visibility.kind", f"must be one of {sorted(kinds)}, got {kind!r}")
     cls = kinds[kind]
-    allowed = {"crest": {"r_max", "r_crest", "p_crest"}, "range": {"r"}, "table": {"points"},
-               "observed": set()}[kind]
+    allowed = {
+        "crest": {"r_max", "r_crest", "p_crest"},
+        "range": {"r"},
+        "table": {"points"},
+        "observed": set(),
+    }[kind]
     unknown = sorted(set(data) - allowed - {"kind"})
     if unknown:
         raise ConfigError(f"visibility.{unknown[0]}", "is not a known field")

@@ -43,10 +43,14 @@ from service.settings import Settings
 log = logging.getLogger("hopeplan.service")
 
 ERRORS: dict[int | str, dict[str, Any]] = {
-    code: {"model": ErrorOut, "description": text} for code, text in (
-        (404, "Unknown or expired session"), (409, "Observation not newer than the last"),
-        (413, "Body over the size limit"), (422, "Invalid input; `field` names it"),
-        (503, "Session table full, or the service is stopping"))
+    code: {"model": ErrorOut, "description": text}
+    for code, text in (
+        (404, "Unknown or expired session"),
+        (409, "Observation not newer than the last"),
+        (413, "Body over the size limit"),
+        (422, "Invalid input; `field` names it"),
+        (503, "Session table full, or the service is stopping"),
+    )
 }
 
 
@@ -55,8 +59,15 @@ def _json(body: bytes, status: int = 200) -> Response:
 
 
 def _error(status: int, field: str, message: str) -> JSONResponse:
-    return JSONResponse({"status": status, "detail": f"{field}: {message}", "field": field,
-                         "errors": [{"field": field, "message": message}]}, status_code=status)
+    return JSONResponse(
+        {
+            "status": status,
+            "detail": f"{field}: {message}",
+            "field": field,
+            "errors": [{"field": field, "message": message}],
+        },
+        status_code=status,
+    )
 
 
 class BodyLimit:
@@ -140,7 +151,7 @@ class PlanRoutes:
         path = scope.get("path", "") if scope["type"] == "http" else ""
         sid = None
         if path.startswith("/v1/sessions/") and path.endswith("/plan"):
-            sid = path[len("/v1/sessions/"):-len("/plan")]
+            sid = path[len("/v1/sessions/") : -len("/plan")]
             if not 0 < len(sid) <= MAX_ID or "/" in sid:
                 sid = None
         if scope.get("method") != "POST" or (path != "/v1/plan" and sid is None):
@@ -177,8 +188,7 @@ async def _read_body(receive: Receive) -> bytes:
 def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Response:
     """The error document of an HTTP error (413 a body over the limit; else path errors)."""
     field = "body" if exc.status_code == 413 else "path"
-    message = {413: f"is larger than {max_body_bytes} bytes"}.get(exc.status_code,
-                                                                  str(exc.detail))
+    message = {413: f"is larger than {max_body_bytes} bytes"}.get(exc.status_code, str(exc.detail))
     response = _error(exc.status_code, field, message)
     if exc.headers:
         response.headers.update(exc.headers)
@@ -187,8 +197,14 @@ def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Res
 
 def json_body(model: type[BaseModel]) -> dict[str, Any]:
     """OpenAPI of a body that `parse_body` reads (its schema is added by `_document_bodies`)."""
-    return {"requestBody": {"required": True, "content": {"application/json": {
-        "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}}
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}
+            },
+        }
+    }
 
 
 def _document_bodies(app: FastAPI, models: tuple[type[BaseModel], ...]) -> None:
@@ -244,7 +260,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="hopeplan",
         version=planner.__version__,
         summary="Occlusion-aware longitudinal motion planning: hope for the best, "
-                "prepare for the worst.",
+        "prepare for the worst.",
         lifespan=lifespan,
         responses=ERRORS,
     )
@@ -274,27 +290,44 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def defaults() -> dict[str, Any]:
         return PlannerConfig().to_dict()
 
-    @app.post("/v1/plan", response_model=PlanOut, tags=["planning"],
-              summary="Plan once (stateless)", openapi_extra=json_body(PlanRequest))
+    @app.post(
+        "/v1/plan",
+        response_model=PlanOut,
+        tags=["planning"],
+        summary="Plan once (stateless)",
+        openapi_extra=json_body(PlanRequest),
+    )
     async def plan(request: Request, service: Service) -> Response:  # served by PlanRoutes
         return _json(await plan_once(service, await request.body()))
 
-    @app.post("/v1/sessions", status_code=201, response_model=SessionOut, tags=["sessions"],
-              summary="Open a session that tracks hidden participants between observations",
-              openapi_extra=json_body(SessionCreate))
+    @app.post(
+        "/v1/sessions",
+        status_code=201,
+        response_model=SessionOut,
+        tags=["sessions"],
+        summary="Open a session that tracks hidden participants between observations",
+        openapi_extra=json_body(SessionCreate),
+    )
     async def create_session(request: Request, service: Service) -> JSONResponse:
         req = await parse_body(request, SessionCreate)
-        return JSONResponse(await asyncio.wrap_future(service.create_session(req)),
-                            status_code=201)
+        return JSONResponse(await asyncio.wrap_future(service.create_session(req)), status_code=201)
 
-    @app.post("/v1/sessions/{id}/plan", response_model=PlanOut, tags=["sessions"],
-              summary="Plan from the session's next observation (t must increase)",
-              openapi_extra=json_body(ObservationIn))
+    @app.post(
+        "/v1/sessions/{id}/plan",
+        response_model=PlanOut,
+        tags=["sessions"],
+        summary="Plan from the session's next observation (t must increase)",
+        openapi_extra=json_body(ObservationIn),
+    )
     async def session_plan(sid: SessionId, request: Request, service: Service) -> Response:
         return _json(await plan_session(service, sid, await request.body()))  # see PlanRoutes
 
-    @app.get("/v1/sessions/{id}", response_model=SessionInfo, tags=["sessions"],
-             summary="A session's configuration, last t and hidden set")
+    @app.get(
+        "/v1/sessions/{id}",
+        response_model=SessionInfo,
+        tags=["sessions"],
+        summary="A session's configuration, last t and hidden set",
+    )
     async def session_info(sid: SessionId, service: Service) -> dict[str, Any]:
         return service.session_info(sid)
 

@@ -45,12 +45,17 @@ class PlannerSpec:
             raise from_planner(exc, prefix) from None
 
     def describe(self) -> dict[str, Any]:
-        return {"planner": self.variant, "config": self.config.to_dict(),
-                "visibility": self.visibility.to_dict(), "smoothing": self.smoothing}
+        return {
+            "planner": self.variant,
+            "config": self.config.to_dict(),
+            "visibility": self.visibility.to_dict(),
+            "smoothing": self.smoothing,
+        }
 
 
-def planner_spec(planner: str, config: dict[str, Any], visibility: dict[str, Any],
-                 smoothing: bool) -> PlannerSpec:
+def planner_spec(
+    planner: str, config: dict[str, Any], visibility: dict[str, Any], smoothing: bool
+) -> PlannerSpec:
     """Validated planner parts; raises InvalidInput naming the field."""
     try:
         cfg = PlannerConfig.from_dict(config)
@@ -58,12 +63,14 @@ def planner_spec(planner: str, config: dict[str, Any], visibility: dict[str, Any
         raise from_planner(exc, "config.") from None
     work = cfg.levels * cfg.bins * cfg.samples
     if work > MAX_TREE_WORK:
-        raise InvalidInput("config.samples", f"levels × bins × samples = {work} exceeds "
-                                             f"{MAX_TREE_WORK}")
+        raise InvalidInput(
+            "config.samples", f"levels × bins × samples = {work} exceeds {MAX_TREE_WORK}"
+        )
     n_out = round(cfg.horizon / cfg.dt_out)
     if n_out > MAX_TRAJECTORY_SAMPLES:
-        raise InvalidInput("config.dt_out", f"horizon / dt_out = {n_out} samples exceeds "
-                                            f"{MAX_TRAJECTORY_SAMPLES}")
+        raise InvalidInput(
+            "config.dt_out", f"horizon / dt_out = {n_out} samples exceeds {MAX_TRAJECTORY_SAMPLES}"
+        )
     try:
         vis = visibility_from_dict(visibility)
         variant = Variant(planner).value
@@ -83,8 +90,9 @@ def observation(obs: ObservationIn, prefix: str = "") -> Observation:
         return Observation(
             t=obs.t,
             ego=EgoState(obs.ego.p, obs.ego.v, obs.ego.a, obs.ego.lane, obs.ego.length),
-            vehicles=tuple(vehicle(i, v.id, v.p, v.v, v.lane, v.length)
-                           for i, v in enumerate(obs.vehicles)),
+            vehicles=tuple(
+                vehicle(i, v.id, v.p, v.v, v.lane, v.length) for i, v in enumerate(obs.vehicles)
+            ),
             fov_end=obs.fov_end,
         )
     except HopeplanError as exc:

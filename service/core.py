@@ -23,8 +23,12 @@ from service.sessions import SessionStore
 from service.settings import Settings
 from service.workers import PlanPool, encode
 
-_WARM_UP_OBS = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
-                "vehicles": [{"id": "warm-up", "p": 40.0, "v": 5.0}], "fov_end": 50.0}
+_WARM_UP_OBS = {
+    "t": 0.0,
+    "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
+    "vehicles": [{"id": "warm-up", "p": 40.0, "v": 5.0}],
+    "fov_end": 50.0,
+}
 
 
 class PlanningService:
@@ -35,8 +39,12 @@ class PlanningService:
         self.deadline_s = settings.deadline_ms / 1e3
         self.pool = PlanPool(settings.workers, settings.worker_niceness)
         self._spec = _SpecCache()
-        self.sessions = SessionStore(settings.max_sessions, settings.session_ttl_s,
-                                     lambda s: self.pool.close_session(s.id, s.worker), clock)
+        self.sessions = SessionStore(
+            settings.max_sessions,
+            settings.session_ttl_s,
+            lambda s: self.pool.close_session(s.id, s.worker),
+            clock,
+        )
 
     def start(self) -> None:
         spec = planner_spec("contingency", {}, {"kind": "crest"}, True)
@@ -58,8 +66,9 @@ class PlanningService:
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
-        session = self.sessions.create(self._spec(req), self.pool.pin, sid, self._deadline(req),
-                                       tuple(req.entries))
+        session = self.sessions.create(
+            self._spec(req), self.pool.pin, sid, self._deadline(req), tuple(req.entries)
+        )
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:
@@ -80,8 +89,14 @@ class PlanningService:
         obs = observation(obs_in)
         session.spec.fov_end(obs)  # 422 before the tracker moves, if the view's end is missing
         job = session.advance(obs)
-        return self._submit(session.spec, job.obs, job.belief, job.belief,
-                            session.deadline_s, (session.id, session.worker))
+        return self._submit(
+            session.spec,
+            job.obs,
+            job.belief,
+            job.belief,
+            session.deadline_s,
+            (session.id, session.worker),
+        )
 
     def session_info(self, sid: str) -> dict[str, Any]:
         return self.sessions.get(sid).info(self.sessions.ttl)
@@ -95,15 +110,29 @@ class PlanningService:
             return self.deadline_s
         return None if req.deadline_ms is None else req.deadline_ms / 1e3
 
-    def _submit(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
-                fallback_hidden: float | Belief, deadline_s: float | None,
-                session: tuple[str, int] | None = None) -> Future[bytes]:
+    def _submit(
+        self,
+        spec: PlannerSpec,
+        obs: Observation,
+        hidden: float | Belief | None,
+        fallback_hidden: float | Belief,
+        deadline_s: float | None,
+        session: tuple[str, int] | None = None,
+    ) -> Future[bytes]:
         start = time.perf_counter()
 
         def fallback(reason: str) -> bytes:
             elapsed = (time.perf_counter() - start) * 1e3
-            return encode(braking_plan(spec.config, obs, fallback_hidden,
-                                       f"{reason}; braking at a_min", elapsed, spec.visibility))
+            return encode(
+                braking_plan(
+                    spec.config,
+                    obs,
+                    fallback_hidden,
+                    f"{reason}; braking at a_min",
+                    elapsed,
+                    spec.visibility,
+                )
+            )
 
         return self.pool.plan(spec, obs, hidden, deadline_s, fallback, session)
 
@@ -127,8 +156,12 @@ class _SpecCache:
             if spec is not None:
                 self._specs.move_to_end(key)
                 return spec
-        spec = planner_spec(req.planner, req.config.model_dump(exclude_unset=True),
-                            req.visibility.model_dump(), req.smoothing)
+        spec = planner_spec(
+            req.planner,
+            req.config.model_dump(exclude_unset=True),
+            req.visibility.model_dump(),
+            req.smoothing,
+        )
         with self._lock:
             self._specs[key] = spec
             while len(self._specs) > self._size:

@@ -28,15 +28,20 @@ class ServiceError(Exception):
 
     def to_dict(self) -> dict[str, Any]:
         """The error document: `detail` is one line naming the field."""
-        return {"status": self.status, "detail": f"{self.field}: {self.message}",
-                "field": self.field, "errors": [{"field": self.field, "message": self.message}]}
+        return {
+            "status": self.status,
+            "detail": f"{self.field}: {self.message}",
+            "field": self.field,
+            "errors": [{"field": self.field, "message": self.message}],
+        }
 
 
 class InvalidInput(ServiceError):
     status = 422
 
-    def __init__(self, field: str, message: str,
-                 errors: list[dict[str, str]] | None = None) -> None:
+    def __init__(
+        self, field: str, message: str, errors: list[dict[str, str]] | None = None
+    ) -> None:
         super().__init__(field, message)
         self.errors = errors or [{"field": field, "message": message}]
 
@@ -79,8 +84,11 @@ def from_validation(errors: list[Any]) -> InvalidInput:
         loc = [str(x) for x in err.get("loc", ())]
         if loc[:1] == ["body"]:
             loc = loc[1:]
-        loc = [x for i, x in enumerate(loc)
-               if not (i > 0 and loc[i - 1] == "visibility" and x in VISIBILITY_KINDS)]
+        loc = [
+            x
+            for i, x in enumerate(loc)
+            if not (i > 0 and loc[i - 1] == "visibility" and x in VISIBILITY_KINDS)
+        ]
         if err.get("type") in ("visibility_kind", "union_tag_invalid", "union_tag_not_found"):
             loc.append("kind")
         field = ".".join(loc) or "body"

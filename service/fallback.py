@@ -14,9 +14,14 @@ from planner.planners import plan_view
 from planner.smoothing import SmoothingStatus, not_applied
 
 
-def braking_plan(config: PlannerConfig, obs: Observation, hidden: float | Belief,
-                 reason: str, elapsed_ms: float, visibility: Visibility | None = None
-                 ) -> dict[str, Any]:
+def braking_plan(
+    config: PlannerConfig,
+    obs: Observation,
+    hidden: float | Belief,
+    reason: str,
+    elapsed_ms: float,
+    visibility: Visibility | None = None,
+) -> dict[str, Any]:
     """The PLAN document of braking at `a_min` from `obs.ego`, with status `fallback`;
     `hidden` is the hidden set's lower end, or a session's belief; `visibility` the model the
     plan would have used."""

@@ -30,11 +30,18 @@ def serve(settings: Settings | None = None, **overrides: Any) -> int:
     Settings fields, applied over `settings` (default: from the environment).
     """
     settings = (settings or Settings.from_env()).replace(**overrides)
-    logging.basicConfig(level=settings.log_level.upper(),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level=settings.log_level, access_log=settings.access_log,
-                            lifespan="on", timeout_graceful_shutdown=3)
+    logging.basicConfig(
+        level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    config = uvicorn.Config(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        access_log=settings.access_log,
+        lifespan="on",
+        timeout_graceful_shutdown=3,
+    )
     server = uvicorn.Server(config)
     # uvicorn re-raises the stopping signal after its graceful shutdown: make that a no-op so
     # the process exits with 0 rather than dying of the signal.

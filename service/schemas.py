@@ -27,8 +27,8 @@ from planner.config import MAX_BINS, MAX_HORIZON, MAX_LEVELS, MAX_SAMPLES
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 # Bounds on the work one plan may ask for: the planner's own, plus the total below.
-MAX_TREE_WORK = 131_072          # levels × bins × samples (the default is 20 480)
-MAX_TRAJECTORY_SAMPLES = 5_000   # horizon / dt_out (the default is 250)
+MAX_TREE_WORK = 131_072  # levels × bins × samples (the default is 20 480)
+MAX_TRAJECTORY_SAMPLES = 5_000  # horizon / dt_out (the default is 250)
 MAX_VEHICLES = 64
 MAX_TABLE_POINTS = 1_000
 SESSION_ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
@@ -124,15 +124,21 @@ def _visibility_kind(value: Any) -> str | None:
 
 
 VisibilityIn = Annotated[
-    Annotated[CrestIn, Tag("crest")] | Annotated[RangeIn, Tag("range")]
-    | Annotated[TableIn, Tag("table")] | Annotated[ObservedIn, Tag("observed")],
-    Discriminator(_visibility_kind, custom_error_type="visibility_kind",
-                  custom_error_message="must be one of 'crest', 'range', 'table', 'observed'"),
+    Annotated[CrestIn, Tag("crest")]
+    | Annotated[RangeIn, Tag("range")]
+    | Annotated[TableIn, Tag("table")]
+    | Annotated[ObservedIn, Tag("observed")],
+    Discriminator(
+        _visibility_kind,
+        custom_error_type="visibility_kind",
+        custom_error_message="must be one of 'crest', 'range', 'table', 'observed'",
+    ),
 ]
 
 
 def _observed() -> ObservedIn:
     return ObservedIn(kind="observed")
+
 
 PlannerName = Literal["hope_only", "safety_filter", "contingency"]
 
@@ -145,6 +151,8 @@ LENGTH_MAX = 100.0  # [m]
 
 Position = Annotated[float, Field(ge=-POSITION, le=POSITION)]
 Speed = Annotated[float, Field(ge=0.0, le=SPEED_MAX)]
+
+
 def _lane_id(value: Any) -> str:
     """A lane id as text: a string of 1 to 128 characters, or an integer (`2` and `"2"` are one
     lane); one error, naming the field, for anything else."""
@@ -164,18 +172,21 @@ class EgoIn(Strict):
     p: Position = Field(description="front position [m]")
     v: Speed = Field(description="velocity [m/s]")
     a: Annotated[float, Field(ge=-ACCEL_MAX, le=ACCEL_MAX)] = Field(
-        0.0, description="acceleration [m/s²]")
+        0.0, description="acceleration [m/s²]"
+    )
     lane: LaneId | None = Field(None, description="its lane (vehicles in others are ignored)")
-    length: Length | None = Field(None, description="[m]; with it, a vehicle beside the ego "
-                                                    "is a contact")
+    length: Length | None = Field(
+        None, description="[m]; with it, a vehicle beside the ego is a contact"
+    )
 
 
 class VehicleIn(Strict):
     id: Annotated[str, Field(min_length=1, max_length=128)]
     p: Position = Field(description="rear position [m]")
     v: Speed = Field(description="velocity [m/s]")
-    lane: LaneId | None = Field(None, description="its lane; in another than the ego's, the "
-                                                  "vehicle is ignored")
+    lane: LaneId | None = Field(
+        None, description="its lane; in another than the ego's, the vehicle is ignored"
+    )
     length: Length | None = Field(None, description="[m]; unknown: its rear only")
 
 
@@ -186,16 +197,19 @@ class ObservationIn(Strict):
     t: Position
     ego: EgoIn
     vehicles: Annotated[list[VehicleIn], Field(max_length=MAX_VEHICLES)] = []
-    fov_end: Position | None = Field(None, description="end of the view [m]; required without "
-                                                       "a visibility model, else from it")
+    fov_end: Position | None = Field(
+        None, description="end of the view [m]; required without a visibility model, else from it"
+    )
 
 
 MAX_DEADLINE_MS = 600_000.0
 
 DeadlineMs = Annotated[float, Field(gt=0.0, le=MAX_DEADLINE_MS)] | None
-DEADLINE_DOC = ("[ms] a plan later than this is replaced by braking; null: no deadline (for a "
-                "lock-step co-simulation whose clock waits for the plan); absent: the "
-                "service's --deadline-ms")
+DEADLINE_DOC = (
+    "[ms] a plan later than this is replaced by braking; null: no deadline (for a "
+    "lock-step co-simulation whose clock waits for the plan); absent: the "
+    "service's --deadline-ms"
+)
 
 
 class PlanRequest(Strict):
@@ -206,8 +220,10 @@ class PlanRequest(Strict):
     visibility: VisibilityIn = Field(default_factory=_observed)
     observation: ObservationIn
     hidden_lower: float | None = Field(
-        None, description="lowest position a hidden participant may occupy [m]; "
-                          "null: the hidden set starts at fov_end")
+        None,
+        description="lowest position a hidden participant may occupy [m]; "
+        "null: the hidden set starts at fov_end",
+    )
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC)
 
@@ -219,11 +235,14 @@ class SessionCreate(Strict):
     config: ConfigIn = Field(default_factory=ConfigIn)
     visibility: VisibilityIn = Field(default_factory=_observed)
     smoothing: bool = True
-    deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC + " — for every plan of "
-                                                                     "the session")
+    deadline_ms: DeadlineMs = Field(
+        None, description=DEADLINE_DOC + " — for every plan of the session"
+    )
     entries: Annotated[list[Position], Field(max_length=MAX_VEHICLES)] = Field(
-        [], description="positions [m] where a participant may enter the lane at any time "
-                        "(a junction): the tracker lets it appear there while occluded")
+        [],
+        description="positions [m] where a participant may enter the lane at any time "
+        "(a junction): the tracker lets it appear there while occluded",
+    )
 
 
 # Responses (documentation; the service writes these documents itself) -------------------
@@ -254,14 +273,22 @@ class TrackedOut(BaseModel):
 
 
 class HiddenOut(BaseModel):
-    lower: float | None = Field(description="lowest position any participant the ego does not "
-                                            "see may occupy [m]; null when nothing can hide")
+    lower: float | None = Field(
+        description="lowest position any participant the ego does not "
+        "see may occupy [m]; null when nothing can hide"
+    )
     tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
 
 
 class WarningOut(BaseModel):
-    code: Literal["speed_above_limit", "implausible_motion", "unexpected_participant",
-                  "ego_outside_limits", "unsafe_state", "contact"]
+    code: Literal[
+        "speed_above_limit",
+        "implausible_motion",
+        "unexpected_participant",
+        "ego_outside_limits",
+        "unsafe_state",
+        "contact",
+    ]
     message: str
 
 
@@ -285,10 +312,13 @@ class PlanOut(BaseModel):
     smoothing: dict[str, Any]
     hidden: HiddenOut
     warnings: list[WarningOut] = Field(description="what the observation or state did not fit")
-    ignored: list[IgnoredOut] = Field(description="vehicles of the observation not planned "
-                                                  "against, and why")
-    visibility: dict[str, Any] = Field(description="the visibility model this plan used, with "
-                                                   "the view's end (`fov_end`) it started from")
+    ignored: list[IgnoredOut] = Field(
+        description="vehicles of the observation not planned against, and why"
+    )
+    visibility: dict[str, Any] = Field(
+        description="the visibility model this plan used, with "
+        "the view's end (`fov_end`) it started from"
+    )
     stats: StatsOut
 
 
@@ -303,10 +333,13 @@ class SessionOut(BaseModel):
 
 
 class HiddenSetOut(BaseModel):
-    lower: float | None = Field(description="lower end of the untracked set; null: nothing can "
-                                            "hide there (or nothing tracked yet)")
-    intervals: list[list[float | None]] = Field(description="the untracked set: [lo, hi]; hi "
-                                                            "null for infinity")
+    lower: float | None = Field(
+        description="lower end of the untracked set; null: nothing can "
+        "hide there (or nothing tracked yet)"
+    )
+    intervals: list[list[float | None]] = Field(
+        description="the untracked set: [lo, hi]; hi null for infinity"
+    )
     tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
     t: float | None
 

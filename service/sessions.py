@@ -34,9 +34,15 @@ class ServiceSession:
     `clock()` gives the time [s] its last use is measured in (the store's clock).
     """
 
-    def __init__(self, sid: str, spec: PlannerSpec, worker: int,
-                 deadline_s: float | None = None, entries: tuple[float, ...] = (),
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        sid: str,
+        spec: PlannerSpec,
+        worker: int,
+        deadline_s: float | None = None,
+        entries: tuple[float, ...] = (),
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.id = sid
         self.spec = spec
         self.worker = worker
@@ -68,12 +74,19 @@ class ServiceSession:
             hidden = None
             if tracker is not None:
                 raw = tracker.to_dict()
-                hidden = {"lower": _finite(raw["lower"]),
-                          "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
-                          "tracked": raw["tracked"], "t": raw["t"]}
-            return {"id": self.id, **self.describe(), "t": self._session.last_t,
-                    "hidden": hidden,
-                    "expires_in": max(0.0, ttl - (self._clock() - self.last_used))}
+                hidden = {
+                    "lower": _finite(raw["lower"]),
+                    "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
+                    "tracked": raw["tracked"],
+                    "t": raw["t"],
+                }
+            return {
+                "id": self.id,
+                **self.describe(),
+                "t": self._session.last_t,
+                "hidden": hidden,
+                "expires_in": max(0.0, ttl - (self._clock() - self.last_used)),
+            }
 
 
 def _finite(x: Any) -> Any:
@@ -87,9 +100,13 @@ class SessionStore:
     the time [s] lifetimes are measured in: the monotonic clock, or a test's own.
     """
 
-    def __init__(self, capacity: int, ttl: float,
-                 on_close: Callable[[ServiceSession], None] = lambda s: None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        ttl: float,
+        on_close: Callable[[ServiceSession], None] = lambda s: None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.capacity = capacity
         self.ttl = ttl
         self._on_close = on_close
@@ -101,9 +118,14 @@ class SessionStore:
     def __len__(self) -> int:
         return len(self._sessions)
 
-    def create(self, spec: PlannerSpec, worker: Callable[[], int], sid: str | None = None,
-               deadline_s: float | None = None, entries: tuple[float, ...] = ()
-               ) -> ServiceSession:
+    def create(
+        self,
+        spec: PlannerSpec,
+        worker: Callable[[], int],
+        sid: str | None = None,
+        deadline_s: float | None = None,
+        entries: tuple[float, ...] = (),
+    ) -> ServiceSession:
         """A new session (id `sid`, else a fresh one) on the worker `worker()` picks, planning
         within `deadline_s` (None: no deadline), with the lane's `entries`."""
         with self._lock:
@@ -111,11 +133,15 @@ class SessionStore:
             if sid is not None and sid in self._sessions:
                 raise Conflict("id", f"session {sid!r} exists already")
             if len(self._sessions) >= self.capacity:
-                raise Unavailable("sessions", f"the maximum of {self.capacity} sessions is "
-                                              "reached; delete one or wait for one to expire")
+                raise Unavailable(
+                    "sessions",
+                    f"the maximum of {self.capacity} sessions is "
+                    "reached; delete one or wait for one to expire",
+                )
             sid = sid or secrets.token_hex(8)
-            session = self._sessions[sid] = ServiceSession(sid, spec, worker(), deadline_s,
-                                                           entries, self._clock)
+            session = self._sessions[sid] = ServiceSession(
+                sid, spec, worker(), deadline_s, entries, self._clock
+            )
         for s in expired:
             self._on_close(s)
         return session

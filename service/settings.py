@@ -27,31 +27,47 @@ def _default_workers() -> int:
 class Settings(BaseSettings):
     """Everything `hopeplan serve` can be told."""
 
-    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, frozen=True, extra="forbid",
-                                      validate_default=True)
+    model_config = SettingsConfigDict(
+        env_prefix=ENV_PREFIX, frozen=True, extra="forbid", validate_default=True
+    )
 
     host: str = Field("127.0.0.1", description="HTTP address")
     port: int = Field(8000, ge=0, le=65535, description="HTTP port")
-    zenoh_listen: str = Field("tcp/127.0.0.1:7447", description="Zenoh endpoint to listen on; "
-                                                                "'none' for no Zenoh node")
-    zenoh_connect: str = Field("", description="comma-separated Zenoh endpoints to connect "
-                                               "to as well")
+    zenoh_listen: str = Field(
+        "tcp/127.0.0.1:7447", description="Zenoh endpoint to listen on; 'none' for no Zenoh node"
+    )
+    zenoh_connect: str = Field(
+        "", description="comma-separated Zenoh endpoints to connect to as well"
+    )
     zenoh_prefix: str = Field("hopeplan", min_length=1, description="key expression prefix")
     zenoh_multicast: bool = Field(False, description="multicast scouting")
-    workers: int = Field(default_factory=_default_workers, ge=0, le=64,
-                         description="planning worker processes; 0 plans in this process "
-                                     "(the transports then wait while a plan runs)")
-    worker_niceness: int = Field(5, ge=0, le=19, description="how much lower the workers' "
-                                                             "CPU priority is")
-    deadline_ms: float = Field(200.0, gt=0.0, le=600_000.0,
-                               description="a plan later than this is replaced by braking "
-                                           "(a session or plan may set its own)")
+    workers: int = Field(
+        default_factory=_default_workers,
+        ge=0,
+        le=64,
+        description="planning worker processes; 0 plans in this process "
+        "(the transports then wait while a plan runs)",
+    )
+    worker_niceness: int = Field(
+        5, ge=0, le=19, description="how much lower the workers' CPU priority is"
+    )
+    deadline_ms: float = Field(
+        200.0,
+        gt=0.0,
+        le=600_000.0,
+        description="a plan later than this is replaced by braking "
+        "(a session or plan may set its own)",
+    )
     max_sessions: int = Field(256, ge=1, description="sessions held at most")
-    session_ttl_s: float = Field(600.0, gt=0.0, description="seconds a session lives after "
-                                                            "its last use")
+    session_ttl_s: float = Field(
+        600.0, gt=0.0, description="seconds a session lives after its last use"
+    )
     max_body_bytes: int = Field(256 * 1024, ge=1024, description="largest request body")
-    log_level: str = Field("info", pattern="^(critical|error|warning|info|debug)$",
-                           description="one of critical, error, warning, info, debug")
+    log_level: str = Field(
+        "info",
+        pattern="^(critical|error|warning|info|debug)$",
+        description="one of critical, error, warning, info, debug",
+    )
     access_log: bool = Field(False, description="log every HTTP request")
 
     @field_validator("zenoh_prefix")
@@ -72,8 +88,11 @@ class Settings(BaseSettings):
         try:
             if env is None:
                 return cls(**overrides)
-            values = {name: env[f"{ENV_PREFIX}{name.upper()}"] for name in cls.model_fields
-                      if f"{ENV_PREFIX}{name.upper()}" in env}
+            values = {
+                name: env[f"{ENV_PREFIX}{name.upper()}"]
+                for name in cls.model_fields
+                if f"{ENV_PREFIX}{name.upper()}" in env
+            }
             # From `env` alone: a prefix no variable has keeps the process's out.
             return cls(_env_prefix=_NO_ENV, **{**values, **overrides})
         except ValidationError as exc:
@@ -96,8 +115,9 @@ def describe(exc: ValidationError) -> str:
     parts = []
     for err in exc.errors():
         name = str(err["loc"][0]) if err["loc"] else "settings"
-        where = f"{flag(name)} / {ENV_PREFIX}{name.upper()}" if name in Settings.model_fields \
-            else name
+        where = (
+            f"{flag(name)} / {ENV_PREFIX}{name.upper()}" if name in Settings.model_fields else name
+        )
         parts.append(f"{where}: {str(err['msg']).removeprefix('Value error, ')}")
     return "; ".join(parts)
 
@@ -106,23 +126,32 @@ def describe(exc: ValidationError) -> str:
 ALIASES = {"session_ttl_s": ["--session-ttl"]}
 
 
-def parser(defaults: Settings, prog: str = "hopeplan serve", description: str = ""
-           ) -> argparse.ArgumentParser:
+def parser(
+    defaults: Settings, prog: str = "hopeplan serve", description: str = ""
+) -> argparse.ArgumentParser:
     """The flags of every setting, each defaulting to `defaults` (the environment's)."""
     names = ", ".join(f"{ENV_PREFIX}{n.upper()}" for n in Settings.model_fields)
-    ap = argparse.ArgumentParser(prog=prog, description=description,
-                                 epilog="Environment variables set the same settings (flags "
-                                        f"win): {names}.")
+    ap = argparse.ArgumentParser(
+        prog=prog,
+        description=description,
+        epilog=f"Environment variables set the same settings (flags win): {names}.",
+    )
     for name, info in Settings.model_fields.items():
         current = getattr(defaults, name)
         help_text = f"{info.description} (default {current if current != '' else 'none'})"
         opts = [flag(name), *ALIASES.get(name, [])]
         if info.annotation is bool:
-            ap.add_argument(*opts, dest=name, action=argparse.BooleanOptionalAction,
-                            default=argparse.SUPPRESS, help=help_text)
+            ap.add_argument(
+                *opts,
+                dest=name,
+                action=argparse.BooleanOptionalAction,
+                default=argparse.SUPPRESS,
+                help=help_text,
+            )
         else:
-            ap.add_argument(*opts, dest=name, default=argparse.SUPPRESS, help=help_text,
-                            metavar=name.upper())
+            ap.add_argument(
+                *opts, dest=name, default=argparse.SUPPRESS, help=help_text, metavar=name.upper()
+            )
     return ap
 
 

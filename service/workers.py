@@ -99,12 +99,18 @@ def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, .
         return body
     _, sid, spec, obs, hidden = body
     e = obs.ego
-    plain = (obs.t, (e.p, e.v, e.a, e.lane, e.length), obs.fov_end,
-             tuple((v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles))
+    plain = (
+        obs.t,
+        (e.p, e.v, e.a, e.lane, e.length),
+        obs.fov_end,
+        tuple((v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles),
+    )
     if isinstance(hidden, Belief):  # plain values too (see above)
-        hidden = (hidden.lower, tuple((b.id, b.p_min, b.v_min, b.p_max, b.t_seen)
-                                      for b in hidden.tracked),
-                  tuple((w.code, w.message) for w in hidden.warnings))
+        hidden = (
+            hidden.lower,
+            tuple((b.id, b.p_min, b.v_min, b.p_max, b.t_seen) for b in hidden.tracked),
+            tuple((w.code, w.message) for w in hidden.warnings),
+        )
     return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden
 
 
@@ -124,8 +130,9 @@ def _hidden(plain: Any) -> float | Belief | None:
     if not isinstance(plain, tuple):
         return plain
     lower, tracked, warnings = plain
-    return Belief(lower, tuple(TrackedBound(*b) for b in tracked),
-                  tuple(BeliefWarning(*w) for w in warnings))
+    return Belief(
+        lower, tuple(TrackedBound(*b) for b in tracked), tuple(BeliefWarning(*w) for w in warnings)
+    )
 
 
 class _WorkerState:
@@ -178,8 +185,11 @@ class _WorkerState:
 
 def _plan_json(planner: Planner, obs: Observation, hidden: float | Belief | None) -> bytes:
     """The PLAN document as JSON; a non-finite trajectory is an error (the caller falls back)."""
-    plan = (planner.plan(obs, belief=hidden) if isinstance(hidden, Belief)
-            else planner.plan(obs, hidden_lower=hidden))
+    plan = (
+        planner.plan(obs, belief=hidden)
+        if isinstance(hidden, Belief)
+        else planner.plan(obs, hidden_lower=hidden)
+    )
     tr = plan.trajectory
     if not all(np.isfinite(x).all() for x in (tr.t, tr.p, tr.v, tr.a, tr.j)):
         raise ArithmeticError("the planner returned a non-finite trajectory")
@@ -233,12 +243,12 @@ def take_message(inbox: bytearray) -> Any:
     if len(inbox) < head + size:
         return None
     try:
-        msg = pickle.loads(inbox[head:head + size])
+        msg = pickle.loads(inbox[head : head + size])
     except Exception as exc:
         raise ValueError(f"not a pickle: {type(exc).__name__}") from None
     if msg is None:
         raise ValueError("an empty message")
-    del inbox[:head + size]
+    del inbox[: head + size]
     return msg
 
 
@@ -246,8 +256,11 @@ def send_whole(sock: socket.socket, obj: Any) -> None:
     """`Connection.send`'s message (length, pickle) in one write, not two: the reader gets it
     whole at once, and a worker descheduled between two writes cannot delay a result."""
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    head = _FRAME.pack(len(data)) if len(data) <= 0x7FFFFFFF else \
-        _FRAME.pack(-1) + _BIG_FRAME.pack(len(data))
+    head = (
+        _FRAME.pack(len(data))
+        if len(data) <= 0x7FFFFFFF
+        else _FRAME.pack(-1) + _BIG_FRAME.pack(len(data))
+    )
     sock.sendall(head + data)
 
 
@@ -265,8 +278,9 @@ class _Job:
 class _Worker:
     def __init__(self, ctx: Any, niceness: int) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        self.process = ctx.Process(target=_worker_main, args=(child, niceness), daemon=True,
-                                   name="hopeplan-planner")
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, niceness), daemon=True, name="hopeplan-planner"
+        )
         self.process.start()
         child.close()
         self.busy: _Job | None = None
@@ -329,16 +343,24 @@ class PlanPool:
             if self._loop is not None:
                 self._watch_all()
             else:
-                self._threads.append(threading.Thread(target=self._read_loop, daemon=True,
-                                                      name="hopeplan-pool-reader"))
-        self._threads.append(threading.Thread(target=self._deadline_loop, daemon=True,
-                                              name="hopeplan-pool-deadlines"))
+                self._threads.append(
+                    threading.Thread(
+                        target=self._read_loop, daemon=True, name="hopeplan-pool-reader"
+                    )
+                )
+        self._threads.append(
+            threading.Thread(
+                target=self._deadline_loop, daemon=True, name="hopeplan-pool-deadlines"
+            )
+        )
         for t in self._threads:
             t.start()
         if warm_up is not None:
             spec, obs = warm_up
-            futures = [self._submit(("plan", None, spec, obs, None), 300.0, _no_fallback, i)
-                       for i in range(max(self.n_workers, 1))]
+            futures = [
+                self._submit(("plan", None, spec, obs, None), 300.0, _no_fallback, i)
+                for i in range(max(self.n_workers, 1))
+            ]
             for f in futures:
                 f.result()
 
@@ -390,8 +412,9 @@ class PlanPool:
             w.pinned += 1
             return self._workers.index(w)
 
-    def open_session(self, sid: str, spec: PlannerSpec, worker: int,
-                     timeout: float = 60.0) -> Future[None]:
+    def open_session(
+        self, sid: str, spec: PlannerSpec, worker: int, timeout: float = 60.0
+    ) -> Future[None]:
         """Build the session's planner on its worker; the future raises InvalidInput if the
         planner refuses the configuration."""
         return self._submit(("open", sid, spec), timeout, None, worker)
@@ -409,9 +432,15 @@ class PlanPool:
 
     # Plans ----------------------------------------------------------------------------------
 
-    def plan(self, spec: PlannerSpec, obs: Observation, hidden: float | Belief | None,
-             timeout: float | None, fallback: Callable[[str], bytes],
-             session: tuple[str, int] | None = None) -> Future[bytes]:
+    def plan(
+        self,
+        spec: PlannerSpec,
+        obs: Observation,
+        hidden: float | Belief | None,
+        timeout: float | None,
+        fallback: Callable[[str], bytes],
+        session: tuple[str, int] | None = None,
+    ) -> Future[bytes]:
         """Plan `obs` (for `session` = (id, worker), on its worker with its planner); the future
         resolves within `timeout` seconds, to `fallback(reason)` if the plan is late. Without
         a `timeout` it resolves when the plan is done (or its worker fails, or the pool
@@ -419,8 +448,13 @@ class PlanPool:
         sid, worker = session if session is not None else (None, None)
         return self._submit(("plan", sid, spec, obs, hidden), timeout, fallback, worker)
 
-    def _submit(self, body: tuple[Any, ...], timeout: float | None,
-                fallback: Callable[[str], bytes] | None, worker: int | None) -> Future[Any]:
+    def _submit(
+        self,
+        body: tuple[Any, ...],
+        timeout: float | None,
+        fallback: Callable[[str], bytes] | None,
+        worker: int | None,
+    ) -> Future[Any]:
         deadline = math.inf if timeout is None else time.monotonic() + timeout
         job = _Job(next(self._ids), body, deadline, timeout, fallback)
         with self._cond:
@@ -437,8 +471,7 @@ class PlanPool:
                     w.queue.append(job)
                     self._pump(w)
                 else:
-                    idle = next((w for w in self._workers if w.busy is None and not w.queue),
-                                None)
+                    idle = next((w for w in self._workers if w.busy is None and not w.queue), None)
                     self._shared.append(job)
                     if idle is not None:
                         self._pump(idle)
@@ -475,12 +508,21 @@ class PlanPool:
         else:
             field, reason = payload
             log.error("planning failed (%s): %s", field or "-", reason)
-            self._finish(job, None, f"planning failed: {reason}", InvalidInput(
-                f"config.{field}" if field and not field.startswith("visibility") else
-                field or "config", reason))
+            self._finish(
+                job,
+                None,
+                f"planning failed: {reason}",
+                InvalidInput(
+                    f"config.{field}"
+                    if field and not field.startswith("visibility")
+                    else field or "config",
+                    reason,
+                ),
+            )
 
-    def _finish(self, job: _Job, result: Any, reason: str,
-                error: ServiceError | None = None) -> None:
+    def _finish(
+        self, job: _Job, result: Any, reason: str, error: ServiceError | None = None
+    ) -> None:
         """Resolve a job once: with its result, else with its fallback (or an error)."""
         with self._lock:
             if job.done:
@@ -503,7 +545,8 @@ class PlanPool:
         while True:
             with self._cond:
                 while not self._closed and (
-                        not self._deadlines or self._deadlines[0][0] > time.monotonic()):
+                    not self._deadlines or self._deadlines[0][0] > time.monotonic()
+                ):
                     while self._deadlines and self._deadlines[0][2].done:
                         heapq.heappop(self._deadlines)  # finished: not waited for
                     if self._deadlines:
@@ -514,8 +557,7 @@ class PlanPool:
                     return
                 _, _, job = heapq.heappop(self._deadlines)
             if not job.done and job.timeout is not None:
-                self._finish(job, None, f"planning missed its deadline of "
-                                        f"{job.timeout * 1e3:g} ms")
+                self._finish(job, None, f"planning missed its deadline of {job.timeout * 1e3:g} ms")
 
     def _read_loop(self) -> None:
         wake = self._wake_r
@@ -546,10 +588,15 @@ class PlanPool:
         with self._lock:
             job = worker.busy
             worker.busy = None
-            if job is not None and job.job_id == job_id and not ok and \
-                    tuple(payload) == SPEC_UNKNOWN:
-                log.warning("planning worker %s lacked a planner spec: sending it again",
-                            worker.process.pid)
+            if (
+                job is not None
+                and job.job_id == job_id
+                and not ok
+                and tuple(payload) == SPEC_UNKNOWN
+            ):
+                log.warning(
+                    "planning worker %s lacked a planner spec: sending it again", worker.process.pid
+                )
                 worker.specs.clear()  # so each spec goes again once; the worker keeps it then
                 worker.queue.appendleft(job)
                 job = None
@@ -593,6 +640,7 @@ class PlanPool:
 
     def _for_each_worker_in_loop(self, fn: Callable[[_Worker], None], timeout: float) -> None:
         """`fn(worker)` for every worker, in the loop's thread (see `_in_loop`)."""
+
         def each() -> None:
             for w in self._workers:
                 fn(w)
@@ -603,8 +651,9 @@ class PlanPool:
         try:
             self._for_each_worker_in_loop(self._watch, 30.0)
         except TimeoutError:
-            raise RuntimeError("the event loop did not take the planning workers (is it "
-                               "running?)") from None
+            raise RuntimeError(
+                "the event loop did not take the planning workers (is it running?)"
+            ) from None
 
     def _watch(self, worker: _Worker) -> None:
         """Have the loop read `worker`'s results (in the loop's thread)."""
@@ -640,8 +689,9 @@ class PlanPool:
             except ValueError as exc:
                 # Only a broken worker writes this: it is stopped and replaced (its job
                 # gets the fallback), rather than left to jam its sessions.
-                log.error("planning worker %s sent a malformed result (%s)",
-                          worker.process.pid, exc)
+                log.error(
+                    "planning worker %s sent a malformed result (%s)", worker.process.pid, exc
+                )
                 worker.process.terminate()
                 self._replace(worker)
                 return
@@ -672,8 +722,7 @@ class PlanPool:
         with self._lock:
             if self._closed:
                 return  # told to stop: not a failure
-            log.error("planning worker %s exited with %s", dead.process.pid,
-                      dead.process.exitcode)
+            log.error("planning worker %s exited with %s", dead.process.pid, dead.process.exitcode)
             job, dead.busy = dead.busy, None
             fresh = _Worker(self._ctx, self.niceness)
             fresh.queue, fresh.pinned = dead.queue, dead.pinned
@@ -688,5 +737,3 @@ class PlanPool:
 
 def _no_fallback(reason: str) -> bytes:
     raise Unavailable("planner", reason)
-
-

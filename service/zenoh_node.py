@@ -47,8 +47,9 @@ _OBSERVATION = TypeAdapter(ObservationIn)
 _ID = re.compile(SESSION_ID_PATTERN)
 
 
-def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
-                 multicast: bool = False) -> zenoh.Config:
+def zenoh_config(
+    listen: Iterable[str] = (), connect: Iterable[str] = (), multicast: bool = False
+) -> zenoh.Config:
     """A peer-mode configuration; multicast scouting off unless asked for."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
@@ -58,8 +59,10 @@ def zenoh_config(listen: Iterable[str] = (), connect: Iterable[str] = (),
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
-        conf.insert_json5("connect/retry", json.dumps(
-            {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}))
+        conf.insert_json5(
+            "connect/retry",
+            json.dumps({"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}),
+        )
     return conf
 
 
@@ -96,8 +99,9 @@ class ZenohNode:
         # never waits, but a querier that asked to block and stops reading blocks it (5 s a
         # reply, measured; the GIL is free meanwhile). A plain queue: handing over costs a C
         # call (about 20 µs a reply, measured).
-        self._outbox: queue.SimpleQueue[tuple[Callable[..., None], tuple[Any, ...]] | None] = \
+        self._outbox: queue.SimpleQueue[tuple[Callable[..., None], tuple[Any, ...]] | None] = (
             queue.SimpleQueue()
+        )
         self._replier: threading.Thread | None = None
         self._closing = False
         self._closing_lock = threading.Lock()
@@ -108,20 +112,29 @@ class ZenohNode:
         s = self.settings
         connect = [e for e in s.zenoh_connect.split(",") if e]
         self._session = zenoh.open(zenoh_config([s.zenoh_listen], connect, s.zenoh_multicast))
-        self._replier = threading.Thread(target=self._send_replies, daemon=True,
-                                         name="hopeplan-zenoh-reply")
+        self._replier = threading.Thread(
+            target=self._send_replies, daemon=True, name="hopeplan-zenoh-reply"
+        )
         self._replier.start()
         p = self.prefix
         for key, handle, kind in (
-                (f"{p}/v1/plan", self._on_plan, "queryable"),
-                (f"{p}/v1/sessions/*", self._on_session, "queryable"),
-                (f"{p}/v1/sessions/*/plan", self._on_session_plan, "queryable"),
-                (f"{p}/v1/sessions/*/observation", self._on_observation, "subscriber")):
-            entity: Any = self._session.declare_queryable(key) if kind == "queryable" else \
-                self._session.declare_subscriber(key)
+            (f"{p}/v1/plan", self._on_plan, "queryable"),
+            (f"{p}/v1/sessions/*", self._on_session, "queryable"),
+            (f"{p}/v1/sessions/*/plan", self._on_session_plan, "queryable"),
+            (f"{p}/v1/sessions/*/observation", self._on_observation, "subscriber"),
+        ):
+            entity: Any = (
+                self._session.declare_queryable(key)
+                if kind == "queryable"
+                else self._session.declare_subscriber(key)
+            )
             self._declared.append(entity)
-            thread = threading.Thread(target=self._drain, args=(entity.handler, handle),
-                                      name=f"hopeplan-zenoh-{key}", daemon=True)
+            thread = threading.Thread(
+                target=self._drain,
+                args=(entity.handler, handle),
+                name=f"hopeplan-zenoh-{key}",
+                daemon=True,
+            )
             thread.start()
             self._threads.append(thread)
         self._token = self._session.liveliness().declare_token(f"{p}/v1/alive")
@@ -159,7 +172,7 @@ class ZenohNode:
 
     def _session_id(self, key: str, suffix: str = "") -> str:
         head = f"{self.prefix}/v1/sessions/"
-        sid = key[len(head):len(key) - len(suffix)] if key.startswith(head) else ""
+        sid = key[len(head) : len(key) - len(suffix)] if key.startswith(head) else ""
         if not _ID.match(sid):
             raise InvalidInput("id", f"must match {SESSION_ID_PATTERN}")
         return sid
@@ -246,8 +259,12 @@ class ZenohNode:
     # Handlers -------------------------------------------------------------------------------
 
     def _on_plan(self, query: zenoh.Query) -> None:
-        self._answer(query, lambda: self.service.plan(
-            _PLAN_REQUEST.validate_json(self._payload(query.payload) or b"null")))
+        self._answer(
+            query,
+            lambda: self.service.plan(
+                _PLAN_REQUEST.validate_json(self._payload(query.payload) or b"null")
+            ),
+        )
 
     def _on_session(self, query: zenoh.Query) -> None:
         def work() -> Future[Any] | bytes:
@@ -281,8 +298,9 @@ class ZenohNode:
             obs = _OBSERVATION.validate_json(payload or b"null")
             future = self.service.session_plan(sid, obs)
         except ValidationError as exc:
-            self._put(f"{head}/error", _error_body(from_validation(list(exc.errors())),
-                                                   _time_of(payload)))
+            self._put(
+                f"{head}/error", _error_body(from_validation(list(exc.errors())), _time_of(payload))
+            )
             return
         except ServiceError as exc:
             self._put(f"{head}/error", _error_body(exc, _time_of(payload)))

@@ -96,8 +96,9 @@ class HttpConnection:
                 status, data, will_close = self._response()
             except (OSError, ValueError) as exc:
                 self._close()
-                raise ServiceError(0, f"{method} {self.url}{path}: {type(exc).__name__}: "
-                                      f"{exc}", "url") from exc
+                raise ServiceError(
+                    0, f"{method} {self.url}{path}: {type(exc).__name__}: {exc}", "url"
+                ) from exc
             except BaseException:  # e.g. KeyboardInterrupt mid-request: the stream is unusable
                 self._close()
                 raise
@@ -132,8 +133,9 @@ class HttpConnection:
         else:
             raise ConnectionError(f"more than {MAX_INTERIM} interim answers")
         connection = headers.get(b"connection", b"").lower()
-        will_close = connection == b"close" or (version == b"HTTP/1.0"
-                                                 and connection != b"keep-alive")
+        will_close = connection == b"close" or (
+            version == b"HTTP/1.0" and connection != b"keep-alive"
+        )
         if status in (204, 304):  # no body (and the client sends no HEAD)
             return status, b"", will_close
         coding = headers.get(b"transfer-encoding")
@@ -148,8 +150,9 @@ class HttpConnection:
                 raise ConnectionError(f"an answer over {MAX_BODY} bytes")
             return status, data, True
         if not length.isdigit() or int(length) > MAX_BODY:
-            raise ConnectionError(f"content-length {length!r:.40} is not a size up to "
-                                  f"{MAX_BODY} bytes")
+            raise ConnectionError(
+                f"content-length {length!r:.40} is not a size up to {MAX_BODY} bytes"
+            )
         data = self._reader.read(int(length))
         if len(data) != int(length):
             raise ConnectionError("the server closed the connection mid-answer")

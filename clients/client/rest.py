@@ -30,8 +30,9 @@ class RestClient:
     a private authority; a context that verifies nothing is taken as given).
     """
 
-    def __init__(self, url: str, timeout: float = 10.0,
-                 ssl_context: ssl.SSLContext | None = None) -> None:
+    def __init__(
+        self, url: str, timeout: float = 10.0, ssl_context: ssl.SSLContext | None = None
+    ) -> None:
         self.url = url.rstrip("/")
         self._http = HttpConnection(self.url, timeout, ssl_context)
 
@@ -58,8 +59,9 @@ class RestClient:
         try:
             return orjson.loads(data)
         except ValueError:
-            raise ServiceError(status, f"{path}: the answer is not JSON: {data[:80]!r}",
-                               "body") from None
+            raise ServiceError(
+                status, f"{path}: the answer is not JSON: {data[:80]!r}", "body"
+            ) from None
 
     def healthz(self) -> Doc:
         return self._call("GET", "/healthz")
@@ -67,23 +69,41 @@ class RestClient:
     def defaults(self) -> Doc:
         return self._call("GET", "/v1/defaults")
 
-    def plan(self, observation: Doc, *, planner: str = "contingency",
-             config: Doc | None = None, visibility: Doc | None = None,
-             hidden_lower: float | None = None, smoothing: bool = True,
-             deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+    def plan(
+        self,
+        observation: Doc,
+        *,
+        planner: str = "contingency",
+        config: Doc | None = None,
+        visibility: Doc | None = None,
+        hidden_lower: float | None = None,
+        smoothing: bool = True,
+        deadline_ms: float | str | None = SERVICE_DEADLINE,
+    ) -> Doc:
         """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
-        body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
-                     "hidden_lower": hidden_lower, "smoothing": smoothing}
+        body: Doc = {
+            "planner": planner,
+            "config": config or {},
+            "observation": observation,
+            "hidden_lower": hidden_lower,
+            "smoothing": smoothing,
+        }
         if visibility is not None:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:
             body["deadline_ms"] = deadline_ms
         return self._call("POST", "/v1/plan", body)
 
-    def create_session(self, *, planner: str = "contingency", config: Doc | None = None,
-                       visibility: Doc | None = None, smoothing: bool = True,
-                       deadline_ms: float | str | None = SERVICE_DEADLINE,
-                       entries: Sequence[float] = ()) -> Doc:
+    def create_session(
+        self,
+        *,
+        planner: str = "contingency",
+        config: Doc | None = None,
+        visibility: Doc | None = None,
+        smoothing: bool = True,
+        deadline_ms: float | str | None = SERVICE_DEADLINE,
+        entries: Sequence[float] = (),
+    ) -> Doc:
         """Opens a session → `{"id", "config", ...}`; `deadline_ms` None: its plans have no
         deadline (lock-step), a number: that one, else the service's; `entries`: positions
         where participants may enter the lane."""

@@ -39,11 +39,22 @@ class ServiceTransport:
         self.client = client
         self.deadline_ms = deadline_ms
 
-    def open_session(self, planner: str, config: Doc, visibility: Doc, smoothing: bool,
-                     entries: tuple[float, ...] = ()) -> ServiceSession:
-        doc = self.client.create_session(planner=planner, config=config, visibility=visibility,
-                                         smoothing=smoothing, deadline_ms=self.deadline_ms,
-                                         entries=list(entries))
+    def open_session(
+        self,
+        planner: str,
+        config: Doc,
+        visibility: Doc,
+        smoothing: bool,
+        entries: tuple[float, ...] = (),
+    ) -> ServiceSession:
+        doc = self.client.create_session(
+            planner=planner,
+            config=config,
+            visibility=visibility,
+            smoothing=smoothing,
+            deadline_ms=self.deadline_ms,
+            entries=list(entries),
+        )
         return ServiceSession(self.client, doc["id"])
 
     def close(self) -> None:
@@ -53,8 +64,9 @@ class ServiceTransport:
 class RestTransport(ServiceTransport):
     """The simulator's transport over REST (lock-step unless `deadline_ms` is given)."""
 
-    def __init__(self, url: str, timeout: float = 10.0,
-                 deadline_ms: float | str | None = None) -> None:
+    def __init__(
+        self, url: str, timeout: float = 10.0, deadline_ms: float | str | None = None
+    ) -> None:
         super().__init__(RestClient(url, timeout), deadline_ms)
 
 
@@ -62,6 +74,11 @@ class ZenohTransport(ServiceTransport):
     """The simulator's transport over Zenoh queries (lock-step unless `deadline_ms` is
     given)."""
 
-    def __init__(self, connect_endpoint: str, prefix: str = "hopeplan",
-                 timeout: float = 10.0, deadline_ms: float | str | None = None) -> None:
+    def __init__(
+        self,
+        connect_endpoint: str,
+        prefix: str = "hopeplan",
+        timeout: float = 10.0,
+        deadline_ms: float | str | None = None,
+    ) -> None:
         super().__init__(ZenohClient(connect_endpoint, prefix, timeout), deadline_ms)

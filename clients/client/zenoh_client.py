@@ -32,8 +32,7 @@ log = logging.getLogger("hopeplan.zenoh_client")
 
 # Runs at interpreter exit before non-daemon threads are joined (see ZenohClient); private,
 # but stable since Python 3.9 and what concurrent.futures registers its own cleanup with.
-_register_early_exit: Callable[[Callable[[], None]], None] = \
-    threading._register_atexit  # type: ignore[attr-defined]
+_register_early_exit: Callable[[Callable[[], None]], None] = threading._register_atexit  # type: ignore[attr-defined]
 
 JSON = zenoh.Encoding.APPLICATION_JSON
 _KEY_SYNTAX = set("/*$?#")  # what would make a session id address other keys than its own
@@ -65,8 +64,9 @@ class Subscription:
     """A subscriber handing each sample to `callback` (on Zenoh's own thread). `undeclare`
     stops it; its client's `close` does too."""
 
-    def __init__(self, session: zenoh.Session, key: str,
-                 callback: Callable[[zenoh.Sample], None]) -> None:
+    def __init__(
+        self, session: zenoh.Session, key: str, callback: Callable[[zenoh.Sample], None]
+    ) -> None:
         self.key_expr = key
 
         def guarded(sample: zenoh.Sample) -> None:
@@ -96,8 +96,9 @@ class PlanStream:
         self.session_id = session_id
         self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
         key = client._session_key(session_id, "")
-        self._subs = [client._subscribe(f"{key}/{kind}", self._arrival(kind))
-                      for kind in ("plan", "error")]
+        self._subs = [
+            client._subscribe(f"{key}/{kind}", self._arrival(kind)) for kind in ("plan", "error")
+        ]
 
     def _arrival(self, kind: str) -> Callable[[zenoh.Sample], None]:
         def arrived(sample: zenoh.Sample) -> None:
@@ -121,8 +122,9 @@ class PlanStream:
             try:
                 kind, body = self._inbox.get(timeout=max(left, 0.0))
             except queue.Empty:
-                raise ServiceError(504, f"session {self.session_id}: no plan for t = {t} "
-                                        f"within {wait} s", "zenoh") from None
+                raise ServiceError(
+                    504, f"session {self.session_id}: no plan for t = {t} within {wait} s", "zenoh"
+                ) from None
             doc = orjson.loads(body)
             if kind == "plan" and doc.get("t0") == t:
                 return doc
@@ -148,7 +150,8 @@ class ZenohClient:
         self._subs: list[Subscription] = []
         self._closed = False
         self._plan_querier = self.zenoh.declare_querier(
-            f"{prefix}/v1/plan", timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
+            f"{prefix}/v1/plan", timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE
+        )
         # A callback subscriber runs a non-daemon thread until it is undeclared, and Python
         # joins those before `atexit` handlers run: a client left open would hang the
         # process's exit. `threading._register_atexit` (what concurrent.futures uses) runs
@@ -188,18 +191,37 @@ class ZenohClient:
     def request(self, selector: str, payload: bytes | None = None) -> Doc:
         """One query → the first reply's document; an error reply raises ServiceError (status 0
         when the query could not be sent)."""
-        return _first(lambda: self.zenoh.get(
-            selector, payload=payload, encoding=JSON if payload is not None else None,
-            timeout=self.timeout, consolidation=zenoh.ConsolidationMode.NONE),
-            selector, self.timeout)
+        return _first(
+            lambda: self.zenoh.get(
+                selector,
+                payload=payload,
+                encoding=JSON if payload is not None else None,
+                timeout=self.timeout,
+                consolidation=zenoh.ConsolidationMode.NONE,
+            ),
+            selector,
+            self.timeout,
+        )
 
-    def plan(self, observation: Doc, *, planner: str = "contingency",
-             config: Doc | None = None, visibility: Doc | None = None,
-             hidden_lower: float | None = None, smoothing: bool = True,
-             deadline_ms: float | str | None = SERVICE_DEADLINE) -> Doc:
+    def plan(
+        self,
+        observation: Doc,
+        *,
+        planner: str = "contingency",
+        config: Doc | None = None,
+        visibility: Doc | None = None,
+        hidden_lower: float | None = None,
+        smoothing: bool = True,
+        deadline_ms: float | str | None = SERVICE_DEADLINE,
+    ) -> Doc:
         """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
-        body: Doc = {"planner": planner, "config": config or {}, "observation": observation,
-                     "hidden_lower": hidden_lower, "smoothing": smoothing}
+        body: Doc = {
+            "planner": planner,
+            "config": config or {},
+            "observation": observation,
+            "hidden_lower": hidden_lower,
+            "smoothing": smoothing,
+        }
         if visibility is not None:
             body["visibility"] = visibility
         if deadline_ms != SERVICE_DEADLINE:
@@ -207,14 +229,23 @@ class ZenohClient:
         return self.plan_raw(encode(body))
 
     def plan_raw(self, payload: bytes) -> Doc:
-        return _first(lambda: self._plan_querier.get(payload=payload, encoding=JSON),
-                      f"{self.prefix}/v1/plan", self.timeout)
+        return _first(
+            lambda: self._plan_querier.get(payload=payload, encoding=JSON),
+            f"{self.prefix}/v1/plan",
+            self.timeout,
+        )
 
-    def create_session(self, session_id: str | None = None, *, planner: str = "contingency",
-                       config: Doc | None = None, visibility: Doc | None = None,
-                       smoothing: bool = True,
-                       deadline_ms: float | str | None = SERVICE_DEADLINE,
-                       entries: Sequence[float] = ()) -> Doc:
+    def create_session(
+        self,
+        session_id: str | None = None,
+        *,
+        planner: str = "contingency",
+        config: Doc | None = None,
+        visibility: Doc | None = None,
+        smoothing: bool = True,
+        deadline_ms: float | str | None = SERVICE_DEADLINE,
+        entries: Sequence[float] = (),
+    ) -> Doc:
         """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`;
         `deadline_ms` None: its plans have no deadline (lock-step), a number: that one, else
         the service's; `entries`: positions where participants may enter the lane."""
@@ -247,18 +278,22 @@ class ZenohClient:
 
     def publish_observation(self, session_id: str, observation: Doc) -> None:
         """Publish OBS; the PLAN follows on the session's plan key (see `subscribe_plans`)."""
-        self.zenoh.put(self._session_key(session_id, "/observation"), encode(observation),
-                       encoding=JSON)
+        self.zenoh.put(
+            self._session_key(session_id, "/observation"), encode(observation), encoding=JSON
+        )
 
-    def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]
-                        ) -> Subscription:
+    def subscribe_plans(self, session_id: str, callback: Callable[[Doc], None]) -> Subscription:
         """Calls `callback(PLAN)` for each plan published for `session_id` ('*' for all);
         undeclare the returned subscription when done (closing the client does too)."""
+
         def on_sample(sample: zenoh.Sample) -> None:
             callback(orjson.loads(sample.payload.to_bytes()))
 
-        key = f"{self.prefix}/v1/sessions/*/plan" if session_id == "*" else \
-            self._session_key(session_id, "/plan")
+        key = (
+            f"{self.prefix}/v1/sessions/*/plan"
+            if session_id == "*"
+            else self._session_key(session_id, "/plan")
+        )
         return self._subscribe(key, on_sample)
 
     def stream(self, session_id: str) -> PlanStream:
@@ -281,6 +316,7 @@ def _first(query: Callable[[], Any], selector: str, timeout: float) -> Doc:
             doc = json.loads(body)
         except ValueError:
             raise ServiceError(500, body.decode(errors="replace")) from None
-        raise ServiceError.from_body(int(doc.get("status", 500)) if isinstance(doc, dict)
-                                     else 500, doc)
+        raise ServiceError.from_body(
+            int(doc.get("status", 500)) if isinstance(doc, dict) else 500, doc
+        )
     raise ServiceError(504, f"{selector}: no reply within {timeout} s", "zenoh")

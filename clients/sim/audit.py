@@ -40,8 +40,7 @@ class _Vanished:
         return max(self.u + a * (t - self.t), 0.0)
 
     def position(self, t: float, a: float) -> float:
-        return float(_brake(self.x_ref, self.speed(self.t_ref, a), a,
-                            np.array(t - self.t_ref)))
+        return float(_brake(self.x_ref, self.speed(self.t_ref, a), a, np.array(t - self.t_ref)))
 
     def not_seen(self, t: float, fov: float, a: float) -> None:
         if fov > self.position(t, a):
@@ -68,8 +67,9 @@ def audit_trace(trace: dict[str, Any], step: float = 1e-3) -> list[str]:
         tau = np.append(np.arange(0.0, stop_t, step), stop_t)
         pe = _brake(p, v, a_ego, tau)
         if pe[-1] > fov_max - gap + TOL:
-            problems.append(f"t={tk:.2f}: braking stops at {pe[-1]:.4f}, beyond the hidden "
-                            f"bound {fov_max:.4f}")
+            problems.append(
+                f"t={tk:.2f}: braking stops at {pe[-1]:.4f}, beyond the hidden bound {fov_max:.4f}"
+            )
         for vid, rows in trace["vehicles"].items():
             if rows["seen"][k]:
                 x, u, how = rows["p"][k], rows["v"][k], "braking"
@@ -83,8 +83,9 @@ def audit_trace(trace: dict[str, Any], step: float = 1e-3) -> list[str]:
                 continue
             worst = float(np.min(_brake(x, u, a_env, tau) - pe))
             if worst < gap - TOL:
-                problems.append(f"t={tk:.2f}: braking would reach {vid} ({how} at {a_env}, "
-                                f"gap {worst:.4f} m)")
+                problems.append(
+                    f"t={tk:.2f}: braking would reach {vid} ({how} at {a_env}, gap {worst:.4f} m)"
+                )
     return problems
 
 

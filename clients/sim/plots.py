@@ -29,8 +29,9 @@ def reveal_time(trace: dict[str, Any]) -> float | None:
 def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
     """`traces[scenario][planner]` → a 2×N grid (velocity over acceleration per scenario)."""
     scenarios = list(traces)
-    fig, axes = plt.subplots(2, len(scenarios), figsize=(6 * len(scenarios), 6.5), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        2, len(scenarios), figsize=(6 * len(scenarios), 6.5), sharex=True, squeeze=False
+    )
     for col, name in enumerate(scenarios):
         ax_v, ax_a = axes[0][col], axes[1][col]
         revealed = False
@@ -40,8 +41,7 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
             ax_v.plot(t, tr["ego"]["v"], color=COLORS.get(planner), label=label, lw=1.6)
             ax_a.plot(t, tr["ego"]["a"], color=COLORS.get(planner), lw=1.4)
             if tr["summary"]["collision"]:
-                ax_v.plot(t[-1], tr["ego"]["v"][-1], "x", color=COLORS.get(planner), ms=10,
-                          mew=2.5)
+                ax_v.plot(t[-1], tr["ego"]["v"][-1], "x", color=COLORS.get(planner), ms=10, mew=2.5)
             reveal = reveal_time(tr)
             if reveal is not None:  # each planner sees the hidden vehicle at its own time
                 revealed = True
@@ -52,8 +52,15 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
         for ax in (ax_v, ax_a):
             ax.grid(alpha=0.3)
         if revealed:
-            ax_v.text(0.98, 0.97, "dashed: hidden vehicle revealed", fontsize=8,
-                      transform=ax_v.transAxes, ha="right", va="top")
+            ax_v.text(
+                0.98,
+                0.97,
+                "dashed: hidden vehicle revealed",
+                fontsize=8,
+                transform=ax_v.transAxes,
+                ha="right",
+                va="top",
+            )
         ax_v.set_title(name)
         ax_v.set_ylabel("velocity [m/s]")
         ax_a.set_ylabel("acceleration [m/s²]")
@@ -79,16 +86,24 @@ def sumo_figure(trace: dict[str, Any], path: Path) -> Path:
     color = COLORS.get(trace["planner"], "tab:blue")
     ax_v.plot(t, trace["ego"]["v"], color=color, lw=1.6, label=trace["planner"])
     ax_a.plot(t, trace["ego"]["a"], color=color, lw=1.2)
-    ax_d.plot(t, [f - pe for f, pe in zip(trace["ego"]["fov_end"], p, strict=True)],
-              color="grey", ls=":", lw=1.2, label="view's reach")
+    ax_d.plot(
+        t,
+        [f - pe for f, pe in zip(trace["ego"]["fov_end"], p, strict=True)],
+        color="grey",
+        ls=":",
+        lw=1.2,
+        label="view's reach",
+    )
     for vid, rows in trace["vehicles"].items():
         gap = [None if x is None else x - pe for x, pe in zip(rows["p"], p, strict=True)]
         ax_d.plot(t, gap, lw=1.0, label=vid)
     gap_cfg = trace["config"]["min_gap"]
     ax_d.axhline(gap_cfg, color="black", lw=0.8, ls="--", label=f"min_gap {gap_cfg:g} m")
     s = trace["summary"]
-    ax_v.set_title(f"{trace['scenario']} in SUMO · {trace['planner']} · SUMO collisions "
-                   f"{s['sumo']['collisions']} · fallbacks {s['fallbacks']}")
+    ax_v.set_title(
+        f"{trace['scenario']} in SUMO · {trace['planner']} · SUMO collisions "
+        f"{s['sumo']['collisions']} · fallbacks {s['fallbacks']}"
+    )
     ax_v.set_ylabel("speed [m/s]")
     ax_a.set_ylabel("acceleration [m/s²]")
     ax_d.set_ylabel("distance ahead [m]")

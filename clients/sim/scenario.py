@@ -63,11 +63,16 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "name": self.name, "duration": self.duration, "dt": self.dt, "ego": dict(self.ego),
+            "name": self.name,
+            "duration": self.duration,
+            "dt": self.dt,
+            "ego": dict(self.ego),
             "visibility": dict(self.visibility),
             "environment": limits_dict(self.environment),
-            "vehicles": [{"id": v.id, "p": v.p, "v": v.v, "accel": [list(a) for a in v.accel]}
-                         for v in self.vehicles],
+            "vehicles": [
+                {"id": v.id, "p": v.p, "v": v.v, "accel": [list(a) for a in v.accel]}
+                for v in self.vehicles
+            ],
             "planner": dict(self.planner),
         }
 
@@ -87,9 +92,15 @@ def assumption_notes(environment: Limits, cfg: PlannerConfig) -> list[str]:
         if world == planner:
             continue
         optimistic = world > planner if looser == "greater" else world < planner
-        notes.append(f"planner env_limits.{key} = {planner} but the world's environment.{key} "
-                     f"= {world}: " + ("optimistic, the planner's guarantee does not cover the "
-                                       "world" if optimistic else "conservative"))
+        notes.append(
+            f"planner env_limits.{key} = {planner} but the world's environment.{key} "
+            f"= {world}: "
+            + (
+                "optimistic, the planner's guarantee does not cover the world"
+                if optimistic
+                else "conservative"
+            )
+        )
     return notes
 
 
@@ -97,11 +108,14 @@ class ScenarioEgoIn(Strict):
     p: Position = Field(description="front position [m]")
     v: Speed = Field(description="speed [m/s]")
     a: Annotated[float, Field(ge=-ACCEL_MAX, le=ACCEL_MAX)] = Field(
-        0.0, description="acceleration [m/s²]")
+        0.0, description="acceleration [m/s²]"
+    )
 
 
-Command = Annotated[list[float], Field(min_length=2, max_length=2,
-                                       description="[t_start (s, 0 to 3600), a (m/s², ±100)]")]
+Command = Annotated[
+    list[float],
+    Field(min_length=2, max_length=2, description="[t_start (s, 0 to 3600), a (m/s², ±100)]"),
+]
 
 
 class ScenarioVehicleIn(Strict):
@@ -110,7 +124,8 @@ class ScenarioVehicleIn(Strict):
     v: Speed = Field(description="speed [m/s]")
     accel: Annotated[list[Command], Field(min_length=1, max_length=1000)] = Field(
         default_factory=lambda: [[0.0, 0.0]],
-        description="piecewise-constant acceleration commands, clipped to the environment")
+        description="piecewise-constant acceleration commands, clipped to the environment",
+    )
 
 
 class ScenarioIn(Strict):
@@ -124,7 +139,8 @@ class ScenarioIn(Strict):
     visibility: VisibilityIn
     environment: EnvLimitsIn = Field(default_factory=EnvLimitsIn)
     vehicles: Annotated[list[ScenarioVehicleIn], Field(max_length=MAX_VEHICLES)] = Field(
-        default_factory=list)
+        default_factory=list
+    )
     planner: ConfigIn = Field(default_factory=ConfigIn)
 
 
@@ -145,8 +161,11 @@ def scenario_from_dict(data: Any) -> Scenario:
     planner_doc = doc.planner.model_dump(exclude_unset=True)
     try:
         if visibility_from_dict(vis).kind == "observed":
-            raise ConfigError("visibility.kind", "must describe the world's view (crest, range "
-                                                 "or table): 'observed' is a planner's choice")
+            raise ConfigError(
+                "visibility.kind",
+                "must describe the world's view (crest, range "
+                "or table): 'observed' is a planner's choice",
+            )
     except ConfigError as exc:
         raise ScenarioError(f"{exc.field}: {exc.reason}") from None
     try:
@@ -156,27 +175,38 @@ def scenario_from_dict(data: Any) -> Scenario:
     environment = Limits(**doc.environment.model_dump())
     steps = round(cfg.t_p / doc.dt)
     if steps < 1 or abs(steps * doc.dt - cfg.t_p) > 1e-9:
-        raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, "
-                            f"got {doc.dt}")
+        raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, got {doc.dt}")
     vehicles = []
     for i, vd in enumerate(doc.vehicles):
         cmds = tuple((float(t), float(a)) for t, a in vd.accel)
         for k, (t_start, a) in enumerate(cmds):
             if not (0.0 <= t_start <= 3600.0 and -100.0 <= a <= 100.0):
-                raise ScenarioError(f"vehicles.{i}.accel.{k}: must be [t_start in [0, 3600] s, "
-                                    "a in [-100, 100] m/s²]")
+                raise ScenarioError(
+                    f"vehicles.{i}.accel.{k}: must be [t_start in [0, 3600] s, "
+                    "a in [-100, 100] m/s²]"
+                )
         if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
             raise ScenarioError(f"vehicles.{i}.accel: start times must not decrease")
         if vd.v > environment.v_max:
-            raise ScenarioError(f"vehicles.{i}.v: {vd.v} m/s exceeds the world's "
-                                f"environment.v_max = {environment.v_max} m/s (raise it to "
-                                "simulate a faster world)")
+            raise ScenarioError(
+                f"vehicles.{i}.v: {vd.v} m/s exceeds the world's "
+                f"environment.v_max = {environment.v_max} m/s (raise it to "
+                "simulate a faster world)"
+            )
         vehicles.append(VehicleSpec(vd.id, vd.p, vd.v, cmds))
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise ScenarioError("vehicles: ids must be unique")
-    return Scenario(doc.name, doc.duration, doc.dt, doc.ego.model_dump(), vis, tuple(vehicles),
-                    planner_doc, environment)
+    return Scenario(
+        doc.name,
+        doc.duration,
+        doc.dt,
+        doc.ego.model_dump(),
+        vis,
+        tuple(vehicles),
+        planner_doc,
+        environment,
+    )
 
 
 CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}
@@ -185,14 +215,24 @@ CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}
 PAPER_PLANNER = {"v_des": 15.0, "min_gap": 0.0}
 
 BUILTINS: dict[str, dict[str, Any]] = {
-    "crest-free": {"name": "crest-free", "duration": 12.0, "dt": 0.02,
-                   "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "visibility": CREST,
-                   "vehicles": [], "planner": PAPER_PLANNER},
-    "crest-hidden": {"name": "crest-hidden", "duration": 12.0, "dt": 0.02,
-                     "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "visibility": CREST,
-                     "vehicles": [{"id": "stopped", "p": 70.0, "v": 0.0,
-                                   "accel": [[0.0, 0.0]]}],
-                     "planner": PAPER_PLANNER},
+    "crest-free": {
+        "name": "crest-free",
+        "duration": 12.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
+        "visibility": CREST,
+        "vehicles": [],
+        "planner": PAPER_PLANNER,
+    },
+    "crest-hidden": {
+        "name": "crest-hidden",
+        "duration": 12.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 14.0, "a": 0.0},
+        "visibility": CREST,
+        "vehicles": [{"id": "stopped", "p": 70.0, "v": 0.0, "accel": [[0.0, 0.0]]}],
+        "planner": PAPER_PLANNER,
+    },
 }
 
 
@@ -202,8 +242,9 @@ def load_scenario(name_or_path: str) -> Scenario:
         return scenario_from_dict(BUILTINS[name_or_path])
     path = Path(name_or_path)
     if not path.is_file():
-        raise ScenarioError(f"scenario: {name_or_path!r} is neither a built-in "
-                            f"({', '.join(BUILTINS)}) nor a file")
+        raise ScenarioError(
+            f"scenario: {name_or_path!r} is neither a built-in ({', '.join(BUILTINS)}) nor a file"
+        )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:

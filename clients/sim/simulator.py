@@ -55,8 +55,7 @@ class Traffic:
 
     def seen(self, fov_end: float) -> list[dict[str, Any]]:
         """The vehicles a view ending at `fov_end` shows (`x ≤ fov_end`), as in an OBS."""
-        return [{"id": vid, "p": x, "v": u} for vid, (x, u) in self.state.items()
-                if x <= fov_end]
+        return [{"id": vid, "p": x, "v": u} for vid, (x, u) in self.state.items() if x <= fov_end]
 
 
 def plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
@@ -66,20 +65,31 @@ def plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
     if abs(k * tr["dt"] - tau) < 1e-9 and k < len(tr["p"]):
         return tr["p"][k], tr["v"][k], tr["a"][k]
     tt = np.asarray(tr["t"]) - tr["t"][0]
-    return (float(np.interp(tau, tt, tr["p"])), float(np.interp(tau, tt, tr["v"])),
-            float(np.interp(tau, tt, tr["a"])))
+    return (
+        float(np.interp(tau, tt, tr["p"])),
+        float(np.interp(tau, tt, tr["v"])),
+        float(np.interp(tau, tt, tr["a"])),
+    )
 
 
-def summarize(ego: dict[str, list[float]], vehicles: dict[str, dict[str, list[Any]]],
-              cycles: list[dict[str, Any]], dt: float, collision_t: float | None,
-              assumptions: list[str]) -> dict[str, Any]:
+def summarize(
+    ego: dict[str, list[float]],
+    vehicles: dict[str, dict[str, list[Any]]],
+    cycles: list[dict[str, Any]],
+    dt: float,
+    collision_t: float | None,
+    assumptions: list[str],
+) -> dict[str, Any]:
     """A trace's summary from its rows (a vehicle's samples may be None where it has no
     position in the ego's lane)."""
     a = np.asarray(ego["a"], dtype=float)
     j = np.diff(a) / dt if a.size > 1 else np.zeros(0)
     p = np.asarray(ego["p"], dtype=float)
-    gaps = [min(x - pe for x, pe in zip(rows["p"], p, strict=True) if x is not None)
-            for rows in vehicles.values() if any(x is not None for x in rows["p"])]
+    gaps = [
+        min(x - pe for x, pe in zip(rows["p"], p, strict=True) if x is not None)
+        for rows in vehicles.values()
+        if any(x is not None for x in rows["p"])
+    ]
     return {
         "collision": collision_t is not None,
         "collision_t": collision_t,
@@ -122,8 +132,9 @@ def simulate(
     ego_p, ego_v, ego_a = scenario.ego["p"], scenario.ego["v"], scenario.ego["a"]
     traffic = Traffic(scenario.vehicles, env)
     rows: dict[str, list[float]] = {k: [] for k in ("t", "p", "v", "a", "fov_end")}
-    vrows: dict[str, dict[str, list[Any]]] = {k: {"p": [], "v": [], "seen": []}
-                                              for k in traffic.state}
+    vrows: dict[str, dict[str, list[Any]]] = {
+        k: {"p": [], "v": [], "seen": []} for k in traffic.state
+    }
     cycles: list[dict[str, Any]] = []
     collision_t: float | None = None
     step = 0
@@ -137,15 +148,24 @@ def simulate(
             if collision_t is None and any(ego_p > x for x, _ in traffic.state.values()):
                 collision_t = t  # contact: the run ends here, nothing is planned from it
             if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:
-                obs = {"t": t, "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
-                       "vehicles": traffic.seen(fov), "fov_end": fov}
+                obs = {
+                    "t": t,
+                    "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
+                    "vehicles": traffic.seen(fov),
+                    "fov_end": fov,
+                }
                 plan = session.plan(obs)
-                cycles.append({"t": t, "status": plan["status"],
-                               "plan_ms": plan["stats"]["plan_ms"],
-                               "smoothed": bool(plan["smoothing"].get("applied", False)),
-                               "reason": plan.get("reason", ""),
-                               "hidden_lower": plan["hidden"]["lower"],
-                               "warnings": plan.get("warnings", [])})
+                cycles.append(
+                    {
+                        "t": t,
+                        "status": plan["status"],
+                        "plan_ms": plan["stats"]["plan_ms"],
+                        "smoothed": bool(plan["smoothing"].get("applied", False)),
+                        "reason": plan.get("reason", ""),
+                        "hidden_lower": plan["hidden"]["lower"],
+                        "warnings": plan.get("warnings", []),
+                    }
+                )
                 if record_observations:
                     cycles[-1]["observation"] = obs
                 if progress:

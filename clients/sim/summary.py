@@ -13,10 +13,12 @@ def _num(x: float | None, width: int, digits: int) -> str:
 def summary_line(trace: dict[str, Any]) -> str:
     """One row under HEADER; a figure that a run has none of (no vehicle, no plan) is `-`."""
     s = trace["summary"]
-    return (f"{trace['scenario']:<14} {trace['planner']:<14} "
-            f"{'yes' if s['collision'] else 'no':<9} {_num(s['min_gap'], 7, 2)} "
-            f"{_num(s['min_a'], 6, 2)} {_num(s['jerk_cost'], 9, 1)} {s['interventions']:>5} "
-            f"{s['fallbacks']:>5} {_num(s['mean_v'], 6, 2)} {_num(s['plan_ms_p50'], 7, 2)}")
+    return (
+        f"{trace['scenario']:<14} {trace['planner']:<14} "
+        f"{'yes' if s['collision'] else 'no':<9} {_num(s['min_gap'], 7, 2)} "
+        f"{_num(s['min_a'], 6, 2)} {_num(s['jerk_cost'], 9, 1)} {s['interventions']:>5} "
+        f"{s['fallbacks']:>5} {_num(s['mean_v'], 6, 2)} {_num(s['plan_ms_p50'], 7, 2)}"
+    )
 
 
 def notes(trace: dict[str, Any]) -> list[str]:
@@ -30,5 +32,7 @@ def notes(trace: dict[str, Any]) -> list[str]:
     return out
 
 
-HEADER = (f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
-          f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}")
+HEADER = (
+    f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
+    f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}"
+)

@@ -74,11 +74,19 @@ class SumoEgo:
     """One SUMO vehicle (`ego_id`) driven by the planner through `transport` (in process by
     default), on SUMO connection `traci` (the `traci` or the `libsumo` module)."""
 
-    def __init__(self, traci: Any, ego_id: str, visibility: dict[str, Any],
-                 transport: Transport | None = None, planner: str = "contingency",
-                 config: dict[str, Any] | None = None, smoothing: bool = True,
-                 planner_visibility: dict[str, Any] | None = None, name: str = "sumo",
-                 until: float | None = None) -> None:
+    def __init__(
+        self,
+        traci: Any,
+        ego_id: str,
+        visibility: dict[str, Any],
+        transport: Transport | None = None,
+        planner: str = "contingency",
+        config: dict[str, Any] | None = None,
+        smoothing: bool = True,
+        planner_visibility: dict[str, Any] | None = None,
+        name: str = "sumo",
+        until: float | None = None,
+    ) -> None:
         """`until`: the simulation time to stop at (default: the configuration's end, else when
         no vehicle is left)."""
         self.traci = traci
@@ -96,8 +104,10 @@ class SumoEgo:
         self.dt = float(traci.simulation.getDeltaT())
         self.steps_per_cycle = round(self.cfg.t_p / self.dt)
         if self.steps_per_cycle < 1 or abs(self.steps_per_cycle * self.dt - self.cfg.t_p) > 1e-9:
-            raise SumoError(f"SUMO's step length {self.dt} s must divide the planning cycle "
-                            f"t_p = {self.cfg.t_p} s")
+            raise SumoError(
+                f"SUMO's step length {self.dt} s must divide the planning cycle "
+                f"t_p = {self.cfg.t_p} s"
+            )
         self.session: Session | None = None
         self.done = False
         self.step_index = 0
@@ -124,8 +134,10 @@ class SumoEgo:
         t = float(traci.simulation.getTime())
         if self.until is not None and t >= self.until - 1e-9:  # SUMO's end, or `until`
             if self.session is None:
-                raise SumoError(f"vehicle {self.ego!r} did not depart before the run ended "
-                                f"(t = {t:g} s): is it in the routes, and departing in time?")
+                raise SumoError(
+                    f"vehicle {self.ego!r} did not depart before the run ended "
+                    f"(t = {t:g} s): is it in the routes, and departing in time?"
+                )
             self._finish()
             return
         present = self.ego in traci.vehicle.getIDList()
@@ -151,19 +163,23 @@ class SumoEgo:
         self.entries = self._entries()
         self.config, self.notes = vehicle_limits(self.config, self._vehicle())
         self.cfg = PlannerConfig.from_dict(self.config)
-        self.session = self.transport.open_session(self.planner, self.config, self.told,
-                                                   self.smoothing, self.entries)
+        self.session = self.transport.open_session(
+            self.planner, self.config, self.told, self.smoothing, self.entries
+        )
 
     def _vehicle(self) -> dict[str, float]:
         """What SUMO says the ego and its road allow: its maxSpeed, accel and decel, and the
         lowest speed limit of the lanes ahead of it."""
         traci, ego = self.traci, self.ego
-        lanes = [ln for ln in self._lane_starts(traci.vehicle.getLaneID(ego))
-                 if not ln.startswith(":")]
-        return {"max_speed": float(traci.vehicle.getMaxSpeed(ego)),
-                "accel": float(traci.vehicle.getAccel(ego)),
-                "decel": float(traci.vehicle.getDecel(ego)),
-                "road_speed": min(float(traci.lane.getMaxSpeed(ln)) for ln in lanes)}
+        lanes = [
+            ln for ln in self._lane_starts(traci.vehicle.getLaneID(ego)) if not ln.startswith(":")
+        ]
+        return {
+            "max_speed": float(traci.vehicle.getMaxSpeed(ego)),
+            "accel": float(traci.vehicle.getAccel(ego)),
+            "decel": float(traci.vehicle.getDecel(ego)),
+            "road_speed": min(float(traci.lane.getMaxSpeed(ln)) for ln in lanes),
+        }
 
     def _control(self, t: float) -> None:
         traci, ego = self.traci, self.ego
@@ -172,21 +188,37 @@ class SumoEgo:
         fov = max(float(self.visibility.fov_end(p)), p)
         seen, positions = self._others(p, fov)
         if self.step_index % self.steps_per_cycle == 0:
-            a_now = (plan_state(self.plan["trajectory"], t - self.plan["t0"])[2]
-                     if self.plan is not None else float(traci.vehicle.getAcceleration(ego)))
-            obs = {"t": t, "ego": {"p": p, "v": v, "a": a_now,
-                                   "lane": traci.vehicle.getLaneID(ego),
-                                   "length": float(traci.vehicle.getLength(ego))},
-                   "vehicles": seen, "fov_end": fov}
+            a_now = (
+                plan_state(self.plan["trajectory"], t - self.plan["t0"])[2]
+                if self.plan is not None
+                else float(traci.vehicle.getAcceleration(ego))
+            )
+            obs = {
+                "t": t,
+                "ego": {
+                    "p": p,
+                    "v": v,
+                    "a": a_now,
+                    "lane": traci.vehicle.getLaneID(ego),
+                    "length": float(traci.vehicle.getLength(ego)),
+                },
+                "vehicles": seen,
+                "fov_end": fov,
+            }
             assert self.session is not None
             self.plan = self.session.plan(obs)
-            self.cycles.append({"t": t, "status": self.plan["status"],
-                                "plan_ms": self.plan["stats"]["plan_ms"],
-                                "smoothed": bool(self.plan["smoothing"].get("applied", False)),
-                                "reason": self.plan.get("reason", ""),
-                                "hidden_lower": self.plan["hidden"]["lower"],
-                                "warnings": self.plan.get("warnings", []),
-                                "ignored": self.plan.get("ignored", [])})
+            self.cycles.append(
+                {
+                    "t": t,
+                    "status": self.plan["status"],
+                    "plan_ms": self.plan["stats"]["plan_ms"],
+                    "smoothed": bool(self.plan["smoothing"].get("applied", False)),
+                    "reason": self.plan.get("reason", ""),
+                    "hidden_lower": self.plan["hidden"]["lower"],
+                    "warnings": self.plan.get("warnings", []),
+                    "ignored": self.plan.get("ignored", []),
+                }
+            )
         assert self.plan is not None
         v_next = max(plan_state(self.plan["trajectory"], t + self.dt - self.plan["t0"])[1], 0.0)
         traci.vehicle.setSpeed(ego, v_next)
@@ -196,8 +228,9 @@ class SumoEgo:
             self.rows[key].append(value)
         n = len(self.rows["t"])
         for vid, (x, u) in positions.items():
-            rows = self.vehicles.setdefault(vid, {"p": [None] * (n - 1), "v": [None] * (n - 1),
-                                                  "seen": [False] * (n - 1)})
+            rows = self.vehicles.setdefault(
+                vid, {"p": [None] * (n - 1), "v": [None] * (n - 1), "seen": [False] * (n - 1)}
+            )
             rows["p"].append(x)
             rows["v"].append(u)
             rows["seen"].append(bool(x <= fov))
@@ -208,8 +241,9 @@ class SumoEgo:
                 rows["seen"].append(False)
         self.step_index += 1
 
-    def _others(self, p: float, fov: float
-                ) -> tuple[list[dict[str, Any]], dict[str, tuple[float, float]]]:
+    def _others(
+        self, p: float, fov: float
+    ) -> tuple[list[dict[str, Any]], dict[str, tuple[float, float]]]:
         """The seen vehicles (an OBS's `vehicles`: ahead in the ego's lane up to the view's
         end, sent with the ego's lane; beside or behind it on its edge, with their own, which
         the planner lists as ignored) and every vehicle ahead in the ego's lane (rear, speed)."""
@@ -236,8 +270,7 @@ class SumoEgo:
             else:
                 continue  # elsewhere (another road, crossing a junction): not in one lane
             if rear <= fov:
-                seen.append({"id": vid, "p": rear, "v": speed, "lane": sent_lane,
-                             "length": length})
+                seen.append({"id": vid, "p": rear, "v": speed, "lane": sent_lane, "length": length})
         # At most what an OBS may hold: those ahead in the lane first, then the nearest others.
         seen.sort(key=lambda o: (o["id"] not in ahead, abs(o["p"] - p)))
         return seen[:MAX_SENT], ahead
@@ -259,9 +292,11 @@ class SumoEgo:
                 break
             cur = links[0][4] or links[0][0]
             seq.append(cur)
-        normal = next((list(best[5]) for best in traci.vehicle.getBestLanes(self.ego)
-                       if best[0] == cur), [cur])
-        for nxt in normal[normal.index(cur) + 1 if cur in normal else 1:]:
+        normal = next(
+            (list(best[5]) for best in traci.vehicle.getBestLanes(self.ego) if best[0] == cur),
+            [cur],
+        )
+        for nxt in normal[normal.index(cur) + 1 if cur in normal else 1 :]:
             seq += [*self._via(seq[-1], nxt), nxt]
         starts: dict[str, float] = {}
         d = 0.0
@@ -278,8 +313,7 @@ class SumoEgo:
         while len(out) < 16:
             link = next((ln for ln in self.traci.lane.getLinks(cur) if ln[0] == to), None)
             if link is None and cur.startswith(":"):
-                link = self.traci.lane.getLinks(cur)[0] if self.traci.lane.getLinks(cur) \
-                    else None
+                link = self.traci.lane.getLinks(cur)[0] if self.traci.lane.getLinks(cur) else None
             if link is None or not link[4] or link[4] == to:
                 return out
             out.append(link[4])
@@ -297,10 +331,16 @@ class SumoEgo:
         out = []
         for prev, edge in itertools.pairwise(route):
             junction = traci.edge.getFromJunction(edge)
-            others = [e for e in traci.junction.getIncomingEdges(junction)
-                      if e != prev and not e.startswith(":")]
-            end_of_prev = [starts[ln] + float(traci.lane.getLength(ln)) for ln in starts
-                           if not ln.startswith(":") and traci.lane.getEdgeID(ln) == prev]
+            others = [
+                e
+                for e in traci.junction.getIncomingEdges(junction)
+                if e != prev and not e.startswith(":")
+            ]
+            end_of_prev = [
+                starts[ln] + float(traci.lane.getLength(ln))
+                for ln in starts
+                if not ln.startswith(":") and traci.lane.getEdgeID(ln) == prev
+            ]
             if others and end_of_prev:
                 out.append(p0 + end_of_prev[0])
         return tuple(out)
@@ -317,10 +357,12 @@ class SumoEgo:
             end = traci.lane.getEdgeID(best[5][-1]) if best[5] else ""
             # SUMO looks ahead some 3 km: a sequence that long may end short of the route.
             if not best[4] or (end != last_edge and best[1] < LOOKAHEAD):
-                raise SumoError(f"the lanes {self.ego!r} would follow from {lane!r} without "
-                                f"changing lanes end on {end!r}, before its route does (the "
-                                "bridge turns SUMO's lane changes off): let it depart on a "
-                                "lane that continues (departLane), or shorten its route")
+                raise SumoError(
+                    f"the lanes {self.ego!r} would follow from {lane!r} without "
+                    f"changing lanes end on {end!r}, before its route does (the "
+                    "bridge turns SUMO's lane changes off): let it depart on a "
+                    "lane that continues (departLane), or shorten its route"
+                )
 
     def _count(self) -> None:
         sim = self.traci.simulation
@@ -345,8 +387,14 @@ class SumoEgo:
         rows = {k: list(v) for k, v in self.rows.items()}
         if rows["a"]:  # the last step's acceleration was never applied: hold the one before
             rows["a"][-1] = rows["a"][-2] if len(rows["a"]) > 1 else 0.0
-        summary = summarize(rows, self.vehicles, self.cycles, self.dt, self.collision_t,
-                            assumptions=list(self.notes))
+        summary = summarize(
+            rows,
+            self.vehicles,
+            self.cycles,
+            self.dt,
+            self.collision_t,
+            assumptions=list(self.notes),
+        )
         summary["sumo"] = dict(self.sumo)
         summary["entries"] = list(self.entries)
         a = np.asarray(rows["a"])
@@ -354,18 +402,24 @@ class SumoEgo:
         if a.size > 1:
             j[1:] = np.diff(a) / self.dt
         return {
-            "scenario": self.name, "planner": self.planner, "smoothing": self.smoothing,
+            "scenario": self.name,
+            "planner": self.planner,
+            "smoothing": self.smoothing,
             "acceleration": "step",  # `a` is what SUMO applied over each step (ballistic)
-            "config": self.cfg.to_dict(), "environment": limits_dict(self.cfg.env_limits),
+            "config": self.cfg.to_dict(),
+            "environment": limits_dict(self.cfg.env_limits),
             "visibility": self.visibility.to_dict(),
             "planner_visibility": visibility_from_dict(self.told).to_dict(),
-            "ego": {**rows, "j": j.tolist()}, "vehicles": self.vehicles, "cycles": self.cycles,
+            "ego": {**rows, "j": j.tolist()},
+            "vehicles": self.vehicles,
+            "cycles": self.cycles,
             "summary": summary,
         }
 
 
-def vehicle_limits(config: dict[str, Any], vehicle: dict[str, float]
-                   ) -> tuple[dict[str, Any], list[str]]:
+def vehicle_limits(
+    config: dict[str, Any], vehicle: dict[str, float]
+) -> tuple[dict[str, Any], list[str]]:
     """The planner's configuration within what the SUMO vehicle and its road allow: its speed
     limit no higher than the vType's maxSpeed and the lowest speed limit of the lanes ahead,
     its desired speed no higher than that, its accelerations within the vType's accel and
@@ -381,8 +435,10 @@ def vehicle_limits(config: dict[str, Any], vehicle: dict[str, float]
         changes["a_max"] = vehicle["accel"]
     if "a_min" not in given and 0.0 < vehicle["decel"] < -lim.a_min:
         changes["a_min"] = -vehicle["decel"]
-    notes = [f"ego_limits.{k} {getattr(lim, k):g} -> {v:g}: what the SUMO vehicle and its road "
-             "allow" for k, v in changes.items()]
+    notes = [
+        f"ego_limits.{k} {getattr(lim, k):g} -> {v:g}: what the SUMO vehicle and its road allow"
+        for k, v in changes.items()
+    ]
     out = {**config, "ego_limits": {**given, **changes}} if changes else dict(config)
     v_max = changes.get("v_max", lim.v_max)
     if "v_des" not in config and base.v_des > v_max:
@@ -413,34 +469,64 @@ def scenario_files(name_or_cfg: str) -> tuple[Path, Path | None]:
     path = Path(name_or_cfg)
     if not path.is_file():
         names = ", ".join(sorted(p.name for p in SCENARIOS.iterdir() if p.is_dir()))
-        raise SumoError(f"{name_or_cfg!r} is neither a shipped SUMO scenario ({names}) nor a "
-                        "file")
+        raise SumoError(f"{name_or_cfg!r} is neither a shipped SUMO scenario ({names}) nor a file")
     return path, None
 
 
-def run_sumo(sumocfg: Path, ego_id: str, visibility: dict[str, Any],
-             transport: Transport | None = None, planner: str = "contingency",
-             config: dict[str, Any] | None = None, smoothing: bool = True,
-             until: float | None = None, libsumo: bool = True,
-             progress: Callable[[float], None] | None = None,
-             planner_visibility: dict[str, Any] | None = None) -> dict[str, Any]:
+def run_sumo(
+    sumocfg: Path,
+    ego_id: str,
+    visibility: dict[str, Any],
+    transport: Transport | None = None,
+    planner: str = "contingency",
+    config: dict[str, Any] | None = None,
+    smoothing: bool = True,
+    until: float | None = None,
+    libsumo: bool = True,
+    progress: Callable[[float], None] | None = None,
+    planner_visibility: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """One closed loop of `sumocfg` with `ego_id` driven by the planner → its trace.
     `libsumo` runs SUMO in this process (fast); else a SUMO process over TraCI."""
     if libsumo:
         import libsumo as traci
     else:
         import traci
-    args = [sumo_binary(), "-c", str(sumocfg), "--no-step-log", "true",
-            "--duration-log.disable", "true", "--no-warnings", "true"]
+    args = [
+        sumo_binary(),
+        "-c",
+        str(sumocfg),
+        "--no-step-log",
+        "true",
+        "--duration-log.disable",
+        "true",
+        "--no-warnings",
+        "true",
+    ]
     traci.start(args)
     try:
-        method = traci.simulation.getOption("step-method.ballistic") \
-            if hasattr(traci.simulation, "getOption") else "true"
+        method = (
+            traci.simulation.getOption("step-method.ballistic")
+            if hasattr(traci.simulation, "getOption")
+            else "true"
+        )
         if str(method).lower() not in ("true", "1"):
-            raise SumoError("the SUMO configuration must use the ballistic step method "
-                            "(--step-method.ballistic true): the plan's speeds are exact there")
-        ego = SumoEgo(traci, ego_id, visibility, transport, planner, config, smoothing,
-                      planner_visibility, name=Path(sumocfg).stem, until=until)
+            raise SumoError(
+                "the SUMO configuration must use the ballistic step method "
+                "(--step-method.ballistic true): the plan's speeds are exact there"
+            )
+        ego = SumoEgo(
+            traci,
+            ego_id,
+            visibility,
+            transport,
+            planner,
+            config,
+            smoothing,
+            planner_visibility,
+            name=Path(sumocfg).stem,
+            until=until,
+        )
         end = until if until is not None else float(traci.simulation.getEndTime())
         while not ego.done:
             ego.step()

@@ -49,9 +49,15 @@ class Lead:
     t_brake: float
 
 
-def build_scenario(v0: float, r_max: float, r_crest: float, p_crest: float,
-                   hidden: list[Hidden], leads: list[Lead], duration: float = 10.0
-                   ) -> Scenario | None:
+def build_scenario(
+    v0: float,
+    r_max: float,
+    r_crest: float,
+    p_crest: float,
+    hidden: list[Hidden],
+    leads: list[Lead],
+    duration: float = 10.0,
+) -> Scenario | None:
     """The scenario, or None if braking at t = 0 would not be safe (not a valid start)."""
     cfg = PlannerConfig()
     env = cfg.env_limits
@@ -61,50 +67,109 @@ def build_scenario(v0: float, r_max: float, r_crest: float, p_crest: float,
         return None
     vehicles = []
     for i, h in enumerate(hidden):
-        vehicles.append({"id": f"hidden-{i}", "p": fov0 + h.beyond + 0.01, "v": h.v,
-                         "accel": [[0.0, 0.0], [h.t_stop, env.a_min]]})
+        vehicles.append(
+            {
+                "id": f"hidden-{i}",
+                "p": fov0 + h.beyond + 0.01,
+                "v": h.v,
+                "accel": [[0.0, 0.0], [h.t_stop, env.a_min]],
+            }
+        )
     for i, lead in enumerate(leads):
         x = lead.ahead
         if x > fov0:
             continue
-        ok = fallback_clear_of_seen(np.asarray(0.0), np.asarray(v0), np.asarray(0.0), 0.0,
-                                    np.asarray(x), np.asarray(lead.v), cfg.ego_limits.v_max,
-                                    cfg.ego_limits.a_min, env.a_min, cfg.min_gap)
+        ok = fallback_clear_of_seen(
+            np.asarray(0.0),
+            np.asarray(v0),
+            np.asarray(0.0),
+            0.0,
+            np.asarray(x),
+            np.asarray(lead.v),
+            cfg.ego_limits.v_max,
+            cfg.ego_limits.a_min,
+            env.a_min,
+            cfg.min_gap,
+        )
         if not bool(ok):
             return None
-        vehicles.append({"id": f"lead-{i}", "p": x, "v": lead.v,
-                         "accel": [[0.0, lead.a], [lead.t_brake, env.a_min]]})
-    return scenario_from_dict({"name": "random", "duration": duration, "dt": 0.02,
-                               "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis_d,
-                               "vehicles": vehicles, "planner": {}})
+        vehicles.append(
+            {
+                "id": f"lead-{i}",
+                "p": x,
+                "v": lead.v,
+                "accel": [[0.0, lead.a], [lead.t_brake, env.a_min]],
+            }
+        )
+    return scenario_from_dict(
+        {
+            "name": "random",
+            "duration": duration,
+            "dt": 0.02,
+            "ego": {"p": 0.0, "v": v0, "a": 0.0},
+            "visibility": vis_d,
+            "vehicles": vehicles,
+            "planner": {},
+        }
+    )
 
 
 def random_scenario(rng: np.random.Generator, duration: float = 10.0) -> Scenario:
     while True:
         r_max = rng.uniform(30, 80)
         sc = build_scenario(
-            v0=rng.uniform(0, 15), r_max=r_max, r_crest=rng.uniform(8, min(25, r_max)),
+            v0=rng.uniform(0, 15),
+            r_max=r_max,
+            r_crest=rng.uniform(8, min(25, r_max)),
             p_crest=rng.uniform(20, 120),
-            hidden=[Hidden(rng.uniform(0, 60), rng.choice([0.0, rng.uniform(0, 4)]),
-                           rng.uniform(0, duration)) for _ in range(rng.integers(0, 3))],
-            leads=[Lead(rng.uniform(5, 60), rng.uniform(0, 20), rng.uniform(-1, 3),
-                        rng.uniform(0, duration)) for _ in range(rng.integers(0, 3))],
-            duration=duration)
+            hidden=[
+                Hidden(
+                    rng.uniform(0, 60),
+                    rng.choice([0.0, rng.uniform(0, 4)]),
+                    rng.uniform(0, duration),
+                )
+                for _ in range(rng.integers(0, 3))
+            ],
+            leads=[
+                Lead(
+                    rng.uniform(5, 60),
+                    rng.uniform(0, 20),
+                    rng.uniform(-1, 3),
+                    rng.uniform(0, duration),
+                )
+                for _ in range(rng.integers(0, 3))
+            ],
+            duration=duration,
+        )
         if sc is not None:
             return sc
 
 
-def braking_now_is_safe(v0: float, fov0: float, leads: list[tuple[float, float]],
-                        cfg: PlannerConfig) -> bool:
+def braking_now_is_safe(
+    v0: float, fov0: float, leads: list[tuple[float, float]], cfg: PlannerConfig
+) -> bool:
     """A valid start: braking at t = 0 stops behind the view's end and every seen lead
     braking at the environment's `a_min` (`(x, u)`, the ego at 0)."""
     lim, env = cfg.ego_limits, cfg.env_limits
     if v0 * v0 / (-2 * lim.a_min) > fov0 - cfg.min_gap - 1e-3:
         return False
-    return all(bool(fallback_clear_of_seen(np.asarray(0.0), np.asarray(v0), np.asarray(0.0),
-                                           0.0, np.asarray(x), np.asarray(u), lim.v_max,
-                                           lim.a_min, env.a_min, cfg.min_gap))
-               for x, u in leads)
+    return all(
+        bool(
+            fallback_clear_of_seen(
+                np.asarray(0.0),
+                np.asarray(v0),
+                np.asarray(0.0),
+                0.0,
+                np.asarray(x),
+                np.asarray(u),
+                lim.v_max,
+                lim.a_min,
+                env.a_min,
+                cfg.min_gap,
+            )
+        )
+        for x, u in leads
+    )
 
 
 def _occluder(rng: np.random.Generator, r0: float, plateau: float) -> tuple[dict, float]:
@@ -117,8 +182,13 @@ def _occluder(rng: np.random.Generator, r0: float, plateau: float) -> tuple[dict
         close = drop + 0.5
     opened = close + rng.uniform(0.5, 5.0)
     reach = rng.uniform(15.0, 50.0)
-    points = [[0.0, r0], [drop, plateau], [close, plateau], [opened, opened + reach],
-              [opened + 2000.0, opened + 2000.0 + reach]]
+    points = [
+        [0.0, r0],
+        [drop, plateau],
+        [close, plateau],
+        [opened, opened + reach],
+        [opened + 2000.0, opened + 2000.0 + reach],
+    ]
     return {"kind": "table", "points": points}, drop
 
 
@@ -146,9 +216,17 @@ def plateau_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenari
             if parked <= r0:
                 leads.append((parked, 0.0))
         if braking_now_is_safe(v0, r0, leads, cfg):
-            return scenario_from_dict({"name": "plateau", "duration": duration, "dt": 0.02,
-                                       "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis,
-                                       "vehicles": vehicles, "planner": {}})
+            return scenario_from_dict(
+                {
+                    "name": "plateau",
+                    "duration": duration,
+                    "dt": 0.02,
+                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
+                    "visibility": vis,
+                    "vehicles": vehicles,
+                    "planner": {},
+                }
+            )
 
 
 def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario:
@@ -167,10 +245,17 @@ def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario
         if rng.random() < 0.7:
             accel.append([rng.uniform(0.5, 5.0), env.a_min])
         if x0 > 1.0 and braking_now_is_safe(v0, r0, [(x0, u)], cfg):
-            return scenario_from_dict({"name": "corner", "duration": duration, "dt": 0.02,
-                                       "ego": {"p": 0.0, "v": v0, "a": 0.0}, "visibility": vis,
-                                       "vehicles": [{"id": "lead", "p": x0, "v": u,
-                                                     "accel": accel}], "planner": {}})
+            return scenario_from_dict(
+                {
+                    "name": "corner",
+                    "duration": duration,
+                    "dt": 0.02,
+                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
+                    "visibility": vis,
+                    "vehicles": [{"id": "lead", "p": x0, "v": u, "accel": accel}],
+                    "planner": {},
+                }
+            )
 
 
 def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario:
@@ -180,24 +265,36 @@ def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario
     while True:
         a_env = rng.uniform(-4.9, -1.5)
         env = {"v_max": 20.0, "a_min": a_env, "a_max": 3.0}
-        cfg = PlannerConfig.from_dict({"env_limits": env,
-                                       "min_gap": float(rng.choice([0.0, 0.5, 2.0]))})
+        cfg = PlannerConfig.from_dict(
+            {"env_limits": env, "min_gap": float(rng.choice([0.0, 0.5, 2.0]))}
+        )
         r = rng.uniform(30.0, 80.0)
         v0, u = rng.uniform(5.0, 15.0), rng.uniform(0.0, 15.0)
         x0 = rng.uniform(5.0, 40.0)
         t_b = rng.uniform(0.0, 5.0)
         if x0 < r and braking_now_is_safe(v0, r, [(x0, u)], cfg):
-            return scenario_from_dict({
-                "name": "gentle", "duration": duration, "dt": 0.02,
-                "ego": {"p": 0.0, "v": v0, "a": 0.0},
-                "visibility": {"kind": "range", "r": r}, "environment": env,
-                "vehicles": [{"id": "lead", "p": x0, "v": u,
-                              "accel": [[0.0, 0.0], [t_b, a_env]]}],
-                "planner": {"min_gap": cfg.min_gap}})
+            return scenario_from_dict(
+                {
+                    "name": "gentle",
+                    "duration": duration,
+                    "dt": 0.02,
+                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
+                    "visibility": {"kind": "range", "r": r},
+                    "environment": env,
+                    "vehicles": [
+                        {"id": "lead", "p": x0, "v": u, "accel": [[0.0, 0.0], [t_b, a_env]]}
+                    ],
+                    "planner": {"min_gap": cfg.min_gap},
+                }
+            )
 
 
-FAMILIES = {"crest": random_scenario, "plateau": plateau_scenario, "corner": corner_scenario,
-            "gentle": gentle_scenario}
+FAMILIES = {
+    "crest": random_scenario,
+    "plateau": plateau_scenario,
+    "corner": corner_scenario,
+    "gentle": gentle_scenario,
+}
 
 
 def check_trace(trace: dict) -> list[str]:
@@ -214,11 +311,14 @@ def check_trace(trace: dict) -> list[str]:
         problems.append(f"the trace is not kinematically consistent: a step is {err:.4f} m off")
     explained = False
     for c in trace["cycles"]:
-        explained |= any(w["code"] in ("implausible_motion", "unexpected_participant",
-                                       "speed_above_limit") for w in c["warnings"])
+        explained |= any(
+            w["code"] in ("implausible_motion", "unexpected_participant", "speed_above_limit")
+            for w in c["warnings"]
+        )
         if c["status"] == "fallback" and c["t"] > 0.0 and not explained:
-            problems.append(f"fallback at t={c['t']:.2f} that no observation explains: "
-                            f"{c['reason']}")
+            problems.append(
+                f"fallback at t={c['t']:.2f} that no observation explains: {c['reason']}"
+            )
     return problems
 
 
@@ -228,21 +328,28 @@ def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m clients.sim.sweep", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m clients.sim.sweep",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--runs", type=int, default=500, help="scenarios, spread over the families")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--families", default=",".join(FAMILIES),
-                    help=f"comma-separated, of {', '.join(FAMILIES)} (default: all)")
-    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"),
-                    default="both")
+    ap.add_argument(
+        "--families",
+        default=",".join(FAMILIES),
+        help=f"comma-separated, of {', '.join(FAMILIES)} (default: all)",
+    )
+    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"), default="both")
     ap.add_argument("--no-smoothing", action="store_true")
     args = ap.parse_args(argv)
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     unknown = sorted(set(families) - set(FAMILIES))
     if unknown or not families:
-        ap.error(f"--families: unknown {', '.join(unknown) or '(none given)'}; "
-                 f"choose from {', '.join(FAMILIES)}")
+        ap.error(
+            f"--families: unknown {', '.join(unknown) or '(none given)'}; "
+            f"choose from {', '.join(FAMILIES)}"
+        )
     planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
     rng = np.random.default_rng(args.seed)
     failures = 0
@@ -254,15 +361,25 @@ def main(argv: list[str] | None = None) -> int:
             problems = check_run(sc, planner, smoothing=not args.no_smoothing)
             if problems:
                 failures += 1
-                print(f"run {i} ({family}, {planner}): {problems[0]}\n"
-                      f"  scenario: {json.dumps(sc.to_dict())}", flush=True)
+                print(
+                    f"run {i} ({family}, {planner}): {problems[0]}\n"
+                    f"  scenario: {json.dumps(sc.to_dict())}",
+                    flush=True,
+                )
         if (i + 1) % 10 == 0 or i + 1 == args.runs:
-            print(f"\r{i + 1}/{args.runs} scenarios, {failures} failing runs, "
-                  f"{time.time() - t0:.0f} s", end="", file=sys.stderr, flush=True)
+            print(
+                f"\r{i + 1}/{args.runs} scenarios, {failures} failing runs, "
+                f"{time.time() - t0:.0f} s",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
     print(file=sys.stderr)
     total = args.runs * len(planners)
-    print(f"{total - failures} passed, {failures} failed "
-          f"({args.runs} scenarios of {', '.join(families)} × {', '.join(planners)})")
+    print(
+        f"{total - failures} passed, {failures} failed "
+        f"({args.runs} scenarios of {', '.join(families)} × {', '.join(planners)})"
+    )
     return 1 if failures else 0
 
 

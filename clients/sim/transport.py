@@ -28,8 +28,14 @@ class Session(Protocol):
 
 
 class Transport(Protocol):
-    def open_session(self, planner: str, config: dict[str, Any], visibility: dict[str, Any],
-                     smoothing: bool, entries: tuple[float, ...] = ()) -> Session: ...
+    def open_session(
+        self,
+        planner: str,
+        config: dict[str, Any],
+        visibility: dict[str, Any],
+        smoothing: bool,
+        entries: tuple[float, ...] = (),
+    ) -> Session: ...
 
     def close(self) -> None: ...
 
@@ -46,11 +52,24 @@ def observation_from_dict(obs: dict[str, Any]) -> Observation:
     vehicles = obs.get("vehicles", []) if isinstance(obs, dict) else []
     return Observation(
         t=need(obs, "t", ""),
-        ego=EgoState(need(ego, "p", "ego."), need(ego, "v", "ego."), ego.get("a", 0.0),
-                     ego.get("lane"), ego.get("length")),
-        vehicles=tuple(vehicle(i, need(v, "id", f"vehicles.{i}."), need(v, "p", f"vehicles.{i}."),
-                               need(v, "v", f"vehicles.{i}."), v.get("lane"), v.get("length"))
-                       for i, v in enumerate(vehicles)),
+        ego=EgoState(
+            need(ego, "p", "ego."),
+            need(ego, "v", "ego."),
+            ego.get("a", 0.0),
+            ego.get("lane"),
+            ego.get("length"),
+        ),
+        vehicles=tuple(
+            vehicle(
+                i,
+                need(v, "id", f"vehicles.{i}."),
+                need(v, "p", f"vehicles.{i}."),
+                need(v, "v", f"vehicles.{i}."),
+                v.get("lane"),
+                v.get("length"),
+            )
+            for i, v in enumerate(vehicles)
+        ),
         fov_end=obs.get("fov_end"),
     )
 
@@ -69,10 +88,20 @@ class InprocSession:
 class InprocTransport:
     """Plans in this process (no service)."""
 
-    def open_session(self, planner: str, config: dict[str, Any], visibility: dict[str, Any],
-                     smoothing: bool, entries: tuple[float, ...] = ()) -> InprocSession:
-        p = Planner(PlannerConfig.from_dict(config), visibility_from_dict(visibility), planner,
-                    smoothing=smoothing)
+    def open_session(
+        self,
+        planner: str,
+        config: dict[str, Any],
+        visibility: dict[str, Any],
+        smoothing: bool,
+        entries: tuple[float, ...] = (),
+    ) -> InprocSession:
+        p = Planner(
+            PlannerConfig.from_dict(config),
+            visibility_from_dict(visibility),
+            planner,
+            smoothing=smoothing,
+        )
         return InprocSession(PlanningSession(p, tuple(entries)))
 
     def close(self) -> None:

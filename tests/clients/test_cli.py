@@ -13,14 +13,14 @@ HOPEPLAN = [sys.executable, "-m", "clients.cli"]
 
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*HOPEPLAN, *args], capture_output=True, text=True, timeout=300,
-                          cwd=cwd)
+    return subprocess.run([*HOPEPLAN, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
 def test_simulate_builtin_writes_trace_and_plot(tmp_path):
     out, fig = tmp_path / "trace.json", tmp_path / "fig.png"
-    r = run("simulate", "crest-hidden", "--planner", "hope_only", "--out", str(out),
-            "--plot", str(fig))
+    r = run(
+        "simulate", "crest-hidden", "--planner", "hope_only", "--out", str(out), "--plot", str(fig)
+    )
     assert r.returncode == 0, r.stderr  # exit 0 even though the run collided
     assert "crest-hidden" in r.stdout and "yes" in r.stdout
     trace = json.loads(out.read_text())
@@ -31,9 +31,14 @@ def test_simulate_builtin_writes_trace_and_plot(tmp_path):
 
 
 def test_simulate_scenario_file(tmp_path):
-    sc = {"name": "short", "duration": 2.0, "dt": 0.02, "ego": {"p": 0.0, "v": 10.0},
-          "visibility": {"kind": "range", "r": 40},
-          "vehicles": [{"id": "lead", "p": 30.0, "v": 8.0, "accel": [[0.0, 0.0], [1.0, -8.0]]}]}
+    sc = {
+        "name": "short",
+        "duration": 2.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 10.0},
+        "visibility": {"kind": "range", "r": 40},
+        "vehicles": [{"id": "lead", "p": 30.0, "v": 8.0, "accel": [[0.0, 0.0], [1.0, -8.0]]}],
+    }
     path = tmp_path / "s.json"
     path.write_text(json.dumps(sc))
     out = tmp_path / "t.json"
@@ -52,18 +57,32 @@ RANGE = '"visibility": {"kind": "range", "r": 40}'
     [
         ("{not json", "not valid JSON"),
         ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}}', "visibility: Field required"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0}, ' + RANGE + '}', "ego.v"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "colour": 1, ' + RANGE + '}',
-         "colour"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "dt": 0.03, ' + RANGE + '}', "dt"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "vehicles": '
-         '[{"id": "a", "p": 1, "v": -3}], ' + RANGE + '}', "vehicles.0.v"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "planner": {"bins": 0}, '
-         + RANGE + '}', "planner.bins"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '
-         '"visibility": {"kind": "fog"}}', "visibility.kind"),
-        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '
-         '"visibility": {"kind": "observed"}}', "visibility.kind"),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0}, ' + RANGE + "}", "ego.v"),
+        (
+            '{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "colour": 1, ' + RANGE + "}",
+            "colour",
+        ),
+        ('{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "dt": 0.03, ' + RANGE + "}", "dt"),
+        (
+            '{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "vehicles": '
+            '[{"id": "a", "p": 1, "v": -3}], ' + RANGE + "}",
+            "vehicles.0.v",
+        ),
+        (
+            '{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "planner": {"bins": 0}, '
+            + RANGE
+            + "}",
+            "planner.bins",
+        ),
+        (
+            '{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, "visibility": {"kind": "fog"}}',
+            "visibility.kind",
+        ),
+        (
+            '{"name": "x", "duration": 2, "ego": {"p": 0, "v": 5}, '
+            '"visibility": {"kind": "observed"}}',
+            "visibility.kind",
+        ),
     ],
 )
 def test_malformed_scenario_gives_one_line_error_naming_the_field(tmp_path, content, needle):

@@ -36,8 +36,13 @@ def names(requirements: list[str]) -> set[str]:
 
 
 def run(code: str, blocked: set[str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c", BLOCK.format(blocked=blocked) + code],
-                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", BLOCK.format(blocked=blocked) + code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
 
 
 def test_the_planner_and_the_client_extra_pull_in_no_service_stack():
@@ -50,26 +55,37 @@ def test_the_planner_and_the_client_extra_pull_in_no_service_stack():
 
 
 def test_the_clients_work_without_the_service_installed():
-    done = run("from clients.client import RestClient, ServiceError\n"
-               "from clients.client import PlanStream, ZenohClient\n"
-               "RestClient('http://127.0.0.1:9')\n"
-               "print('ok')\n", SERVICE_STACK | {"service", "matplotlib"})
+    done = run(
+        "from clients.client import RestClient, ServiceError\n"
+        "from clients.client import PlanStream, ZenohClient\n"
+        "RestClient('http://127.0.0.1:9')\n"
+        "print('ok')\n",
+        SERVICE_STACK | {"service", "matplotlib"},
+    )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
 
 
 def test_simulate_needs_only_the_planner_and_pydantic():
-    done = run("from clients.cli import main\n"
-               "raise SystemExit(main(['simulate', 'crest-free', '--no-smoothing']))\n",
-               SERVICE_STACK | {"matplotlib", "zenoh", "orjson"})
+    done = run(
+        "from clients.cli import main\n"
+        "raise SystemExit(main(['simulate', 'crest-free', '--no-smoothing']))\n",
+        SERVICE_STACK | {"matplotlib", "zenoh", "orjson"},
+    )
     assert done.returncode == 0, done.stderr
     assert "crest-free" in done.stdout
 
 
-@pytest.mark.parametrize(("argv", "blocked", "extra"), [
-    (["serve", "--port", "1"], {"fastapi", "uvicorn"}, "service"),
-    (["simulate", "crest-free", "--plot", "/tmp/never.png", "--no-smoothing"],
-     {"matplotlib"}, "plot"),
-])
+@pytest.mark.parametrize(
+    ("argv", "blocked", "extra"),
+    [
+        (["serve", "--port", "1"], {"fastapi", "uvicorn"}, "service"),
+        (
+            ["simulate", "crest-free", "--plot", "/tmp/never.png", "--no-smoothing"],
+            {"matplotlib"},
+            "plot",
+        ),
+    ],
+)
 def test_a_missing_extra_is_named_in_one_line(argv, blocked, extra):
     done = run(f"from clients.cli import main\nraise SystemExit(main({argv!r}))\n", blocked)
     assert done.returncode == 2, done.stderr

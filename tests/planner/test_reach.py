@@ -42,8 +42,7 @@ def step(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, 
     return p + v * dt + 0.5 * a * dt * dt, min(max(v + a * dt, 0.0), v_max)
 
 
-def run(x: float, u: float, commands: list[tuple[float, float]], dt: float, n: int
-        ) -> np.ndarray:
+def run(x: float, u: float, commands: list[tuple[float, float]], dt: float, n: int) -> np.ndarray:
     """Positions every `dt` of a participant following `(duration, accel)` commands."""
     out = [x]
     p, v = x, u
@@ -74,8 +73,13 @@ def test_no_sampled_behaviour_goes_below_the_reachable_lower_bound(x, u, seed) -
     bound = other_lower(np.float64(x), np.float64(u), tau, ENV_A_MIN)
     for _ in range(25):
         k = int(rng.integers(1, 8))
-        commands = list(zip(rng.uniform(0.05, 2.0, k).tolist(),
-                            rng.uniform(ENV_A_MIN, ENV_A_MAX, k).tolist(), strict=True))
+        commands = list(
+            zip(
+                rng.uniform(0.05, 2.0, k).tolist(),
+                rng.uniform(ENV_A_MIN, ENV_A_MAX, k).tolist(),
+                strict=True,
+            )
+        )
         # Extreme commands too: full braking and full acceleration phases.
         commands = [(d, ENV_A_MIN if rng.random() < 0.3 else a) for d, a in commands]
         pos = run(x, u, commands, dt, n)
@@ -105,8 +109,12 @@ def test_the_fastest_always_safe_speed_behind_a_15_m_sight_distance() -> None:
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.floats(-50.0, 50.0), st.floats(0.0, EGO_V_MAX), st.floats(EGO_A_MIN, EGO_A_MAX),
-       st.sampled_from([0.0, 0.1, T_P, 1.0]))
+@given(
+    st.floats(-50.0, 50.0),
+    st.floats(0.0, EGO_V_MAX),
+    st.floats(EGO_A_MIN, EGO_A_MAX),
+    st.sampled_from([0.0, 0.1, T_P, 1.0]),
+)
 def test_ego_stop_position_equals_a_stepped_fallback(p, v, a, t_hold) -> None:
     got = float(ego_stop_position(*arr(p, v, a), t_hold, EGO_V_MAX, EGO_A_MIN)[0])
     q, w = step(p, v, a, t_hold, EGO_V_MAX)
@@ -149,14 +157,20 @@ def test_whole_trace_check_catches_a_mid_trace_contact_the_stop_instant_misses()
     lead = np.where(t < 4.5, 3.5 + 9.0 * t - t * t, lead_stop)
     assert (lead - ego).min() < -0.5  # but the traces cross
     assert not fallback_clear_of_seen(p, v, a, 0.0, x, u, EGO_V_MAX, EGO_A_MIN, a_env, 0.0)[0]
-    gmin = min_gap_profiles((p, v, ego_fallback_phases(v, a, 0.0, EGO_V_MAX, EGO_A_MIN)),
-                            (x, u, other_brake_phases(u, a_env)))
+    gmin = min_gap_profiles(
+        (p, v, ego_fallback_phases(v, a, 0.0, EGO_V_MAX, EGO_A_MIN)),
+        (x, u, other_brake_phases(u, a_env)),
+    )
     assert float(gmin[0]) == pytest.approx((lead - ego).min(), abs=1e-6)
 
 
 profile_cases = st.tuples(
-    st.floats(0.0, EGO_V_MAX), st.floats(EGO_A_MIN, EGO_A_MAX), st.sampled_from([0.0, T_P]),
-    st.floats(-5.0, 40.0), st.floats(0.0, ENV_V_MAX), st.sampled_from([ENV_A_MIN, -5.0, -2.0]),
+    st.floats(0.0, EGO_V_MAX),
+    st.floats(EGO_A_MIN, EGO_A_MAX),
+    st.sampled_from([0.0, T_P]),
+    st.floats(-5.0, 40.0),
+    st.floats(0.0, ENV_V_MAX),
+    st.sampled_from([ENV_A_MIN, -5.0, -2.0]),
 )
 
 
@@ -166,9 +180,12 @@ def test_min_gap_profiles_is_never_above_the_densely_sampled_minimum(case) -> No
     v, a, t_hold, x, u, a_env = case
     ve, ae, xe, ue = arr(v, a, x, u)
     pe = np.zeros(1)
-    exact = float(min_gap_profiles((pe, ve, ego_fallback_phases(ve, ae, t_hold, EGO_V_MAX,
-                                                                EGO_A_MIN)),
-                                   (xe, ue, other_brake_phases(ue, a_env)))[0])
+    exact = float(
+        min_gap_profiles(
+            (pe, ve, ego_fallback_phases(ve, ae, t_hold, EGO_V_MAX, EGO_A_MIN)),
+            (xe, ue, other_brake_phases(ue, a_env)),
+        )[0]
+    )
     dt, n = 0.002, 7000
     ego = run_ego(v, a, t_hold, dt, n)
     lead = run(x, u, [(math.inf, a_env)], dt, n)
@@ -206,13 +223,17 @@ def test_fallback_clear_of_seen_agrees_with_the_exact_reference(case, gap) -> No
     ego = ref.fallback_trace(0.0, v, a, t_hold, EGO_V_MAX, EGO_A_MIN)
     exact = ref.min_gap(lead, ego, 0.0, math.inf)
     assume(abs(exact - gap - MARGIN) > 1e-9)
-    got = fallback_clear_of_seen(*arr(0.0, v, a), t_hold, *arr(x, u), EGO_V_MAX, EGO_A_MIN,
-                                 a_env, gap)
+    got = fallback_clear_of_seen(
+        *arr(0.0, v, a), t_hold, *arr(x, u), EGO_V_MAX, EGO_A_MIN, a_env, gap
+    )
     assert bool(got[0]) == (exact >= gap + MARGIN)
 
 
-@pytest.mark.parametrize("v", [0.0, EGO_V_MAX, EGO_V_MAX + 1e-9, EGO_V_MAX + 1.0],
-                         ids=["rest", "top", "a-rounding-past-top", "past-top"])
+@pytest.mark.parametrize(
+    "v",
+    [0.0, EGO_V_MAX, EGO_V_MAX + 1e-9, EGO_V_MAX + 1.0],
+    ids=["rest", "top", "a-rounding-past-top", "past-top"],
+)
 @pytest.mark.parametrize("a", [1e-310, -1e-310, 2.2e-309])
 def test_tiny_acceleration_raises_no_floating_point_warning(v: float, a: float) -> None:
     """Also at or past the speed limit (a root state may be), where the hold has no room."""

@@ -87,8 +87,9 @@ def hope_margin(cfg: PlannerConfig) -> float:
 def compare(p0, v0, a0, world, cfg, vis, checks, discard_ambiguous: bool = True) -> None:
     """Assert agreement; inside hypothesis, discard disagreements the reference calls ambiguous."""
     fast = build_tree(p0, v0, a0, world, cfg, vis, checks)
-    slow = ref.reference_tree(p0, v0, a0, world, cfg, vis, checks,
-                              bands={"hope gap": hope_margin(cfg)})
+    slow = ref.reference_tree(
+        p0, v0, a0, world, cfg, vis, checks, bands={"hope gap": hope_margin(cfg)}
+    )
     diff = disagreement(fast, slow)
     if diff and slow.ambiguities and discard_ambiguous:
         event("discarded: the reference reports a numerically ambiguous decision")
@@ -113,7 +114,9 @@ def tree_cases(draw):
         levels=draw(st.integers(2, 3)),
         env_limits=draw(ENVS),
         horizon=draw(st.sampled_from([5.0, 3.0])),
-        t_p=t_p, dt_out=dt_out, qp_dt=t_p,
+        t_p=t_p,
+        dt_out=dt_out,
+        qp_dt=t_p,
         min_gap=draw(st.sampled_from([0.0, 0.5])),
         v_des=draw(st.sampled_from([15.0, 8.0])),
         lambda_v=draw(st.sampled_from([1.0, 0.2])),
@@ -129,8 +132,9 @@ def tree_cases(draw):
     # Tracked participants (seen before, hidden now) beyond the view, some braking to rest;
     # with them the view may have shrunk: the untracked set starts farther out.
     n_tracked = draw(st.integers(0, 2))
-    h0 = float(vis.fov_end(p0)) + draw(st.floats(0.0, 10.0) if n_tracked == 0
-                                       else st.sampled_from([0.0, 40.0]))
+    h0 = float(vis.fov_end(p0)) + draw(
+        st.floats(0.0, 10.0) if n_tracked == 0 else st.sampled_from([0.0, 40.0])
+    )
     tx = [float(vis.fov_end(p0)) + draw(st.floats(0.0, 20.0)) for _ in range(n_tracked)]
     tv = [draw(st.floats(0.0, cfg.env_limits.v_max)) for _ in range(n_tracked)]
     checks = draw(st.sampled_from([CONTINGENCY, HOPE_ONLY]))
@@ -138,8 +142,12 @@ def tree_cases(draw):
     return p0, v0, a0, world, cfg, vis, checks
 
 
-@settings(max_examples=60, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 @given(tree_cases())
 def test_fast_tree_equals_scalar_reference(case) -> None:
     compare(*case)
@@ -201,8 +209,11 @@ def test_reference_poly_min_never_above_dense_samples(coeffs: list[float], lengt
     assert exact <= dense + 1e-9
     # Between samples a polynomial cannot dip by more than max|c''| h² / 8.
     h = length / 2000
-    curv = np.abs(np.polynomial.polynomial.polyval(s, np.polynomial.polynomial.polyder(
-        coeffs, 2) if len(coeffs) > 2 else [0.0])).max()
+    curv = np.abs(
+        np.polynomial.polynomial.polyval(
+            s, np.polynomial.polynomial.polyder(coeffs, 2) if len(coeffs) > 2 else [0.0]
+        )
+    ).max()
     assert exact >= dense - curv * h * h / 8 - 1e-9
 
 
@@ -223,8 +234,9 @@ def _dip_case() -> tuple[Segments, float, World, PlannerConfig]:
     1.1 mm below zero between two of the hope check's samples (every t_p / 2)."""
     cfg = PlannerConfig.paper()
     start, T = cfg.level_starts[1], cfg.level_durations[1]
-    seg = quartic_actions(np.array([0.0]), np.array([12.0]), np.array([0.0]), np.array([9.0]),
-                          np.array([1.2]), T)
+    seg = quartic_actions(
+        np.array([0.0]), np.array([12.0]), np.array([0.0]), np.array([9.0]), np.array([1.2]), T
+    )
     u = 10.0
     tl = np.linspace(0.0, T, 13)
     gaps = u * (start + tl) - seg.state_at(np.broadcast_to(tl, (1, tl.size)))[0][0]
@@ -240,7 +252,7 @@ def test_hope_dip_case_is_a_real_contact() -> None:
     p = seg.state_at(np.broadcast_to(t, (1, t.size)))[0][0]
     gap = world.x[0] + world.u[0] * (start + t) - p
     assert gap.min() < -1e-3
-    assert gap[:: 10000].min() > 1e-3  # every t_p / 2 sample is clear
+    assert gap[::10000].min() > 1e-3  # every t_p / 2 sample is clear
 
 
 def test_hope_check_rejects_contact_between_samples() -> None:
@@ -250,19 +262,26 @@ def test_hope_check_rejects_contact_between_samples() -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    st.floats(0.0, 15.0), ACCELS, st.floats(0.0, 15.0), st.floats(0.2, 5.0),
-    st.integers(0, 4), st.floats(-2.0, 40.0), st.floats(0.0, 20.0),
+    st.floats(0.0, 15.0),
+    ACCELS,
+    st.floats(0.0, 15.0),
+    st.floats(0.2, 5.0),
+    st.integers(0, 4),
+    st.floats(-2.0, 40.0),
+    st.floats(0.0, 20.0),
 )
-def test_fast_hope_check_is_sound_and_at_most_its_margin_conservative(v0, a0, v_f, t_f, level,
-                                                                      gap, u) -> None:
+def test_fast_hope_check_is_sound_and_at_most_its_margin_conservative(
+    v0, a0, v_f, t_f, level, gap, u
+) -> None:
     """Accepted by the fast hope check: clear of the prediction exactly. Rejected: the exact
     gap falls short of `min_gap` plus the check's margin."""
     cfg = PlannerConfig(min_gap=0.5)
     start, T = cfg.level_starts[level], cfg.level_durations[level]
     r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
     assume(ref.feasible(r, cfg, ref.Recorder()))
-    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
+    seg = quartic_actions(
+        np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]), np.array([t_f]), T
+    )
     world = World(np.array([gap]), np.array([u]), math.inf)
     exact = ref.min_gap([ref.Piece(0.0, math.inf, (gap + u * start, u))], r.trace(), 0.0, T)
     fast = bool(check_hope(seg, start, world, cfg)[0])
@@ -277,15 +296,21 @@ def test_fast_hope_check_is_sound_and_at_most_its_margin_conservative(v0, a0, v_
 
 @settings(max_examples=80, deadline=None)
 @given(
-    st.floats(0.0, 15.0), ACCELS, st.floats(0.0, 15.0), st.floats(0.2, 5.0),
-    st.floats(0.0, 30.0), st.floats(0.0, 20.0), ENVS,
+    st.floats(0.0, 15.0),
+    ACCELS,
+    st.floats(0.0, 15.0),
+    st.floats(0.2, 5.0),
+    st.floats(0.0, 30.0),
+    st.floats(0.0, 20.0),
+    ENVS,
 )
 def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u, env) -> None:
     """Whatever the fast first-level check accepts, the exact whole-trace check accepts."""
     cfg = PlannerConfig.paper(env_limits=env)
     T = cfg.level_durations[0]
-    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
+    seg = quartic_actions(
+        np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]), np.array([t_f]), T
+    )
     r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
     world = World(np.array([gap]), np.array([u]), math.inf)
     rec = ref.Recorder()
@@ -298,17 +323,25 @@ def test_fast_first_level_check_is_sound(v0, a0, v_f, t_f, gap, u, env) -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    st.floats(0.0, 15.0), ACCELS, st.floats(0.0, 15.0), st.floats(0.2, 5.0),
-    st.floats(0.0, 30.0), st.floats(0.0, 20.0), st.floats(0.0, 40.0), ENVS,
+    st.floats(0.0, 15.0),
+    ACCELS,
+    st.floats(0.0, 15.0),
+    st.floats(0.2, 5.0),
+    st.floats(0.0, 30.0),
+    st.floats(0.0, 20.0),
+    st.floats(0.0, 40.0),
+    ENVS,
 )
-def test_fast_first_level_check_equals_exact_away_from_its_grid(v0, a0, v_f, t_f, gap, u,
-                                                                 h_ahead, env) -> None:
+def test_fast_first_level_check_equals_exact_away_from_its_grid(
+    v0, a0, v_f, t_f, gap, u, h_ahead, env
+) -> None:
     """Where the gap during the first segment exceeds what the ego covers in one `dt_out`,
     the fast check's grid cannot matter: it must decide exactly like the whole-trace check."""
     cfg = PlannerConfig.paper(env_limits=env)
     T = cfg.level_durations[0]
-    seg = quartic_actions(np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
+    seg = quartic_actions(
+        np.array([0.0]), np.array([v0]), np.array([a0]), np.array([v_f]), np.array([t_f]), T
+    )
     r = ref.quartic_segment(0.0, v0, a0, v_f, t_f, T)
     world = World(np.array([gap]), np.array([u]), h_ahead)
     rec = ref.Recorder()
@@ -326,8 +359,9 @@ def test_first_level_check_catches_a_mid_trace_contact_with_ordered_stops() -> N
     the gap is 5.1 - 6t + 1.5t² after the first segment: -0.9 m at t = 2 s."""
     cfg = PlannerConfig.paper(env_limits=Limits(20.0, -2.0, 3.0))
     T = cfg.level_durations[0]
-    seg = quartic_actions(np.array([0.0]), np.array([14.0]), np.array([0.0]), np.array([14.0]),
-                          np.array([T]), T)
+    seg = quartic_actions(
+        np.array([0.0]), np.array([14.0]), np.array([0.0]), np.array([14.0]), np.array([T]), T
+    )
     world = World(np.array([5.0]), np.array([9.0]), math.inf)
     ego_stop = 2.8 + 14.0**2 / 10.0
     assert ego_stop < 5.0 + 9.0**2 / 4.0  # a stop-instant comparison would pass
@@ -339,8 +373,9 @@ def test_first_level_check_catches_a_mid_trace_contact_with_ordered_stops() -> N
     assert not check_first_level(seg, world, cfg)[0]
 
 
-@pytest.mark.parametrize(("start", "T"), [(0.0, 0.2), (0.2, 1.2), (1.4, 1.2), (0.2, 0.5),
-                                          (0.3, 1.0)])
+@pytest.mark.parametrize(
+    ("start", "T"), [(0.0, 0.2), (0.2, 1.2), (1.4, 1.2), (0.2, 0.5), (0.3, 1.0)]
+)
 def test_planning_instants_are_the_cycles_inside_the_segment_and_its_end(start, T) -> None:
     got = ref.instants(start, T, 0.2)
     assert got[-1] == pytest.approx(T)
@@ -356,8 +391,9 @@ def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -
     start, T = cfg.level_starts[1], cfg.level_durations[1]
     p0, v0, v_f = 26.5, 14.0, 11.0
     world = World(np.array([]), np.array([]), float(CREST.fov_end(p0)))
-    seg = quartic_actions(np.array([p0]), np.array([v0]), np.array([0.0]), np.array([v_f]),
-                          np.array([1.2]), T)
+    seg = quartic_actions(
+        np.array([p0]), np.array([v0]), np.array([0.0]), np.array([v_f]), np.array([1.2]), T
+    )
     pe, ve, ae = seg.end_state()
     h_end = float(CREST.fov_end(pe[0]))
     lim = cfg.ego_limits
@@ -372,8 +408,9 @@ def test_prepare_fails_at_a_mid_segment_instant_although_the_end_is_prepared() -
 @pytest.mark.parametrize("checks", [CONTINGENCY, HOPE_ONLY], ids=["contingency", "hope_only"])
 def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(checks) -> None:
     """15 m/s braking at -5 stops at t = 3 s, the end of a single 3 s level (to rounding)."""
-    cfg = PlannerConfig.paper(samples=12, bins=6, levels=1, horizon=3.0, t_p=0.1, dt_out=0.02,
-                        qp_dt=0.1, v_des=5.0)
+    cfg = PlannerConfig.paper(
+        samples=12, bins=6, levels=1, horizon=3.0, t_p=0.1, dt_out=0.02, qp_dt=0.1, v_des=5.0
+    )
     world = World(np.array([]), np.array([]), float(CREST.fov_end(0.0)))
     compare(0.0, 14.999999999999998, 1.0, world, cfg, CREST, checks, discard_ambiguous=False)
 
@@ -381,30 +418,46 @@ def test_fast_tree_equals_reference_when_a_brake_stops_exactly_at_a_level_end(ch
 # The fast prepare check (decided by bounds where it can) against the reference -------------
 
 
-
 def _prepare_batch(rng, cfg, level, p0, v0, n=16):
     """Feasible sampled quartics from one parent state, and its brake action: the fast
     segments and the reference's."""
     lim = cfg.ego_limits
     T = cfg.level_durations[level]
-    targets = [(a, v, t) for a, v, t in zip(rng.uniform(lim.a_min, lim.a_max, n),
-                                             rng.uniform(0.0, lim.v_max, n),
-                                             rng.uniform(0.2, 5.0, n), strict=True)
-               if ref.feasible(ref.quartic_segment(p0, v0, a, v, t, T), cfg, ref.Recorder())]
+    targets = [
+        (a, v, t)
+        for a, v, t in zip(
+            rng.uniform(lim.a_min, lim.a_max, n),
+            rng.uniform(0.0, lim.v_max, n),
+            rng.uniform(0.2, 5.0, n),
+            strict=True,
+        )
+        if ref.feasible(ref.quartic_segment(p0, v0, a, v, t, T), cfg, ref.Recorder())
+    ]
     a0, v_f, t_f = (np.array([x[k] for x in targets]) for k in range(3))
     one = np.ones(len(targets))
     quart = quartic_actions(p0 * one, v0 * one, a0, v_f, t_f, T)
     brake = brake_actions(np.array([p0]), np.array([v0]), lim.a_min, T)
-    segs = Segments(*(np.append(getattr(quart, k), getattr(brake, k))
-                      for k in ("p0", "v0", "a0", "c3", "c4", "tau1")), T=T)
+    segs = Segments(
+        *(
+            np.append(getattr(quart, k), getattr(brake, k))
+            for k in ("p0", "v0", "a0", "c3", "c4", "tau1")
+        ),
+        T=T,
+    )
     refs = [ref.quartic_segment(p0, v0, *x, T) for x in targets]
     return segs, [*refs, ref.brake_segment(p0, v0, lim.a_min, T)]
 
 
-@pytest.mark.parametrize("cfg", [PlannerConfig.paper(), PlannerConfig.paper(horizon=1.0, levels=5)],
-                         ids=["paper", "short-levels"])
-@pytest.mark.parametrize("vis", [CREST, RangeVisibility(20.0), TABLE, FALLING, NARROWING],
-                         ids=["crest", "range", "table", "falling-table", "narrowing-table"])
+@pytest.mark.parametrize(
+    "cfg",
+    [PlannerConfig.paper(), PlannerConfig.paper(horizon=1.0, levels=5)],
+    ids=["paper", "short-levels"],
+)
+@pytest.mark.parametrize(
+    "vis",
+    [CREST, RangeVisibility(20.0), TABLE, FALLING, NARROWING],
+    ids=["crest", "range", "table", "falling-table", "narrowing-table"],
+)
 def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     """Batches of feasible segments from parent states (within the limits, as below the root)
     before, at and past the crest, at every speed, with nothing, a standing or moving
@@ -417,18 +470,30 @@ def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     rng = np.random.default_rng(7)
     verdicts = {True: 0, False: 0}
     for level, p0, v0, (seen, tracked), h_extra in itertools.product(
-            range(1, cfg.levels), np.arange(0.0, 61.0, 10.0), (0.0, 8.0, 13.0, 15.0),
-            (([], []), ([(12.0, 0.0)], []), ([(6.0, 9.0), (30.0, 3.0)], []), ([(4.0, 14.0)], []),
-             ([(25.0, 4.0)], [(1.0, 6.0), (4.0, 0.5)])), (0.0, 2.0)):
+        range(1, cfg.levels),
+        np.arange(0.0, 61.0, 10.0),
+        (0.0, 8.0, 13.0, 15.0),
+        (
+            ([], []),
+            ([(12.0, 0.0)], []),
+            ([(6.0, 9.0), (30.0, 3.0)], []),
+            ([(4.0, 14.0)], []),
+            ([(25.0, 4.0)], [(1.0, 6.0), (4.0, 0.5)]),
+        ),
+        (0.0, 2.0),
+    ):
         start = cfg.level_starts[level]
         segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
         fov = float(vis.fov_end(p0))
         # With tracked participants the view has shrunk: the untracked set starts 40 m
         # beyond it, and the branch has seen up to the view's end (plus `h_extra`).
-        world = World(np.array([p0 + cfg.min_gap + d for d, _ in seen]),
-                      np.array([u for _, u in seen]), fov + (40.0 if tracked else 0.0),
-                      np.array([fov + d for d, _ in tracked]),
-                      np.array([u for _, u in tracked]))
+        world = World(
+            np.array([p0 + cfg.min_gap + d for d, _ in seen]),
+            np.array([u for _, u in seen]),
+            fov + (40.0 if tracked else 0.0),
+            np.array([fov + d for d, _ in tracked]),
+            np.array([u for _, u in tracked]),
+        )
         g_parent = np.full(len(segs), fov + h_extra)
         ok, g_end = check_prepare(segs, start, g_parent, world, cfg, vis)
         local = planning_instants(start, segs.T, cfg.t_p)
@@ -444,11 +509,24 @@ def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
     assert min(verdicts.values()) > 100  # both verdicts, often
 
 
-@pytest.mark.parametrize("vis", [RangeVisibility(6.0),
-                                 TableVisibility(((0.0, 14.0), (12.0, 14.5), (13.0, 30.0),
-                                                  (26.0, 31.0), (27.0, 57.0), (50.0, 58.0),
-                                                  (51.0, 80.0)))],
-                         ids=["short-range", "occluder-plateaus"])
+@pytest.mark.parametrize(
+    "vis",
+    [
+        RangeVisibility(6.0),
+        TableVisibility(
+            (
+                (0.0, 14.0),
+                (12.0, 14.5),
+                (13.0, 30.0),
+                (26.0, 31.0),
+                (27.0, 57.0),
+                (50.0, 58.0),
+                (51.0, 80.0),
+            )
+        ),
+    ],
+    ids=["short-range", "occluder-plateaus"],
+)
 def test_fast_checks_decide_like_the_reference_against_tracked_participants(vis) -> None:
     """A vehicle seen before and hidden now behind a view that shrank (the untracked set lies
     40 m beyond the view), standing or slow where the candidates' fallbacks come to rest:
@@ -458,8 +536,7 @@ def test_fast_checks_decide_like_the_reference_against_tracked_participants(vis)
     lim = cfg.ego_limits
     rng = np.random.default_rng(11)
     binding = {"prepare": 0, "first level": 0}
-    for level, p0, v0 in itertools.product(range(cfg.levels), (0.0, 20.0, 45.0),
-                                           (5.0, 10.0, 14.0)):
+    for level, p0, v0 in itertools.product(range(cfg.levels), (0.0, 20.0, 45.0), (5.0, 10.0, 14.0)):
         start = cfg.level_starts[level]
         segs, refs = _prepare_batch(rng, cfg, level, p0, v0)
         local = planning_instants(start, segs.T, cfg.t_p)
@@ -498,17 +575,23 @@ def _sampled_quartic(level, p0, v0, a0, v_f, t_f):
     cfg = PlannerConfig.paper()
     lim = cfg.ego_limits
     T = cfg.level_durations[level]
-    seg = quartic_actions(np.array([p0]), np.array([v0]), np.array([a0]), np.array([v_f]),
-                          np.array([t_f]), T)
+    seg = quartic_actions(
+        np.array([p0]), np.array([v0]), np.array([a0]), np.array([v_f]), np.array([t_f]), T
+    )
     assume(feasible(seg, lim.v_max, lim.a_min, lim.a_max)[0])
     return cfg, seg, extrema(seg), np.linspace(0.0, T, 241)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0),
-       st.floats(0.2, 5.0), st.floats(0.0, 20.0))
-def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f, t_f,
-                                                               u) -> None:
+@given(
+    st.integers(1, 4),
+    st.floats(0.0, 20.0),
+    ACCELS,
+    st.floats(0.0, 20.0),
+    st.floats(0.2, 5.0),
+    st.floats(0.0, 20.0),
+)
+def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f, t_f, u) -> None:
     """The bound that lets the prepare check skip a candidate's instants against a seen
     participant moving at `u` is above `p(t) - u t` at every time of the segment (densely
     sampled), for the highest speed `peak_state` gives."""
@@ -520,8 +603,7 @@ def test_lead_bound_is_never_below_the_lead_along_the_segment(level, v0, a0, v_f
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0),
-       st.floats(0.2, 5.0))
+@given(st.integers(1, 4), st.floats(0.0, 20.0), ACCELS, st.floats(0.0, 20.0), st.floats(0.2, 5.0))
 def test_stop_bound_is_never_below_a_stop_along_the_segment(level, v0, a0, v_f, t_f) -> None:
     """The bound that lets the prepare check skip a candidate's instants is above the
     fallback's stop position from every state of the segment (densely sampled)."""

@@ -40,7 +40,10 @@ def uncut_poly(seg: Segments):
 
 
 quartic_args = st.tuples(
-    st.floats(-50.0, 50.0), st.floats(0.0, 15.0), st.floats(-5.0, 3.0), st.floats(0.0, 15.0),
+    st.floats(-50.0, 50.0),
+    st.floats(0.0, 15.0),
+    st.floats(-5.0, 3.0),
+    st.floats(0.0, 15.0),
     st.floats(0.2, 5.0),
 )
 

@@ -29,8 +29,15 @@ LIM = CFG.ego_limits
 V_STAR = math.sqrt(151.0) - 1.0  # 0.2 v + v²/10 = 15
 
 
-def scalar_profile(t: np.ndarray, p0: float, v0: float, a0: float, j: np.ndarray,
-                   times: np.ndarray, steps: int = 2000) -> np.ndarray:
+def scalar_profile(
+    t: np.ndarray,
+    p0: float,
+    v0: float,
+    a0: float,
+    j: np.ndarray,
+    times: np.ndarray,
+    steps: int = 2000,
+) -> np.ndarray:
     """Slow reference: integrate each piece in `steps` exact sub-steps, then read `p, v, a`."""
     out = []
     for tt in times:
@@ -49,6 +56,7 @@ def scalar_profile(t: np.ndarray, p0: float, v0: float, a0: float, j: np.ndarray
 
 
 # Exact dynamics --------------------------------------------------------------------------------
+
 
 def test_profile_matches_the_constant_jerk_closed_form_across_knots():
     t = np.linspace(0.0, 1.0, 11)
@@ -107,6 +115,7 @@ def test_served_samples_are_exact_at_dt_out_and_at_t_p():
 
 # Exact checks of piecewise-constant-jerk profiles ---------------------------------------------
 
+
 def test_feasibility_sees_a_speed_dip_between_knots():
     """Knots at v ≥ 0, but the vertex inside the piece goes below zero."""
     t = np.array([0.0, 0.2])
@@ -145,8 +154,15 @@ def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
     h = np.array([world.h0])
     tree_ok = True
     for start, dur in zip(CFG.level_starts, CFG.level_durations, strict=True):
-        seg = Segments(np.array([p0 + v * start]), np.array([v]), np.zeros(1), np.zeros(1),
-                       np.zeros(1), np.array([dur]), dur)
+        seg = Segments(
+            np.array([p0 + v * start]),
+            np.array([v]),
+            np.zeros(1),
+            np.zeros(1),
+            np.zeros(1),
+            np.array([dur]),
+            dur,
+        )
         ok, h = check_prepare(seg, start, h, world, CFG, PAPER_CREST)
         tree_ok &= bool(ok[0])
         if start == 0.0:
@@ -157,6 +173,7 @@ def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
 
 
 # The smoother in the planner ------------------------------------------------------------------
+
 
 def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
     planner = Planner(CFG, PAPER_CREST)
@@ -179,12 +196,17 @@ def test_smoother_is_set_up_once_per_planner(monkeypatch):
     for k in range(3):
         planner.plan(Observation(0.2 * k, EgoState(2.8 * k, 14.0, 0.0)))
     assert built == [1]
-    assert Planner(CFG, PAPER_CREST, smoothing=False).plan(
-        Observation(0.0, EgoState(0.0, 14.0))).smoothing["status"] == "disabled"
+    assert (
+        Planner(CFG, PAPER_CREST, smoothing=False)
+        .plan(Observation(0.0, EgoState(0.0, 14.0)))
+        .smoothing["status"]
+        == "disabled"
+    )
 
 
-def _hair_solution(smoother: Smoother, ego: tuple[float, float, float], ref: JerkProfile,
-                   excess: float) -> _Solution:
+def _hair_solution(
+    smoother: Smoother, ego: tuple[float, float, float], ref: JerkProfile, excess: float
+) -> _Solution:
     """A 'solution' that accelerates over two pieces to `v_max + excess` and holds it."""
     h = smoother.h[0]
     jump = (LIM.v_max + excess - ego[1]) / (h * h)
@@ -197,7 +219,8 @@ def _hair_solution(smoother: Smoother, ego: tuple[float, float, float], ref: Jer
 
 @pytest.mark.parametrize(("excess", "served"), [(1e-7, False), (-1e-7, True)])
 def test_a_solution_a_hair_beyond_a_bound_is_refused_and_the_branch_served(
-        monkeypatch, excess, served):
+    monkeypatch, excess, served
+):
     planner = Planner(CFG, PAPER_CREST, variant="hope_only")
     obs = Observation(0.0, EgoState(0.0, 14.9, 0.0))
 
@@ -230,8 +253,7 @@ def test_an_infeasible_qp_serves_the_branch(monkeypatch):
     assert plan.status == "nominal"
     assert plan.smoothing["applied"] is False
     assert plan.smoothing["status"] in {"infeasible", "time_limit", "max_iter", "inaccurate"}
-    np.testing.assert_array_equal(plan.trajectory.p,
-                                  plan.branch.sample(output_times(CFG))[0])
+    np.testing.assert_array_equal(plan.trajectory.p, plan.branch.sample(output_times(CFG))[0])
 
 
 def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatch, capfd):
@@ -248,13 +270,15 @@ def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatc
         return lo, hi
 
     monkeypatch.setattr(Smoother, "bounds", crossed)
-    monkeypatch.setattr(planner._smoother._solver, "update",
-                        lambda **kw: pytest.fail("crossed bounds reached OSQP"))
+    monkeypatch.setattr(
+        planner._smoother._solver, "update", lambda **kw: pytest.fail("crossed bounds reached OSQP")
+    )
     plan = planner.plan(obs)
     assert plan.status == "nominal" and plan.smoothing["applied"] is False
     assert plan.smoothing["status"] == "infeasible"
-    assert re.fullmatch(r"bounds cross \(lower above upper\) in row v\[\d+\]",
-                        plan.smoothing["reason"])
+    assert re.fullmatch(
+        r"bounds cross \(lower above upper\) in row v\[\d+\]", plan.smoothing["reason"]
+    )
     assert capfd.readouterr() == ("", "")
 
 
@@ -267,10 +291,13 @@ def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
 
     monkeypatch.setattr(planner._smoother._solver, "solve", boom)
     plan = planner.plan(obs)
-    assert plan.smoothing == {"applied": False, "status": "failed", "solve_ms": 0.0,
-                              "reason": "solver error: solver exploded"}
-    np.testing.assert_array_equal(plan.trajectory.p,
-                                  plan.branch.sample(output_times(CFG))[0])
+    assert plan.smoothing == {
+        "applied": False,
+        "status": "failed",
+        "solve_ms": 0.0,
+        "reason": "solver error: solver exploded",
+    }
+    np.testing.assert_array_equal(plan.trajectory.p, plan.branch.sample(output_times(CFG))[0])
     slow = Planner(CFG.replace(qp_time_limit=1e-7), PAPER_CREST).plan(obs)
     assert slow.smoothing["applied"] is False
     assert slow.smoothing["status"] == "time_limit"
@@ -314,6 +341,7 @@ def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle
 
 # The exact polish -----------------------------------------------------------------------------
 
+
 def test_psd_solve_skips_dependent_rows_and_solves_the_others():
     rng = np.random.default_rng(3)
     G = rng.normal(size=(6, 10))
@@ -345,8 +373,13 @@ def test_psd_solve_finds_the_rank_of_full_and_deficient_sets_alike(rank):
         np.testing.assert_allclose(x, np.linalg.solve(S, rhs), rtol=1e-9)
 
 
-def _planner_problem(variant: str, t: float, ego: tuple[float, float, float],
-                     vehicles: tuple[VehicleObs, ...], hidden: float):
+def _planner_problem(
+    variant: str,
+    t: float,
+    ego: tuple[float, float, float],
+    vehicles: tuple[VehicleObs, ...],
+    hidden: float,
+):
     """The smoother `variant`'s planner uses, and its QP for the planner's branch."""
     obs = Observation(t, EgoState(*ego), vehicles, None if math.isinf(hidden) else hidden)
     planner = Planner(CFG, PAPER_CREST, variant=variant)
@@ -366,8 +399,9 @@ def _cost(sm: Smoother, q: np.ndarray, x: np.ndarray) -> float:
 
 def _stopping_problem():
     """A smoother and its QP for an ego braking towards a stopped vehicle (many active rows)."""
-    return _planner_problem("contingency", 3.0, (40.0, 11.0, -1.0),
-                            (VehicleObs("stopped", 70.0, 0.0),), 55.0)
+    return _planner_problem(
+        "contingency", 3.0, (40.0, 11.0, -1.0), (VehicleObs("stopped", 70.0, 0.0),), 55.0
+    )
 
 
 def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
@@ -375,8 +409,18 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
 
     sm, q, lo, hi = _stopping_problem()
     tight = osqp.OSQP()
-    tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
-                max_iter=200000, polishing=True)
+    tight.setup(
+        sm.P,
+        q,
+        sm.A,
+        lo,
+        hi,
+        verbose=False,
+        eps_abs=1e-10,
+        eps_rel=1e-10,
+        max_iter=200000,
+        polishing=True,
+    )
     res = tight.solve(raise_error=False)
     assert res.info.status == "solved"
     sm._deadline = math.inf  # the polish alone, without a solve's time limit
@@ -424,7 +468,7 @@ def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
     ref = sm.reference(ego, branch)
     assert ref.v.min() >= 0.0  # no overshoot below zero
     rest = np.flatnonzero(ref.v == 0.0)
-    assert rest.size and np.all(ref.v[rest[0]:] == 0.0) and np.all(ref.a[rest[0]:] == 0.0)
+    assert rest.size and np.all(ref.v[rest[0] :] == 0.0) and np.all(ref.a[rest[0] :] == 0.0)
 
 
 def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_moving():
@@ -433,8 +477,9 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
     # until it does (every speed row broken: the QP was then inaccurate, the branch served).
     ego = (63.417, 7.127, -5.0)
     obs = Observation(6.0, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),), 78.417)
-    branch = Planner(CFG, PAPER_CREST, variant="contingency", smoothing=False).plan(
-        obs, 78.417).branch
+    branch = (
+        Planner(CFG, PAPER_CREST, variant="contingency", smoothing=False).plan(obs, 78.417).branch
+    )
     sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
     _, v_b, a_b = branch.sample(sm.t, joints="right")
     assert v_b[8:13].max() <= 1e-9 and v_b[-1] > 0.5  # at rest, then pulling away
@@ -457,22 +502,31 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
     from planner import Trajectory
 
     t = np.array([0.0, 0.02, 0.04])
-    traj = Trajectory.from_samples(0.02, t, np.zeros(3), np.array([1.0, -4e-16, -1e-3]),
-                                   np.zeros(3))
+    traj = Trajectory.from_samples(
+        0.02, t, np.zeros(3), np.array([1.0, -4e-16, -1e-3]), np.zeros(3)
+    )
     assert traj.v[1] == 0.0
     assert traj.v[2] == -1e-3  # a real negative speed is not hidden
 
 
-@pytest.mark.parametrize(("variant", "t", "ego", "vehicles", "hidden"), [
-    # Crest-free, reaching v_max: steps of rounding size were blocked, again and again, by
-    # rows met to rounding.
-    pytest.param("hope_only", 0.6, (7.57, 14.06, 0.2), (), math.inf, id="rounding-size-steps"),
-    # Crest-hidden, braking to a stop behind the stopped vehicle: releasing every
-    # wrong-signed row at once was undone at once, by a step of length zero.
-    pytest.param("contingency", 6.6, (66.68494622615832, 4.6182244583630965, -4.489843110993825),
-                 (VehicleObs("stopped", 70.0, 0.0),), 81.68494622615832,
-                 id="one-wrong-row-at-a-time"),
-])
+@pytest.mark.parametrize(
+    ("variant", "t", "ego", "vehicles", "hidden"),
+    [
+        # Crest-free, reaching v_max: steps of rounding size were blocked, again and again, by
+        # rows met to rounding.
+        pytest.param("hope_only", 0.6, (7.57, 14.06, 0.2), (), math.inf, id="rounding-size-steps"),
+        # Crest-hidden, braking to a stop behind the stopped vehicle: releasing every
+        # wrong-signed row at once was undone at once, by a step of length zero.
+        pytest.param(
+            "contingency",
+            6.6,
+            (66.68494622615832, 4.6182244583630965, -4.489843110993825),
+            (VehicleObs("stopped", 70.0, 0.0),),
+            81.68494622615832,
+            id="one-wrong-row-at-a-time",
+        ),
+    ],
+)
 def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, vehicles, hidden):
     """States of the paper's closed loops where the polish, from OSQP's first-stage iterate,
     once ran out of rounds."""
@@ -480,13 +534,33 @@ def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, vehi
 
     sm, q, lo, hi = _planner_problem(variant, t, ego, vehicles, hidden)
     tight = osqp.OSQP()
-    tight.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-10, eps_rel=1e-10,
-                max_iter=200000, polishing=True)
+    tight.setup(
+        sm.P,
+        q,
+        sm.A,
+        lo,
+        hi,
+        verbose=False,
+        eps_abs=1e-10,
+        eps_rel=1e-10,
+        max_iter=200000,
+        polishing=True,
+    )
     best = tight.solve(raise_error=False)
     assert best.info.status in ("solved", "solved inaccurate")
     loose = osqp.OSQP()  # what the first stage of a solve hands the polish
-    loose.setup(sm.P, q, sm.A, lo, hi, verbose=False, eps_abs=1e-3, eps_rel=1e-3,
-                max_iter=100, polishing=False)
+    loose.setup(
+        sm.P,
+        q,
+        sm.A,
+        lo,
+        hi,
+        verbose=False,
+        eps_abs=1e-3,
+        eps_rel=1e-3,
+        max_iter=100,
+        polishing=False,
+    )
     res = loose.solve(raise_error=False)
     sm._deadline = math.inf
     x, certified = sm._polish(q, lo, hi, np.array(res.x), np.array(res.y))

@@ -30,16 +30,16 @@ def covered(tracker: HiddenTracker, x: float) -> bool:
     return any(iv.lo - TOL <= x <= iv.hi + TOL for iv in tracker.intervals)
 
 
-def contains(tracker: HiddenTracker, vid: str, x: float, v: float,
-             late: tuple[float, float] = (0.0, 0.0)) -> bool:
+def contains(
+    tracker: HiddenTracker, vid: str, x: float, v: float, late: tuple[float, float] = (0.0, 0.0)
+) -> bool:
     """`vid` at `(x, v)` lies in the belief: in the untracked set, or in its own reachable set
     (`late`: how far behind `p_min`, `v_min` a stamp error may put it)."""
     if covered(tracker, x):
         return True
     for b in tracker.belief().tracked:
         if b.id == vid:
-            return (b.p_min - late[0] - TOL <= x <= b.p_max + TOL
-                    and v >= b.v_min - late[1] - 1e-9)
+            return b.p_min - late[0] - TOL <= x <= b.p_max + TOL and v >= b.v_min - late[1] - 1e-9
     return False
 
 
@@ -59,8 +59,11 @@ def worlds(draw, table: bool = False, jitter: bool = False):
     """Limits, steps of (dt, visible window), vehicles with their accelerations per step
     (braking, accelerating, stopping, within the limits), entries and late arrivals; views
     that drop and rise (arbitrary windows, or a non-monotone table view from a moving ego)."""
-    env = Limits(v_max=draw(st.floats(1.0, 25.0)), a_min=draw(st.floats(-10.0, -0.5)),
-                 a_max=draw(st.floats(0.5, 5.0)))
+    env = Limits(
+        v_max=draw(st.floats(1.0, 25.0)),
+        a_min=draw(st.floats(-10.0, -0.5)),
+        a_max=draw(st.floats(0.5, 5.0)),
+    )
     n = draw(st.integers(1, 25))
     dts = [0.0] + [draw(st.floats(0.01, 1.0)) for _ in range(n)]
     if table:
@@ -81,10 +84,16 @@ def worlds(draw, table: bool = False, jitter: bool = False):
     arrivals = []
     if entries and n:
         for _ in range(draw(st.integers(0, 3))):
-            arrivals.append((draw(st.integers(0, len(entries) - 1)), draw(st.integers(1, n)),
-                             draw(st.floats(0.0, 1.0))))
-    accel = st.one_of(st.just(env.a_min), st.just(env.a_max), st.just(0.0),
-                      st.floats(env.a_min, env.a_max))
+            arrivals.append(
+                (
+                    draw(st.integers(0, len(entries) - 1)),
+                    draw(st.integers(1, n)),
+                    draw(st.floats(0.0, 1.0)),
+                )
+            )
+    accel = st.one_of(
+        st.just(env.a_min), st.just(env.a_max), st.just(0.0), st.floats(env.a_min, env.a_max)
+    )
     accels = [[draw(accel) for _ in dts] for _ in range(len(starts) + len(arrivals))]
     stamps = [draw(st.floats(-TIME_SLACK, TIME_SLACK)) if jitter else 0.0 for _ in dts]
     return env, dts, windows, starts, entries, arrivals, accels, stamps
@@ -102,22 +111,31 @@ def replay(env, dts, windows, starts, entries, arrivals, accels, stamps) -> None
                 state[i] = step(*s, accels[i][k], dt, env.v_max)
         for j, (e, when, frac) in enumerate(arrivals):
             if when == k:  # appears at the entry `frac` of the way into this step
-                state[len(starts) + j] = step(entries[e], 0.0, accels[len(starts) + j][k],
-                                              dt * (1 - frac), env.v_max)
+                state[len(starts) + j] = step(
+                    entries[e], 0.0, accels[len(starts) + j][k], dt * (1 - frac), env.v_max
+                )
         # The visible region is [p, fov_end(p)] (visibility.py), both ends seen.
-        seen = [(f"v{i}", s[0], s[1]) for i, s in enumerate(state)
-                if s is not None and lo <= s[0] <= hi]
+        seen = [
+            (f"v{i}", s[0], s[1]) for i, s in enumerate(state) if s is not None and lo <= s[0] <= hi
+        ]
         belief = tracker.update(t + stamps[k], (lo, hi), seen)
         assert belief.warnings == (), belief.warnings  # every vehicle obeys the limits
-        late = (2.0 * TIME_SLACK * env.v_max, -2.0 * TIME_SLACK * env.a_min) if any(stamps) \
+        late = (
+            (2.0 * TIME_SLACK * env.v_max, -2.0 * TIME_SLACK * env.a_min)
+            if any(stamps)
             else (0.0, 0.0)
+        )
         for i, s in enumerate(state):
             if s is not None and not lo <= s[0] <= hi:
-                assert contains(tracker, f"v{i}", *s, late), \
+                assert contains(tracker, f"v{i}", *s, late), (
                     f"lost v{i} at {s} (step {k}): {tracker.to_dict()}"
+                )
         for iv in tracker.intervals:  # the visible region is cut out, but for the slack
-            assert not (lo < iv.lo < hi - POSITION_SLACK or lo < iv.hi < hi - POSITION_SLACK
-                    or iv.lo <= lo < hi - POSITION_SLACK <= iv.hi), (iv, lo, hi)
+            assert not (
+                lo < iv.lo < hi - POSITION_SLACK
+                or lo < iv.hi < hi - POSITION_SLACK
+                or iv.lo <= lo < hi - POSITION_SLACK <= iv.hi
+            ), (iv, lo, hi)
         assert tracker.lower == min((iv.lo for iv in tracker.intervals), default=INF)
         assert belief.nearest <= tracker.lower
 
@@ -290,8 +308,10 @@ def test_bounded_hidden_interval_grows_forward_by_v_max_dt() -> None:
 def test_visible_part_of_a_hidden_interval_is_cut_out_keeping_its_ends() -> None:
     tracker = HiddenTracker(Limits(v_max=5.0), [(10.0, 40.0)], t=0.0)
     tracker.update(0.0, (20.0, 30.0))
-    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == \
-        [(10.0, 20.0), (30.0 - POSITION_SLACK, 40.0)]
+    assert [(iv.lo, iv.hi) for iv in tracker.intervals] == [
+        (10.0, 20.0),
+        (30.0 - POSITION_SLACK, 40.0),
+    ]
 
 
 def test_entry_feeds_the_hidden_set_while_occluded_only() -> None:
@@ -305,8 +325,10 @@ def test_entry_feeds_the_hidden_set_while_occluded_only() -> None:
 
 def test_single_lane_lower_bound_is_the_running_max_of_fov_end() -> None:
     """The paper's h(t) = max(h(t-), fov_end(p_ego(t))), also for a view that shrinks."""
-    for vis in (CrestVisibility(),
-                TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 70.0), (60.0, 65.0)))):
+    for vis in (
+        CrestVisibility(),
+        TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 70.0), (60.0, 65.0))),
+    ):
         ps = np.linspace(0.0, 80.0, 41)
         tracker = HiddenTracker(ENV, [(0.0, INF)], t=0.0)
         h = -INF

@@ -26,10 +26,12 @@ def paper_planner() -> Planner:
     """The paper's planner (its crest, no standstill gap), without smoothing."""
     return Planner(PlannerConfig.paper(), PAPER_CREST, smoothing=False)
 
+
 def test_root_acceleration_outside_the_limits_leaves_only_braking():
     cfg = PlannerConfig.paper()
     plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
-        Observation(0.0, EgoState(0.0, 10.0, -6.0)))
+        Observation(0.0, EgoState(0.0, 10.0, -6.0))
+    )
     assert plan.status == "nominal"
     assert plan.levels[0]["kept"] == 1  # the brake action alone
     assert plan.trajectory.a[1] == pytest.approx(cfg.ego_limits.a_min)
@@ -55,7 +57,8 @@ def test_every_kept_node_includes_a_brake_action_candidate():
 def test_plan_trajectory_has_a_sample_at_the_next_planning_instant():
     cfg = PlannerConfig.paper()
     plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
-        Observation(3.0, EgoState(10.0, 12.0, 0.5)))
+        Observation(3.0, EgoState(10.0, 12.0, 0.5))
+    )
     t = plan.trajectory.t
     assert np.any(np.isclose(t, 3.0 + cfg.t_p, atol=1e-12))
     assert t[0] == 3.0 and t[-1] == pytest.approx(3.0 + cfg.horizon)
@@ -69,19 +72,30 @@ def test_no_branch_means_fallback_braking_from_the_current_state():
     plan = paper_planner().plan(obs)
     assert plan.status == "fallback"
     assert plan.reason
-    assert np.allclose(plan.trajectory.a[: 10], -5.0)
+    assert np.allclose(plan.trajectory.a[:10], -5.0)
 
 
 def test_followers_and_vehicles_in_other_lanes_change_nothing_in_the_plan():
     ego = EgoState(10.0, 12.0, 0.0, lane=1, length=4.5)
     lead = VehicleObs("lead", 40.0, 8.0, lane="1")  # lanes compare as text
     alone = Observation(0.0, ego, (lead,), fov_end=60.0)
-    busy = Observation(0.0, ego, (lead, VehicleObs("follower", 2.0, 14.0, lane=1),
-                                  VehicleObs("beside", 20.0, 3.0, lane=2),
-                                  VehicleObs("no-lane-behind", 4.0, 9.0)), fov_end=60.0)
+    busy = Observation(
+        0.0,
+        ego,
+        (
+            lead,
+            VehicleObs("follower", 2.0, 14.0, lane=1),
+            VehicleObs("beside", 20.0, 3.0, lane=2),
+            VehicleObs("no-lane-behind", 4.0, 9.0),
+        ),
+        fov_end=60.0,
+    )
     assert busy.ahead == (lead,)
     assert [(i.id, i.reason) for i in busy.ignored] == [
-        ("follower", "behind"), ("beside", "other lane"), ("no-lane-behind", "behind")]
+        ("follower", "behind"),
+        ("beside", "other lane"),
+        ("no-lane-behind", "behind"),
+    ]
     want, got = paper_planner().plan(alone), paper_planner().plan(busy)
     for k in ("p", "v", "a"):
         np.testing.assert_array_equal(getattr(got.trajectory, k), getattr(want.trajectory, k))
@@ -135,13 +149,16 @@ def test_branch_samples_left_or_right_limits_at_a_joint():
     acceleration from the left and a_min from the right, also a rounding error away."""
     cfg = PlannerConfig.paper()
     plan = Planner(cfg, PAPER_CREST, smoothing=False).plan(
-        Observation(0.0, EgoState(0.0, 10.0, 0.0)))
+        Observation(0.0, EgoState(0.0, 10.0, 0.0))
+    )
     branch = plan.branch
     seg0 = branch.segments[0]
     first_end_a = seg0.end_state()[2][0]
     assert abs(first_end_a - cfg.ego_limits.a_min) > 1.0  # the two sides differ
-    brake = type(seg0)(*(np.array([x]) for x in (1.0, 9.0, cfg.ego_limits.a_min, 0.0, 0.0,
-                                                  1.0)), T=branch.segments[1].T)
+    brake = type(seg0)(
+        *(np.array([x]) for x in (1.0, 9.0, cfg.ego_limits.a_min, 0.0, 0.0, 1.0)),
+        T=branch.segments[1].T,
+    )
     branch.segments[1] = brake
     t = np.array([cfg.t_p, cfg.t_p + 1e-12, cfg.t_p - 1e-12])
     _, _, a_left = branch.sample(t)
@@ -184,9 +201,17 @@ def _prune_by_hand(v_end: list[float], cost: list[float], bins: int) -> list[int
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
-@given(st.lists(st.tuples(st.sampled_from([0.0, 3.0, 7.5, 7.5000001, 20.0]),
-                          st.sampled_from([0.0, 1.0, 1.0, 2.5, 1e6])), min_size=0, max_size=40),
-       st.integers(1, 8))
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([0.0, 3.0, 7.5, 7.5000001, 20.0]),
+            st.sampled_from([0.0, 1.0, 1.0, 2.5, 1e6]),
+        ),
+        min_size=0,
+        max_size=40,
+    ),
+    st.integers(1, 8),
+)
 def test_prune_keeps_the_first_cheapest_candidate_of_each_bin(cands, bins) -> None:
     v = np.array([c[0] for c in cands])
     cost = np.array([c[1] for c in cands])

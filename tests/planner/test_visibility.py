@@ -59,8 +59,7 @@ def test_the_papers_crest_is_the_paper_s_numbers() -> None:
 
 
 def test_range_visibility_adds_its_range() -> None:
-    np.testing.assert_allclose(RangeVisibility(30.0).fov_end(np.array([0.0, 12.5])),
-                               [30.0, 42.5])
+    np.testing.assert_allclose(RangeVisibility(30.0).fov_end(np.array([0.0, 12.5])), [30.0, 42.5])
 
 
 def test_table_interpolates_linearly_and_holds_its_ends() -> None:
@@ -117,8 +116,11 @@ def test_visibility_from_dict_names_the_offending_field(data: object, field: str
 
 @pytest.mark.parametrize(
     "vis",
-    [CrestVisibility(45.0, 12.0, 80.0), RangeVisibility(22.0),
-     TableVisibility(((0.0, 10.0), (5.0, 30.0)))],
+    [
+        CrestVisibility(45.0, 12.0, 80.0),
+        RangeVisibility(22.0),
+        TableVisibility(((0.0, 10.0), (5.0, 30.0))),
+    ],
 )
 def test_visibility_round_trips_through_its_dict(vis) -> None:
     back = visibility_from_dict(vis.to_dict())
@@ -127,14 +129,17 @@ def test_visibility_round_trips_through_its_dict(vis) -> None:
     np.testing.assert_array_equal(back.fov_end(p), vis.fov_end(p))
 
 
-@pytest.mark.parametrize(("vis", "monotone"), [
-    (CrestVisibility(), True),
-    (CrestVisibility(r_max=15.0, r_crest=15.0), True),
-    (RangeVisibility(30.0), True),
-    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 60.0))), True),
-    (TableVisibility(((0.0, 40.0), (30.0, 80.0), (50.0, 60.0))), False),
-    (TableVisibility(((0.0, 40.0),)), True),
-])
+@pytest.mark.parametrize(
+    ("vis", "monotone"),
+    [
+        (CrestVisibility(), True),
+        (CrestVisibility(r_max=15.0, r_crest=15.0), True),
+        (RangeVisibility(30.0), True),
+        (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 60.0))), True),
+        (TableVisibility(((0.0, 40.0), (30.0, 80.0), (50.0, 60.0))), False),
+        (TableVisibility(((0.0, 40.0),)), True),
+    ],
+)
 def test_monotone_says_whether_the_view_can_shrink_ahead(vis, monotone) -> None:
     """`monotone` lets the tree take the view from a stretch's end as its farthest: it must
     hold wherever it is claimed (checked densely) and be denied where the view shrinks."""
@@ -143,18 +148,20 @@ def test_monotone_says_whether_the_view_can_shrink_ahead(vis, monotone) -> None:
     assert bool(np.all(np.diff(vis.fov_end(p)) >= 0.0)) is monotone
 
 
-@pytest.mark.parametrize(("vis", "narrowing"), [
-    (CrestVisibility(), True),
-    (CrestVisibility(r_max=15.0, r_crest=15.0), True),
-    (CrestVisibility(r_max=60.0, r_crest=5.0, p_crest=-20.0), True),
-    (RangeVisibility(30.0), True),
-    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.0))), True),  # a slope of 1
-    (TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0))), True),  # shrinks, slope ≤ 1
-    (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.5))), False),
-    (TableVisibility(((0.0, 40.0),)), True),
-])
-def test_range_nonincreasing_says_whether_the_view_can_reach_farther_ahead(vis,
-                                                                          narrowing) -> None:
+@pytest.mark.parametrize(
+    ("vis", "narrowing"),
+    [
+        (CrestVisibility(), True),
+        (CrestVisibility(r_max=15.0, r_crest=15.0), True),
+        (CrestVisibility(r_max=60.0, r_crest=5.0, p_crest=-20.0), True),
+        (RangeVisibility(30.0), True),
+        (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.0))), True),  # a slope of 1
+        (TableVisibility(((0.0, 50.0), (20.0, 40.0), (40.0, 60.0))), True),  # shrinks, slope ≤ 1
+        (TableVisibility(((0.0, 40.0), (30.0, 45.0), (50.0, 65.5))), False),
+        (TableVisibility(((0.0, 40.0),)), True),
+    ],
+)
+def test_range_nonincreasing_says_whether_the_view_can_reach_farther_ahead(vis, narrowing) -> None:
     """`range_nonincreasing` lets the tree take a stretch's end as where the view leaves the
     least room ahead: `fov_end(p) - p` must never grow wherever it is claimed (checked
     densely, to rounding) and must grow somewhere where it is denied."""

@@ -26,8 +26,11 @@ class Endpoints:
 def service() -> Iterator[Endpoints]:
     url = os.environ.get("HOPEPLAN_URL")
     if url:
-        yield Endpoints(url.rstrip("/"), os.environ.get("HOPEPLAN_ZENOH", ""),
-                        os.environ.get("HOPEPLAN_ZENOH_PREFIX", "hopeplan"))
+        yield Endpoints(
+            url.rstrip("/"),
+            os.environ.get("HOPEPLAN_ZENOH", ""),
+            os.environ.get("HOPEPLAN_ZENOH_PREFIX", "hopeplan"),
+        )
         return
     with start_service() as svc:
         yield Endpoints(svc.url, svc.zenoh, svc.prefix)

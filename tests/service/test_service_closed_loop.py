@@ -51,8 +51,7 @@ def assert_same_run(got: dict[str, Any], want: dict[str, Any]) -> None:
     assert kinematic_error(got) <= KINEMATIC_TOL
     assert [c["status"] for c in got["cycles"]] == [c["status"] for c in want["cycles"]]
     assert [c["t"] for c in got["cycles"]] == [c["t"] for c in want["cycles"]]
-    assert [c["hidden_lower"] for c in got["cycles"]] == \
-        [c["hidden_lower"] for c in want["cycles"]]
+    assert [c["hidden_lower"] for c in got["cycles"]] == [c["hidden_lower"] for c in want["cycles"]]
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_allclose(got["ego"][k], want["ego"][k], rtol=0, atol=1e-9)
     for key in ("collision", "interventions", "fallbacks"):
@@ -84,8 +83,11 @@ def test_safety_properties_hold_over_the_transports(service, transport):
 
     def run(name: str, planner: str) -> dict[str, Any]:
         def make() -> Any:
-            return RestTransport(service.url) if transport == "rest" else \
-                ZenohTransport(service.zenoh, service.prefix)
+            return (
+                RestTransport(service.url)
+                if transport == "rest"
+                else ZenohTransport(service.zenoh, service.prefix)
+            )
 
         return run_over(make, name, planner)["summary"]
 

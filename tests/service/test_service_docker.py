@@ -24,8 +24,12 @@ def hadolint() -> str:
 
 
 def test_dockerfile_passes_hadolint():
-    r = subprocess.run([hadolint(), "--failure-threshold", "info", str(DOCKERFILE)],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [hadolint(), "--failure-threshold", "info", str(DOCKERFILE)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -42,7 +46,7 @@ def test_image_is_multi_stage_non_root_with_a_health_check():
     text = DOCKERFILE.read_text()
     stages = re.findall(r"^FROM\s+\S+\s+AS\s+(\S+)", text, re.M | re.I)
     assert stages[-1] == "runtime" and "build" in stages and "test" in stages
-    runtime = text[text.rindex("AS runtime"):]
+    runtime = text[text.rindex("AS runtime") :]
     user = re.findall(r"^USER\s+(\S+)", runtime, re.M)
     assert user and user[-1].split(":")[0] not in ("root", "0")
     assert re.search(r"^HEALTHCHECK .*", runtime, re.M)
@@ -52,9 +56,8 @@ def test_image_is_multi_stage_non_root_with_a_health_check():
 
 def test_local_command_is_the_image_command_with_loopback_ports():
     cmd = service_command("127.0.0.1", 8123, "tcp/127.0.0.1:7999")
-    tail = cmd[cmd.index("--host"):]
-    assert tail == ["--host", "127.0.0.1", "--port", "8123", "--zenoh-listen",
-                    "tcp/127.0.0.1:7999"]
+    tail = cmd[cmd.index("--host") :]
+    assert tail == ["--host", "127.0.0.1", "--port", "8123", "--zenoh-listen", "tcp/127.0.0.1:7999"]
 
 
 def test_compose_runs_the_service_tests_against_the_service():

@@ -25,16 +25,18 @@ CREST = CREST_MODEL.to_dict()
 @pytest.fixture(scope="module")
 def strict() -> Iterator[RunningService]:
     """A service with a 1 ms planning deadline, 3 sessions at most, living 1.5 s unused."""
-    with start_service(["--deadline-ms", "1", "--max-sessions", "3", "--session-ttl", "1.5"]
-                       ) as svc:
+    with start_service(
+        ["--deadline-ms", "1", "--max-sessions", "3", "--session-ttl", "1.5"]
+    ) as svc:
         yield svc
 
 
 def braking_reference(obs: dict[str, Any]) -> dict[str, Any]:
     """The planner's own fallback for the same state: a stopped car right ahead of the ego."""
     ego = obs["ego"]
-    wall = Observation(obs["t"], EgoState(**ego), (VehicleObs("wall", ego["p"] + 1.0, 0.0),),
-                       ego["p"] + 50.0)
+    wall = Observation(
+        obs["t"], EgoState(**ego), (VehicleObs("wall", ego["p"] + 1.0, 0.0),), ego["p"] + 50.0
+    )
     plan = Planner(PlannerConfig(), CREST_MODEL, smoothing=False).plan(wall)
     assert plan.status == "fallback"
     return plan.to_dict()
@@ -50,8 +52,7 @@ def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
     assert got["hidden"] == {"lower": 50.0, "tracked": []}
     want = braking_reference(obs)
     for k in ("t", "p", "v", "a", "j"):
-        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0,
-                                   atol=1e-9)
+        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0, atol=1e-9)
     assert got["trajectory"]["a"][0] == -5.0 and got["trajectory"]["v"][-1] == 0.0
 
 
@@ -72,8 +73,7 @@ def test_late_session_plan_still_updates_the_tracker(strict):
 
 def test_late_zenoh_plan_is_braking_too(strict):
     with ZenohClient(strict.zenoh) as z:
-        got = z.plan({"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 40.0},
-                     smoothing=False)
+        got = z.plan({"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 40.0}, smoothing=False)
     assert got["status"] == "fallback" and "deadline" in got["reason"]
 
 
@@ -81,14 +81,17 @@ def test_a_lock_step_session_has_no_deadline_whatever_the_services(strict):
     """Under --deadline-ms 1 every plan with the service's deadline is late; a session created
     with deadline_ms null (a co-simulation that waits for the plan) gets only nominal plans,
     over REST and Zenoh, and so does a stateless plan that asks for none."""
-    obs = [{"t": 0.2 * k, "ego": {"p": 2.8 * k, "v": 14.0}, "fov_end": 2.8 * k + 50.0}
-           for k in range(5)]
+    obs = [
+        {"t": 0.2 * k, "ego": {"p": 2.8 * k, "v": 14.0}, "fov_end": 2.8 * k + 50.0}
+        for k in range(5)
+    ]
     with RestClient(strict.url) as client, ZenohClient(strict.zenoh) as z:
         doc = client.create_session(smoothing=True, deadline_ms=None)
         assert doc["deadline_ms"] is None and client.session(doc["id"])["deadline_ms"] is None
         try:
-            assert [client.session_plan(doc["id"], o)["status"] for o in obs] == \
-                ["nominal"] * len(obs)
+            assert [client.session_plan(doc["id"], o)["status"] for o in obs] == ["nominal"] * len(
+                obs
+            )
         finally:
             client.delete_session(doc["id"])
         z.create_session("lock-step", smoothing=True, deadline_ms=None)
@@ -111,8 +114,9 @@ def test_session_limit_and_time_to_live(strict):
     against a clock of the test's own (tests/service/test_service_units.py)."""
     with RestClient(strict.url) as client:
         ids = [client.create_session(smoothing=False)["id"] for _ in range(3)]
-        r = httpx.post(f"{strict.url}/v1/sessions", content=b"{}",
-                       headers={"content-type": "application/json"})
+        r = httpx.post(
+            f"{strict.url}/v1/sessions", content=b"{}", headers={"content-type": "application/json"}
+        )
         assert r.status_code == 503
         assert r.json()["field"] == "sessions"
         client.session_plan(ids[0], {"t": 0.0, "ego": {"p": 0.0, "v": 1.0}, "fov_end": 40.0})
@@ -135,14 +139,20 @@ def test_sigterm_stops_everything_cleanly_even_under_load():
             answered = threading.Semaphore(0)
 
             def hammer() -> None:  # plans in flight while the signal arrives
-                obs = json.dumps({"observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0},
-                                                  "fov_end": 50.0},
-                                  "config": {"levels": 8, "bins": 64, "samples": 256}})
+                obs = json.dumps(
+                    {
+                        "observation": {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}, "fov_end": 50.0},
+                        "config": {"levels": 8, "bins": 64, "samples": 256},
+                    }
+                )
                 with httpx.Client(timeout=10.0) as http:
                     for _ in range(20):
                         try:
-                            http.post(f"{svc.url}/v1/plan", content=obs,
-                                      headers={"content-type": "application/json"})
+                            http.post(
+                                f"{svc.url}/v1/plan",
+                                content=obs,
+                                headers={"content-type": "application/json"},
+                            )
                         except httpx.HTTPError:
                             return
                         answered.release()

@@ -19,8 +19,12 @@ from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSessi
 from planner.tracker import POSITION_SLACK
 from planner.visibility import PAPER_CREST
 
-OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
-                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+OBS: dict[str, Any] = {
+    "t": 1.2,
+    "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+    "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}],
+    "fov_end": 50.0,
+}
 JSON_HEADERS = {"content-type": "application/json"}
 CREST = PAPER_CREST.to_dict()
 
@@ -37,9 +41,12 @@ def post(http: httpx.Client, path: str, body: Any) -> httpx.Response:
 
 
 def observation(doc: dict[str, Any]) -> Observation:
-    return Observation(doc["t"], EgoState(**doc["ego"]),
-                       tuple(VehicleObs(**v) for v in doc.get("vehicles", [])),
-                       doc.get("fov_end"))
+    return Observation(
+        doc["t"],
+        EgoState(**doc["ego"]),
+        tuple(VehicleObs(**v) for v in doc.get("vehicles", [])),
+        doc.get("fov_end"),
+    )
 
 
 def assert_error(r: httpx.Response, status: int, field: str) -> dict[str, Any]:
@@ -70,15 +77,28 @@ def test_defaults_are_the_planner_defaults(http):
 def test_api_is_documented(http):
     assert http.get("/docs").status_code == 200
     spec = http.get("/openapi.json").json()
-    for path in ("/healthz", "/v1/defaults", "/v1/plan", "/v1/sessions", "/v1/sessions/{id}",
-                 "/v1/sessions/{id}/plan"):
+    for path in (
+        "/healthz",
+        "/v1/defaults",
+        "/v1/plan",
+        "/v1/sessions",
+        "/v1/sessions/{id}",
+        "/v1/sessions/{id}/plan",
+    ):
         assert path in spec["paths"], path
     assert spec["paths"]["/v1/plan"]["post"]["responses"]["422"]
     body = spec["paths"]["/v1/plan"]["post"]["requestBody"]["content"]["application/json"]
     assert body["schema"] == {"$ref": "#/components/schemas/PlanRequest"}
     schemas = spec["components"]["schemas"]
-    for name in ("PlanRequest", "SessionCreate", "ObservationIn", "ConfigIn", "CrestIn",
-                 "PlanOut", "ErrorOut"):
+    for name in (
+        "PlanRequest",
+        "SessionCreate",
+        "ObservationIn",
+        "ConfigIn",
+        "CrestIn",
+        "PlanOut",
+        "ErrorOut",
+    ):
         assert name in schemas, name
     assert "observation" in schemas["PlanRequest"]["required"]
     refs = json.dumps(spec)
@@ -90,8 +110,17 @@ def test_api_is_documented(http):
 
 
 def test_plan_equals_the_in_process_plan(http):
-    r = post(http, "/v1/plan", {"planner": "contingency", "config": {}, "observation": OBS,
-                                "hidden_lower": None, "smoothing": False})
+    r = post(
+        http,
+        "/v1/plan",
+        {
+            "planner": "contingency",
+            "config": {},
+            "observation": OBS,
+            "hidden_lower": None,
+            "smoothing": False,
+        },
+    )
     assert r.status_code == 200
     assert r.headers["content-type"] == "application/json"
     got = r.json()
@@ -99,11 +128,11 @@ def test_plan_equals_the_in_process_plan(http):
     assert got["status"] == want["status"] == "nominal"
     assert got["t0"] == 1.2
     assert got["hidden"] == {"lower": 50.0, "tracked": []}
-    assert [lv["candidates"] for lv in got["stats"]["levels"]] == \
-        [lv["candidates"] for lv in want["stats"]["levels"]]
+    assert [lv["candidates"] for lv in got["stats"]["levels"]] == [
+        lv["candidates"] for lv in want["stats"]["levels"]
+    ]
     for k in ("t", "p", "v", "a", "j"):
-        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0,
-                                   atol=1e-9)
+        np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0, atol=1e-9)
 
 
 def test_plan_trajectory_covers_the_horizon_from_t0(http):
@@ -117,33 +146,47 @@ def test_plan_trajectory_covers_the_horizon_from_t0(http):
 
 
 def test_plan_uses_the_given_hidden_lower(http):
-    got = post(http, "/v1/plan", {"observation": OBS, "hidden_lower": 44.0,
-                                  "smoothing": False}).json()
+    got = post(
+        http, "/v1/plan", {"observation": OBS, "hidden_lower": 44.0, "smoothing": False}
+    ).json()
     assert got["hidden"] == {"lower": 44.0, "tracked": []}
 
 
 def test_plan_without_a_visibility_model_needs_the_views_end_and_invents_no_crest(http):
     obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}}
-    assert_error(post(http, "/v1/plan", {"observation": obs, "smoothing": False}), 422,
-                 "observation.fov_end")
-    got = post(http, "/v1/plan", {"observation": {**obs, "fov_end": 40.0},
-                                  "smoothing": False}).json()
+    assert_error(
+        post(http, "/v1/plan", {"observation": obs, "smoothing": False}), 422, "observation.fov_end"
+    )
+    got = post(
+        http, "/v1/plan", {"observation": {**obs, "fov_end": 40.0}, "smoothing": False}
+    ).json()
     assert got["visibility"] == {"kind": "observed", "r": 40.0, "fov_end": 40.0}
     assert got["hidden"] == {"lower": 40.0, "tracked": []}
-    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
-                                  "visibility": {"kind": "range", "r": 30}}).json()
+    got = post(
+        http,
+        "/v1/plan",
+        {"observation": obs, "smoothing": False, "visibility": {"kind": "range", "r": 30}},
+    ).json()
     assert got["hidden"] == {"lower": 30.0, "tracked": []}
     assert got["visibility"] == {"kind": "range", "r": 30.0, "fov_end": 30.0}
-    got = post(http, "/v1/plan", {"observation": obs, "smoothing": False,
-                                  "visibility": {"kind": "crest"}}).json()
+    got = post(
+        http, "/v1/plan", {"observation": obs, "smoothing": False, "visibility": {"kind": "crest"}}
+    ).json()
     assert got["hidden"] == {"lower": 50.0, "tracked": []}  # min(0 + r_max, p_crest)
-    assert_error(post(http, "/v1/plan", {"observation": obs, "visibility": {"r": 30}}), 422,
-                 "visibility.kind")
+    assert_error(
+        post(http, "/v1/plan", {"observation": obs, "visibility": {"r": 30}}),
+        422,
+        "visibility.kind",
+    )
 
 
 def test_plan_with_no_surviving_branch_falls_back_to_braking(http):
-    obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0},
-           "vehicles": [{"id": "wall", "p": 5.0, "v": 0.0}], "fov_end": 50.0}
+    obs = {
+        "t": 0.0,
+        "ego": {"p": 0.0, "v": 14.0},
+        "vehicles": [{"id": "wall", "p": 5.0, "v": 0.0}],
+        "fov_end": 50.0,
+    }
     got = post(http, "/v1/plan", {"observation": obs, "smoothing": False}).json()
     assert got["status"] == "fallback"
     assert got["reason"]
@@ -209,13 +252,17 @@ BAD_PLANS = [
     ("config.levels", 100, "config.levels"),
     ("config", {"levels": 8, "bins": 64, "samples": 512}, "config.samples"),
     ("config", {"horizon": 30.0, "t_p": 0.01, "dt_out": 0.001}, "config.dt_out"),
-    ("observation.vehicles", [{"id": f"v{i}", "p": 60.0 + i, "v": 1.0} for i in range(65)],
-     "observation.vehicles"),
+    (
+        "observation.vehicles",
+        [{"id": f"v{i}", "p": 60.0 + i, "v": 1.0} for i in range(65)],
+        "observation.vehicles",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "field"), BAD_PLANS,
-                         ids=[f"{p}={v!r}"[:60] for p, v, _ in BAD_PLANS])
+@pytest.mark.parametrize(
+    ("path", "value", "field"), BAD_PLANS, ids=[f"{p}={v!r}"[:60] for p, v, _ in BAD_PLANS]
+)
 def test_bad_plan_request_is_422_naming_the_field(http, path, value, field):
     assert_error(post(http, "/v1/plan", with_(path, value)), 422, field)
 
@@ -225,24 +272,32 @@ def test_duplicate_vehicle_ids_are_422(http):
     assert_error(post(http, "/v1/plan", {"observation": obs}), 422, "observation.vehicles")
 
 
-@pytest.mark.parametrize(("raw", "field"), [
-    (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
-    (b'{"observation": {"t": 0, "ego": {"p": Infinity, "v": 1}}}', "observation.ego.p"),
-    (b'{"observation": {"t": 0, "ego": {"p": -Infinity, "v": 1}}}', "observation.ego.p"),
-    (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
-    (b'{"config": {"v_des": NaN}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
-     "config.v_des"),
-    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "hidden_lower": NaN}',
-     "hidden_lower"),
-])
+@pytest.mark.parametrize(
+    ("raw", "field"),
+    [
+        (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
+        (b'{"observation": {"t": 0, "ego": {"p": Infinity, "v": 1}}}', "observation.ego.p"),
+        (b'{"observation": {"t": 0, "ego": {"p": -Infinity, "v": 1}}}', "observation.ego.p"),
+        (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
+        (
+            b'{"config": {"v_des": NaN}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+            "config.v_des",
+        ),
+        (
+            b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "hidden_lower": NaN}',
+            "hidden_lower",
+        ),
+    ],
+)
 def test_non_finite_numbers_are_422_not_500(http, raw, field):
     body = assert_error(post(http, "/v1/plan", raw), 422, field)
     assert "finite" in body["detail"]
     assert "NaN" not in json.dumps(body) and "Infinity" not in json.dumps(body)
 
 
-@pytest.mark.parametrize("raw", [b"this is not json", b'{"observation": ', b"[1, 2]", b"",
-                                 b"null", b"\xff\xfe"])
+@pytest.mark.parametrize(
+    "raw", [b"this is not json", b'{"observation": ', b"[1, 2]", b"", b"null", b"\xff\xfe"]
+)
 def test_non_json_or_non_object_bodies_are_422(http, raw):
     r = post(http, "/v1/plan", raw)
     assert r.status_code == 422, r.text
@@ -250,8 +305,10 @@ def test_non_json_or_non_object_bodies_are_422(http, raw):
 
 
 def test_body_over_the_size_limit_is_413(http):
-    big = {"observation": OBS, "visibility": {"kind": "table",
-                                              "points": [[i, i + 10.0] for i in range(30_000)]}}
+    big = {
+        "observation": OBS,
+        "visibility": {"kind": "table", "points": [[i, i + 10.0] for i in range(30_000)]},
+    }
     raw = json.dumps(big).encode()
     assert len(raw) > 256 * 1024
     assert_error(post(http, "/v1/plan", raw), 413, "body")
@@ -265,30 +322,52 @@ def test_unknown_route_is_404_with_an_error_document(http):
 
 
 def test_a_refusal_lists_every_offending_field(http):
-    obs = {"t": 0.0, "ego": {"p": 0.0, "v": -1.0, "a": 99.0}, "fov_end": 40.0,
-           "vehicles": [{"id": "a", "p": 20.0, "v": 500.0, "colour": "red"},
-                        {"id": "b", "p": 30.0, "v": 5.0, "length": -4.0}]}
+    obs = {
+        "t": 0.0,
+        "ego": {"p": 0.0, "v": -1.0, "a": 99.0},
+        "fov_end": 40.0,
+        "vehicles": [
+            {"id": "a", "p": 20.0, "v": 500.0, "colour": "red"},
+            {"id": "b", "p": 30.0, "v": 5.0, "length": -4.0},
+        ],
+    }
     body = assert_error(post(http, "/v1/plan", {"observation": obs}), 422, "observation.ego.v")
-    assert sorted(e["field"] for e in body["errors"]) == sorted([
-        "observation.ego.v", "observation.ego.a", "observation.vehicles.0.v",
-        "observation.vehicles.0.colour", "observation.vehicles.1.length"])
+    assert sorted(e["field"] for e in body["errors"]) == sorted(
+        [
+            "observation.ego.v",
+            "observation.ego.a",
+            "observation.vehicles.0.v",
+            "observation.vehicles.0.colour",
+            "observation.vehicles.1.length",
+        ]
+    )
 
 
 def test_what_a_simulator_sends_is_taken_and_what_is_not_ahead_in_lane_is_listed(http):
     """Followers, cars beside the ego in another lane and lengths are accepted; the plan is the
     one without them, and says which it left out and why."""
-    base = {"t": 0.0, "ego": {"p": 100.0, "v": 12.0, "lane": "e_0", "length": 4.5},
-            "fov_end": 150.0, "vehicles": [{"id": "lead", "p": 130.0, "v": 10.0, "lane": "e_0",
-                                            "length": 4.5}]}
-    busy = {**base, "vehicles": [*base["vehicles"],
-                                 {"id": "follower", "p": 80.0, "v": 13.0, "lane": "e_0"},
-                                 {"id": "beside", "p": 110.0, "v": 5.0, "lane": "e_1"}]}
+    base = {
+        "t": 0.0,
+        "ego": {"p": 100.0, "v": 12.0, "lane": "e_0", "length": 4.5},
+        "fov_end": 150.0,
+        "vehicles": [{"id": "lead", "p": 130.0, "v": 10.0, "lane": "e_0", "length": 4.5}],
+    }
+    busy = {
+        **base,
+        "vehicles": [
+            *base["vehicles"],
+            {"id": "follower", "p": 80.0, "v": 13.0, "lane": "e_0"},
+            {"id": "beside", "p": 110.0, "v": 5.0, "lane": "e_1"},
+        ],
+    }
     plain = post(http, "/v1/plan", {"observation": base, "smoothing": False}).json()
     got = post(http, "/v1/plan", {"observation": busy, "smoothing": False}).json()
     assert got["status"] == plain["status"] == "nominal"
     assert got["trajectory"] == plain["trajectory"]
-    assert got["ignored"] == [{"id": "follower", "reason": "behind"},
-                              {"id": "beside", "reason": "other lane"}]
+    assert got["ignored"] == [
+        {"id": "follower", "reason": "behind"},
+        {"id": "beside", "reason": "other lane"},
+    ]
     contact = {**base, "vehicles": [{"id": "cut-in", "p": 98.0, "v": 11.0, "length": 4.5}]}
     got = post(http, "/v1/plan", {"observation": contact, "smoothing": False}).json()
     assert got["status"] == "fallback" and "cut-in" in got["reason"]
@@ -312,9 +391,16 @@ def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
 
 
 def test_session_create_is_201_with_id_and_effective_config(http):
-    r = post(http, "/v1/sessions", {"planner": "safety_filter", "config": {"v_des": 12.0},
-                                    "visibility": {"kind": "range", "r": 40},
-                                    "smoothing": False})
+    r = post(
+        http,
+        "/v1/sessions",
+        {
+            "planner": "safety_filter",
+            "config": {"v_des": 12.0},
+            "visibility": {"kind": "range", "r": 40},
+            "smoothing": False,
+        },
+    )
     assert r.status_code == 201
     doc = r.json()
     assert doc["config"] == PlannerConfig(v_des=12.0).to_dict()
@@ -338,15 +424,13 @@ def test_session_state_before_and_after_an_observation(http, session_id):
     assert r.json()["hidden"] == {"lower": edge, "tracked": []}
     info = http.get(f"/v1/sessions/{session_id}").json()
     assert info["t"] == 0.0
-    assert info["hidden"] == {"lower": edge, "intervals": [[edge, None]], "tracked": [],
-                              "t": 0.0}
+    assert info["hidden"] == {"lower": edge, "intervals": [[edge, None]], "tracked": [], "t": 0.0}
 
 
 def test_session_plans_equal_an_in_process_session(rest):
     config = {"levels": 4, "qp_time_limit": 5.0}
     sid = rest.create_session(config=config, visibility=CREST, smoothing=True)["id"]
-    local = PlanningSession(Planner(PlannerConfig.from_dict(config), PAPER_CREST,
-                                    smoothing=True))
+    local = PlanningSession(Planner(PlannerConfig.from_dict(config), PAPER_CREST, smoothing=True))
     try:
         for k in range(6):
             doc = obs_at(0.2 * k, 2.8 * k)
@@ -356,8 +440,9 @@ def test_session_plans_equal_an_in_process_session(rest):
             assert got["hidden"] == want["hidden"]
             assert got["smoothing"]["applied"] == want["smoothing"]["applied"]
             for key in ("p", "v", "a"):
-                np.testing.assert_allclose(got["trajectory"][key], want["trajectory"][key],
-                                           rtol=0, atol=1e-9)
+                np.testing.assert_allclose(
+                    got["trajectory"][key], want["trajectory"][key], rtol=0, atol=1e-9
+                )
     finally:
         rest.delete_session(sid)
 
@@ -369,9 +454,15 @@ def test_session_keeps_a_vehicle_that_left_the_view_and_says_what_did_not_fit(re
     sid = rest.create_session(smoothing=False)["id"]
     local = PlanningSession(Planner(smoothing=False))
     try:
-        docs = [{"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 80.0,
-                 "vehicles": [{"id": "lead", "p": 40.0, "v": 10.0}]},
-                {"t": 0.2, "ego": {"p": 2.0, "v": 10.0}, "fov_end": 35.0}]
+        docs = [
+            {
+                "t": 0.0,
+                "ego": {"p": 0.0, "v": 10.0},
+                "fov_end": 80.0,
+                "vehicles": [{"id": "lead", "p": 40.0, "v": 10.0}],
+            },
+            {"t": 0.2, "ego": {"p": 2.0, "v": 10.0}, "fov_end": 35.0},
+        ]
         for doc in docs:
             got = rest.session_plan(sid, doc)
             want = local.step(observation(doc)).to_dict()
@@ -381,9 +472,18 @@ def test_session_keeps_a_vehicle_that_left_the_view_and_says_what_did_not_fit(re
         assert lead["p_min"] == pytest.approx(40.0 + 10.0 * 0.2 - 4.0 * 0.04)
         assert got["hidden"]["lower"] == lead["p_min"]  # nearer than the untracked set (80 m)
         assert rest.session(sid)["hidden"]["tracked"] == got["hidden"]["tracked"]
-        fast = rest.session_plan(sid, {"t": 0.4, "ego": {"p": 4.0, "v": 10.0}, "fov_end": 90.0,
-                                       "vehicles": [{"id": "lead", "p": 44.0, "v": 10.0},
-                                                    {"id": "fast", "p": 85.0, "v": 30.0}]})
+        fast = rest.session_plan(
+            sid,
+            {
+                "t": 0.4,
+                "ego": {"p": 4.0, "v": 10.0},
+                "fov_end": 90.0,
+                "vehicles": [
+                    {"id": "lead", "p": 44.0, "v": 10.0},
+                    {"id": "fast", "p": 85.0, "v": 30.0},
+                ],
+            },
+        )
         assert [w["code"] for w in fast["warnings"]] == ["speed_above_limit"]
         assert "vehicle fast: its speed" in fast["warnings"][0]["message"]
         assert fast["hidden"]["tracked"] == []
@@ -404,12 +504,25 @@ def test_older_observation_is_409_and_changes_nothing(http, session_id):
 def test_invalid_observation_is_422_and_changes_nothing(http, session_id):
     assert post(http, f"/v1/sessions/{session_id}/plan", obs_at(1.0)).status_code == 200
     before = http.get(f"/v1/sessions/{session_id}").json()
-    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
-                      b'{"t": 2.0, "ego": {"p": NaN, "v": 1}}'), 422, "ego.p")
-    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
-                      {"t": 2.0, "ego": {"p": 0.0, "v": -4.0}}), 422, "ego.v")
-    assert_error(post(http, f"/v1/sessions/{session_id}/plan",
-                      {"t": 2.0, "ego": {"p": 0.0, "v": 4.0}, "extra": 1}), 422, "extra")
+    assert_error(
+        post(http, f"/v1/sessions/{session_id}/plan", b'{"t": 2.0, "ego": {"p": NaN, "v": 1}}'),
+        422,
+        "ego.p",
+    )
+    assert_error(
+        post(http, f"/v1/sessions/{session_id}/plan", {"t": 2.0, "ego": {"p": 0.0, "v": -4.0}}),
+        422,
+        "ego.v",
+    )
+    assert_error(
+        post(
+            http,
+            f"/v1/sessions/{session_id}/plan",
+            {"t": 2.0, "ego": {"p": 0.0, "v": 4.0}, "extra": 1},
+        ),
+        422,
+        "extra",
+    )
     after = http.get(f"/v1/sessions/{session_id}").json()
     assert after["t"] == before["t"] and after["hidden"] == before["hidden"]
 
@@ -429,14 +542,17 @@ def test_deleted_session_is_gone(http, rest):
     assert_error(http.delete(f"/v1/sessions/{sid}"), 404, "id")
 
 
-@pytest.mark.parametrize(("body", "field"), [
-    ({"planner": "magic"}, "planner"),
-    ({"config": {"bins": 0}}, "config.bins"),
-    ({"config": {"horizon": 0.1}}, "config.horizon"),
-    ({"visibility": {"kind": "range", "r": -1}}, "visibility.r"),
-    ({"smoothing": 1}, "smoothing"),
-    ({"id": "mine"}, "id"),
-])
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"planner": "magic"}, "planner"),
+        ({"config": {"bins": 0}}, "config.bins"),
+        ({"config": {"horizon": 0.1}}, "config.horizon"),
+        ({"visibility": {"kind": "range", "r": -1}}, "visibility.r"),
+        ({"smoothing": 1}, "smoothing"),
+        ({"id": "mine"}, "id"),
+    ],
+)
 def test_bad_session_create_is_422_and_creates_nothing(http, body, field):
     assert_error(post(http, "/v1/sessions", body), 422, field)
 

@@ -45,16 +45,33 @@ from service.workers import (
 
 
 def test_settings_read_hopeplan_environment_variables():
-    s = Settings.from_env({"HOPEPLAN_DEADLINE_MS": "150", "HOPEPLAN_ZENOH_MULTICAST": "true",
-                           "HOPEPLAN_PORT": "9001", "HOPEPLAN_ZENOH_PREFIX": "fleet/a"})
-    assert (s.deadline_ms, s.zenoh_multicast, s.port, s.zenoh_prefix) == \
-        (150.0, True, 9001, "fleet/a")
+    s = Settings.from_env(
+        {
+            "HOPEPLAN_DEADLINE_MS": "150",
+            "HOPEPLAN_ZENOH_MULTICAST": "true",
+            "HOPEPLAN_PORT": "9001",
+            "HOPEPLAN_ZENOH_PREFIX": "fleet/a",
+        }
+    )
+    assert (s.deadline_ms, s.zenoh_multicast, s.port, s.zenoh_prefix) == (
+        150.0,
+        True,
+        9001,
+        "fleet/a",
+    )
     assert Settings.from_env({}).zenoh_multicast is False
 
 
-@pytest.mark.parametrize("env", [{"HOPEPLAN_PORT": "eighty"}, {"HOPEPLAN_ZENOH_MULTICAST": "maybe"},
-                                 {"HOPEPLAN_DEADLINE_MS": "-1"}, {"HOPEPLAN_ZENOH_PREFIX": "a/*"},
-                                 {"HOPEPLAN_PORT": "70000"}])
+@pytest.mark.parametrize(
+    "env",
+    [
+        {"HOPEPLAN_PORT": "eighty"},
+        {"HOPEPLAN_ZENOH_MULTICAST": "maybe"},
+        {"HOPEPLAN_DEADLINE_MS": "-1"},
+        {"HOPEPLAN_ZENOH_PREFIX": "a/*"},
+        {"HOPEPLAN_PORT": "70000"},
+    ],
+)
 def test_bad_settings_name_the_flag_and_the_variable(env):
     (var,) = env
     flag = "--" + var.removeprefix("HOPEPLAN_").lower().replace("_", "-")
@@ -82,11 +99,32 @@ def test_every_setting_has_its_flag_and_the_old_spelling_still_works(monkeypatch
 
 def test_serve_flags(monkeypatch):
     monkeypatch.delenv("HOPEPLAN_PORT", raising=False)
-    s = settings_from_args(["--host", "127.0.0.1", "--port", "8123", "--zenoh-listen",
-                            "tcp/127.0.0.1:7999", "--zenoh-prefix", "x", "--workers", "1",
-                            "--deadline-ms", "50", "--zenoh-multicast"])
-    assert (s.host, s.port, s.zenoh_listen, s.zenoh_prefix, s.workers, s.deadline_ms,
-            s.zenoh_multicast) == ("127.0.0.1", 8123, "tcp/127.0.0.1:7999", "x", 1, 50.0, True)
+    s = settings_from_args(
+        [
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "8123",
+            "--zenoh-listen",
+            "tcp/127.0.0.1:7999",
+            "--zenoh-prefix",
+            "x",
+            "--workers",
+            "1",
+            "--deadline-ms",
+            "50",
+            "--zenoh-multicast",
+        ]
+    )
+    assert (
+        s.host,
+        s.port,
+        s.zenoh_listen,
+        s.zenoh_prefix,
+        s.workers,
+        s.deadline_ms,
+        s.zenoh_multicast,
+    ) == ("127.0.0.1", 8123, "tcp/127.0.0.1:7999", "x", 1, 50.0, True)
     assert settings_from_args([]).port == 8000
     monkeypatch.setenv("HOPEPLAN_PORT", "8500")
     assert settings_from_args([]).port == 8500
@@ -98,12 +136,18 @@ def test_wire_config_has_every_planner_config_field():
 
 
 def test_validation_errors_name_fields_without_echoing_inputs():
-    err = from_validation([
-        {"loc": ("body", "visibility", "crest", "r_max"), "msg": "Input should be a finite "
-         "number", "type": "finite_number", "input": float("nan")},
-        {"loc": ("body", "visibility"), "msg": "bad", "type": "visibility_kind"},
-        {"loc": ("body", 17), "msg": "Invalid JSON", "type": "json_invalid"},
-    ])
+    err = from_validation(
+        [
+            {
+                "loc": ("body", "visibility", "crest", "r_max"),
+                "msg": "Input should be a finite number",
+                "type": "finite_number",
+                "input": float("nan"),
+            },
+            {"loc": ("body", "visibility"), "msg": "bad", "type": "visibility_kind"},
+            {"loc": ("body", 17), "msg": "Invalid JSON", "type": "json_invalid"},
+        ]
+    )
     doc = err.to_dict()
     assert [e["field"] for e in doc["errors"]] == ["visibility.r_max", "visibility.kind", "17"]
     assert doc["field"] == "visibility.r_max" and doc["status"] == 422
@@ -152,8 +196,9 @@ def _pool(workers: int, loop) -> PlanPool:
 
 
 def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_loop):
-    spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"},
-                        False)
+    spec = planner_spec(
+        "contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"}, False
+    )
     obs = Observation(0.0, EgoState(0.0, 10.0))
     pool = _pool(1, reader_loop)
     pool.start(warm_up=(spec, obs))
@@ -163,12 +208,15 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_lo
         pool._workers[0].process.kill()
         pool._workers[0].process.join(5.0)
         body = pool.plan(spec, obs, None, 30.0, lambda r: orjson.dumps({"why": r})).result()
-        assert orjson.loads(body) == {"why": "the planning worker failed"} or \
-            orjson.loads(body)["status"] == "nominal"
+        assert (
+            orjson.loads(body) == {"why": "the planning worker failed"}
+            or orjson.loads(body)["status"] == "nominal"
+        )
         end = time.monotonic() + 30.0
         while time.monotonic() < end:
-            doc = orjson.loads(pool.plan(spec, obs, None, 30.0,
-                                         lambda r: orjson.dumps({"why": r})).result())
+            doc = orjson.loads(
+                pool.plan(spec, obs, None, 30.0, lambda r: orjson.dumps({"why": r})).result()
+            )
             if doc.get("status") == "nominal":
                 break
         assert doc.get("status") == "nominal"
@@ -188,7 +236,8 @@ def test_pool_workers_plan_at_low_priority_as_batch_processes():
             time.sleep(0.05)  # the child sets it as it starts
         assert os.sched_getscheduler(pid) == os.SCHED_BATCH
         assert os.getpriority(os.PRIO_PROCESS, pid) == min(
-            19, os.getpriority(os.PRIO_PROCESS, 0) + 5)
+            19, os.getpriority(os.PRIO_PROCESS, 0) + 5
+        )
     finally:
         pool.close()
 
@@ -197,9 +246,12 @@ def test_pool_results_larger_than_the_socket_buffer_arrive_whole(reader_loop):
     """A PLAN of 4801 samples (~0.26 MB of JSON, more than the worker connection's socket
     buffer of ~0.21 MB) is read whole, whatever the loop does to its descriptor, and it
     still carries the next job and result."""
-    spec = planner_spec("contingency", {"levels": 2, "bins": 4, "samples": 8, "horizon": 24.0,
-                                        "dt_out": 0.005, "qp_dt": 0.1},
-                        {"kind": "crest"}, False)
+    spec = planner_spec(
+        "contingency",
+        {"levels": 2, "bins": 4, "samples": 8, "horizon": 24.0, "dt_out": 0.005, "qp_dt": 0.1},
+        {"kind": "crest"},
+        False,
+    )
     obs = Observation(0.0, EgoState(0.0, 10.0))
     pool = _pool(1, reader_loop)
     pool.start()
@@ -256,8 +308,7 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
             assert not job.future.done()
             theirs.sendall(piece)
             for _ in range(2):  # the second time nothing is pending
-                reading = threading.Thread(target=pool._on_readable, args=(worker,),
-                                           daemon=True)
+                reading = threading.Thread(target=pool._on_readable, args=(worker,), daemon=True)
                 reading.start()
                 reading.join(2.0)
                 assert not reading.is_alive(), "the loop's read blocked"
@@ -269,11 +320,15 @@ def test_loop_reader_takes_a_result_written_in_pieces_and_never_blocks():
         pool._loop.close()
 
 
-@pytest.mark.parametrize("frame", [
-    struct.pack("!i", -5) + b"x" * 8,  # a length no sender writes
-    struct.pack("!i", 4) + b"junk",  # not a pickle
-    struct.pack("!i", len(pickle.dumps("?"))) + pickle.dumps("?"),  # not a result
-], ids=["bad-length", "bad-pickle", "not-a-result"])
+@pytest.mark.parametrize(
+    "frame",
+    [
+        struct.pack("!i", -5) + b"x" * 8,  # a length no sender writes
+        struct.pack("!i", 4) + b"junk",  # not a pickle
+        struct.pack("!i", len(pickle.dumps("?"))) + pickle.dumps("?"),  # not a result
+    ],
+    ids=["bad-length", "bad-pickle", "not-a-result"],
+)
 def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
     """Its job gets the fallback at once and a fresh worker takes its place, instead of the
     frame jamming the worker's sessions for good."""
@@ -306,8 +361,9 @@ def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
 
 def test_pool_deadline_gives_the_fallback_in_time():
     # A plan far larger than its 5 ms deadline (the largest tree the bounds allow, ~seconds).
-    spec = planner_spec("contingency", {"levels": 8, "bins": 64, "samples": 256},
-                        {"kind": "crest"}, False)
+    spec = planner_spec(
+        "contingency", {"levels": 8, "bins": 64, "samples": 256}, {"kind": "crest"}, False
+    )
     obs = Observation(0.0, EgoState(0.0, 10.0))
     pool = PlanPool(1)
     pool.start()
@@ -399,8 +455,9 @@ class _RecordingService:
 _OBS = {"t": 0.2, "ego": {"p": 0.0, "v": 14.0, "a": 0.0}, "vehicles": []}
 
 
-def _asgi(path: str, messages: list[dict[str, object]], method: str = "POST"
-          ) -> tuple[_RecordingService, list[str], list[dict[str, object]]]:
+def _asgi(
+    path: str, messages: list[dict[str, object]], method: str = "POST"
+) -> tuple[_RecordingService, list[str], list[dict[str, object]]]:
     service = _RecordingService()
     owner = SimpleNamespace(state=SimpleNamespace(service=service))
     passed_on: list[str] = []
@@ -418,19 +475,27 @@ def _asgi(path: str, messages: list[dict[str, object]], method: str = "POST"
     async def send(message: dict[str, object]) -> None:
         sent.append(message)
 
-    scope = {"type": "http", "method": method, "path": path, "headers": [],
-             "query_string": b"", "extensions": {}}
+    scope = {
+        "type": "http",
+        "method": method,
+        "path": path,
+        "headers": [],
+        "query_string": b"",
+        "extensions": {},
+    }
     asyncio.run(routes(scope, receive, send))
     return service, passed_on, sent
 
 
-@pytest.mark.parametrize(("path", "body", "sid"), [
-    ("/v1/plan", {"observation": _OBS}, None),
-    ("/v1/sessions/abc/plan", _OBS, "abc"),
-])
+@pytest.mark.parametrize(
+    ("path", "body", "sid"),
+    [
+        ("/v1/plan", {"observation": _OBS}, None),
+        ("/v1/sessions/abc/plan", _OBS, "abc"),
+    ],
+)
 def test_plan_routes_answer_both_planning_routes_themselves(path, body, sid):
-    service, passed_on, sent = _asgi(path, [{"type": "http.request",
-                                             "body": orjson.dumps(body)}])
+    service, passed_on, sent = _asgi(path, [{"type": "http.request", "body": orjson.dumps(body)}])
     assert passed_on == []
     assert [s for s, _ in service.asked] == [sid]
     assert sent[0]["status"] == 200
@@ -439,17 +504,25 @@ def test_plan_routes_answer_both_planning_routes_themselves(path, body, sid):
 
 
 def test_plan_routes_plan_nothing_for_a_client_gone_before_its_body_ends():
-    messages = [{"type": "http.request", "body": orjson.dumps(_OBS), "more_body": True},
-                {"type": "http.disconnect"}]
+    messages = [
+        {"type": "http.request", "body": orjson.dumps(_OBS), "more_body": True},
+        {"type": "http.disconnect"},
+    ]
     with pytest.raises(ClientDisconnect):
         _asgi("/v1/sessions/abc/plan", messages)
 
 
-@pytest.mark.parametrize(("path", "method"), [("/v1/plan", "GET"), ("/v1/plan/", "POST"),
-                                              ("/v1/sessions/a/b/plan", "POST"),
-                                              ("/v1/sessions//plan", "POST"),
-                                              ("/v1/sessions/" + "a" * 257 + "/plan", "POST"),
-                                              ("/v1/sessions", "POST")])
+@pytest.mark.parametrize(
+    ("path", "method"),
+    [
+        ("/v1/plan", "GET"),
+        ("/v1/plan/", "POST"),
+        ("/v1/sessions/a/b/plan", "POST"),
+        ("/v1/sessions//plan", "POST"),
+        ("/v1/sessions/" + "a" * 257 + "/plan", "POST"),
+        ("/v1/sessions", "POST"),
+    ],
+)
 def test_plan_routes_leave_everything_else_to_fastapi(path, method):
     service, passed_on, sent = _asgi(path, [], method)
     assert passed_on == [path] and service.asked == [] and sent == []
@@ -462,8 +535,10 @@ def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
     state, held = _WorkerState(), type(_WorkerState().specs)()
     obs = Observation(0.5, EgoState(0.0, 9.0, 0.2), (VehicleObs("lead", 30.0, 4.0),), 48.0)
     tiny = {"levels": 1, "bins": 1, "samples": 2}
-    specs = [planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
-             for i in range(SPEC_SLOTS + 6)]
+    specs = [
+        planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
+        for i in range(SPEC_SLOTS + 6)
+    ]
     last = len(specs) - 1
     order = [*range(len(specs)), last, 0, 3, last - 1]
     carried = []
@@ -483,9 +558,11 @@ def test_jobs_carry_a_planner_spec_only_to_a_worker_that_lacks_it():
 def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
     """The worker writes the trajectory's arrays directly: the bytes are those of the
     document with lists (nominal, smoothed and braking-fallback plans)."""
-    obs = [Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=50.0),
-           Observation(1.2, EgoState(16.8, 13.9, -0.4), (VehicleObs("car-7", 41.0, 9.5),), 50.0),
-           Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0)]  # no branch: fallback
+    obs = [
+        Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=50.0),
+        Observation(1.2, EgoState(16.8, 13.9, -0.4), (VehicleObs("car-7", 41.0, 9.5),), 50.0),
+        Observation(0.0, EgoState(0.0, 14.0, 0.0), fov_end=5.0),
+    ]  # no branch: fallback
     statuses = set()
     for o in obs:
         for smoothing in (False, True):
@@ -504,8 +581,10 @@ def test_plan_documents_are_written_from_the_arrays_as_from_their_lists():
 
 def _tiny_specs(n: int) -> list:
     tiny = {"levels": 1, "bins": 1, "samples": 2}
-    return [planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
-            for i in range(n)]
+    return [
+        planner_spec("hope_only", {**tiny, "v_des": 5.0 + i / 10}, {"kind": "crest"}, False)
+        for i in range(n)
+    ]
 
 
 @pytest.mark.parametrize("workers", [0, 1], ids=["inline", "one-worker"])

@@ -19,8 +19,12 @@ from clients.client.errors import ServiceError
 from clients.client.rest import RestClient
 from clients.client.zenoh_client import ZenohClient
 
-OBS: dict[str, Any] = {"t": 1.2, "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
-                       "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}], "fov_end": 50.0}
+OBS: dict[str, Any] = {
+    "t": 1.2,
+    "ego": {"p": 16.8, "v": 13.9, "a": -0.4},
+    "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}],
+    "fov_end": 50.0,
+}
 
 
 def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
@@ -57,36 +61,47 @@ def test_stateless_plan_query_equals_rest(zclient, rest: RestClient):
 
 
 def test_plan_reply_is_json_encoded(zclient):
-    reply = raw_query(zclient, "v1/plan", json.dumps({"observation": OBS,
-                                                      "smoothing": False}).encode())
+    reply = raw_query(
+        zclient, "v1/plan", json.dumps({"observation": OBS, "smoothing": False}).encode()
+    )
     assert reply.ok is not None
     assert str(reply.ok.encoding).startswith("application/json")
     assert json.loads(reply.ok.payload.to_bytes())["status"] == "nominal"
 
 
-@pytest.mark.parametrize(("payload", "field"), [
-    (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
-    (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
-    (b"not json at all", "body"),
-    (None, "body"),
-    (b"[]", "body"),
-    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "extra": 1}', "extra"),
-    (b'{"observation": {"t": 0, "ego": {"p": 0}}}', "observation.ego.v"),
-    (b'{"observation": {"t": 0, "ego": {"p": 0, "v": -2}}}', "observation.ego.v"),
-    (b'{"config": {"samples": 100000}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
-     "config.samples"),
-    (b'{"config": {"samples": "many"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
-     "config.samples"),
-    (b'{"visibility": {"kind": "fog"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
-     "visibility.kind"),
-])
+@pytest.mark.parametrize(
+    ("payload", "field"),
+    [
+        (b'{"observation": {"t": NaN, "ego": {"p": 0, "v": 1}}}', "observation.t"),
+        (b'{"observation": {"t": 0, "ego": {"p": 1e400, "v": 1}}}', "observation.ego.p"),
+        (b"not json at all", "body"),
+        (None, "body"),
+        (b"[]", "body"),
+        (b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "extra": 1}', "extra"),
+        (b'{"observation": {"t": 0, "ego": {"p": 0}}}', "observation.ego.v"),
+        (b'{"observation": {"t": 0, "ego": {"p": 0, "v": -2}}}', "observation.ego.v"),
+        (
+            b'{"config": {"samples": 100000}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+            "config.samples",
+        ),
+        (
+            b'{"config": {"samples": "many"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+            "config.samples",
+        ),
+        (
+            b'{"visibility": {"kind": "fog"}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
+            "visibility.kind",
+        ),
+    ],
+)
 def test_malformed_plan_payload_gets_an_error_reply(zclient, payload, field):
     assert_error_reply(raw_query(zclient, "v1/plan", payload), 422, field)
 
 
 def test_oversized_payload_gets_a_413_error_reply(zclient):
-    payload = b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "pad": "' \
-        + b"x" * (300 * 1024) + b'"}'
+    payload = (
+        b'{"observation": {"t": 0, "ego": {"p": 0, "v": 1}}, "pad": "' + b"x" * (300 * 1024) + b'"}'
+    )
     assert_error_reply(raw_query(zclient, "v1/plan", payload), 413, "body")
 
 
@@ -112,13 +127,16 @@ def test_session_with_a_client_chosen_id(zclient, rest):
     assert info.value.status == 404
 
 
-@pytest.mark.parametrize(("key", "payload", "status", "field"), [
-    ("v1/sessions/no-such-session/plan", json.dumps(obs_at(0.0)).encode(), 404, "id"),
-    ("v1/sessions/no-such-session", None, 404, "id"),
-    ("v1/sessions/bad-config", b'{"config": {"bins": 0}}', 422, "config.bins"),
-    ("v1/sessions/bad-json", b"{", 422, "body"),
-    ("v1/sessions/bad-planner", b'{"planner": "magic"}', 422, "planner"),
-])
+@pytest.mark.parametrize(
+    ("key", "payload", "status", "field"),
+    [
+        ("v1/sessions/no-such-session/plan", json.dumps(obs_at(0.0)).encode(), 404, "id"),
+        ("v1/sessions/no-such-session", None, 404, "id"),
+        ("v1/sessions/bad-config", b'{"config": {"bins": 0}}', 422, "config.bins"),
+        ("v1/sessions/bad-json", b"{", 422, "body"),
+        ("v1/sessions/bad-planner", b'{"planner": "magic"}', 422, "planner"),
+    ],
+)
 def test_session_errors_get_error_replies(zclient, key, payload, status, field):
     assert_error_reply(raw_query(zclient, key, payload), status, field)
     assert zclient.alive()
@@ -157,14 +175,21 @@ def test_a_client_left_open_does_not_keep_its_process_alive(service):
     exits at once."""
     if not service.zenoh:
         pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
-    script = ("from clients.client.zenoh_client import ZenohClient\n"
-              f"z = ZenohClient({service.zenoh!r})\n"
-              "z.subscribe_plans('*', print)\n"
-              "z.stream('left-open')\n"
-              "print('ok')\n")
+    script = (
+        "from clients.client.zenoh_client import ZenohClient\n"
+        f"z = ZenohClient({service.zenoh!r})\n"
+        "z.subscribe_plans('*', print)\n"
+        "z.stream('left-open')\n"
+        "print('ok')\n"
+    )
     started = time.monotonic()
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=30, cwd=Path(__file__).parents[2])
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        cwd=Path(__file__).parents[2],
+    )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
     assert time.monotonic() - started < 10.0
 
@@ -180,7 +205,8 @@ def test_published_observation_gets_a_published_plan(zclient):
     sub = zclient.subscribe_plans(sid, plans.put)
     err_sub = zclient.zenoh.declare_subscriber(
         f"{zclient.prefix}/v1/sessions/{sid}/error",
-        lambda s: errors.put(json.loads(s.payload.to_bytes())))
+        lambda s: errors.put(json.loads(s.payload.to_bytes())),
+    )
     try:
         for k in range(3):
             zclient.publish_observation(sid, obs_at(0.2 * k, 2.8 * k))
@@ -188,8 +214,10 @@ def test_published_observation_gets_a_published_plan(zclient):
             assert plan["status"] == "nominal"
             assert plan["t0"] == pytest.approx(0.2 * k)
         # an invalid observation: an error document on the error key, no plan
-        zclient.zenoh.put(f"{zclient.prefix}/v1/sessions/{sid}/observation",
-                          b'{"t": NaN, "ego": {"p": 0, "v": 1}}')
+        zclient.zenoh.put(
+            f"{zclient.prefix}/v1/sessions/{sid}/observation",
+            b'{"t": NaN, "ego": {"p": 0, "v": 1}}',
+        )
         err = errors.get(timeout=10.0)
         assert err["status"] == 422 and err["field"] == "t" and "t" not in err  # NaN: no time
         zclient.publish_observation(sid, obs_at(0.0))

@@ -54,8 +54,10 @@ class OneShotServer:
                         break
                     data += chunk
                 body = b'{"status": "ok", "version": "test"}'
-                conn.sendall(b"HTTP/1.1 200 OK\r\ncontent-type: application/json\r\n"
-                             b"content-length: " + str(len(body)).encode() + b"\r\n\r\n" + body)
+                conn.sendall(
+                    b"HTTP/1.1 200 OK\r\ncontent-type: application/json\r\n"
+                    b"content-length: " + str(len(body)).encode() + b"\r\n\r\n" + body
+                )
             self.closed.release()
 
     def close(self) -> None:
@@ -104,16 +106,21 @@ def test_https_speaks_tls_verified_against_the_given_authority():
         server.close()
 
 
-@pytest.mark.parametrize(("hosts", "trusted", "why"), [
-    (("127.0.0.1",), False, "CERTIFICATE_VERIFY_FAILED"),  # a private authority, not given
-    (("localhost",), True, "IP address mismatch"),  # trusted, but for another host
-])
+@pytest.mark.parametrize(
+    ("hosts", "trusted", "why"),
+    [
+        (("127.0.0.1",), False, "CERTIFICATE_VERIFY_FAILED"),  # a private authority, not given
+        (("localhost",), True, "IP address mismatch"),  # trusted, but for another host
+    ],
+)
 def test_https_refuses_a_certificate_it_cannot_verify(hosts, trusted, why):
     ca = trustme.CA()
     server = _tls_server(ca, *hosts)
     try:
-        with RestClient(server.url, ssl_context=_trusting(ca) if trusted else None) as client, \
-                pytest.raises(ServiceError) as err:
+        with (
+            RestClient(server.url, ssl_context=_trusting(ca) if trusted else None) as client,
+            pytest.raises(ServiceError) as err,
+        ):
             client.healthz()
         assert err.value.status == 0 and err.value.field == "url"
         assert why in str(err.value)
@@ -148,7 +155,8 @@ def test_an_internationalised_host_name_is_sent_in_its_ascii_form():
     conn = RestClient("http://bücher.example:8000/api")._http
     assert conn._host_header == "xn--bcher-kva.example:8000"
     assert conn._message("GET", "/api/healthz", None).startswith(
-        b"GET /api/healthz HTTP/1.1\r\nhost: xn--bcher-kva.example:8000\r\n")
+        b"GET /api/healthz HTTP/1.1\r\nhost: xn--bcher-kva.example:8000\r\n"
+    )
 
 
 def test_a_connection_on_a_descriptor_above_1024_is_checked_too(server):
@@ -192,8 +200,14 @@ class ScriptedServer:
                 while b"\r\n\r\n" not in data:
                     data += conn.recv(65536)
                 head, _, data = data.partition(b"\r\n\r\n")
-                length = next((int(h.split(b":")[1]) for h in head.split(b"\r\n")
-                               if h.lower().startswith(b"content-length:")), 0)
+                length = next(
+                    (
+                        int(h.split(b":")[1])
+                        for h in head.split(b"\r\n")
+                        if h.lower().startswith(b"content-length:")
+                    ),
+                    0,
+                )
                 while len(data) < length:
                     data += conn.recv(65536)
                 self.requests.append(head + b"\r\n\r\n" + data[:length])
@@ -207,12 +221,20 @@ class ScriptedServer:
 OK_BODY = b'{"status": "ok", "version": "test"}'
 
 
-@pytest.mark.parametrize("response", [
-    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY,
-    b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n"
-    b"5\r\n" + OK_BODY[:5] + b"\r\n1e;ext=1\r\n" + OK_BODY[5:] + b"\r\n0\r\nx-trailer: 1\r\n\r\n",
-    b"HTTP/1.0 200 OK\r\nContent-Type: application/json\r\n\r\n" + OK_BODY,  # ends at close
-], ids=["content-length", "chunked", "until-close"])
+@pytest.mark.parametrize(
+    "response",
+    [
+        b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY,
+        b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n"
+        b"5\r\n"
+        + OK_BODY[:5]
+        + b"\r\n1e;ext=1\r\n"
+        + OK_BODY[5:]
+        + b"\r\n0\r\nx-trailer: 1\r\n\r\n",
+        b"HTTP/1.0 200 OK\r\nContent-Type: application/json\r\n\r\n" + OK_BODY,  # ends at close
+    ],
+    ids=["content-length", "chunked", "until-close"],
+)
 def test_responses_are_read_by_length_chunks_or_close(response):
     srv = ScriptedServer(response)
     try:
@@ -241,10 +263,16 @@ def test_keep_alive_serves_several_requests_on_one_connection_and_sends_bodies()
 
 
 def test_an_error_status_raises_service_error_with_the_status_and_the_field():
-    body = b'{"status": 422, "detail": "observation.t: must be finite", ' \
-           b'"field": "observation.t", "errors": []}'
-    srv = ScriptedServer(b"HTTP/1.1 422 Unprocessable Entity\r\ncontent-length: "
-                         + str(len(body)).encode() + b"\r\n\r\n" + body)
+    body = (
+        b'{"status": 422, "detail": "observation.t: must be finite", '
+        b'"field": "observation.t", "errors": []}'
+    )
+    srv = ScriptedServer(
+        b"HTTP/1.1 422 Unprocessable Entity\r\ncontent-length: "
+        + str(len(body)).encode()
+        + b"\r\n\r\n"
+        + body
+    )
     try:
         with RestClient(srv.url) as client, pytest.raises(ServiceError) as err:
             client.plan({"t": 0.0})
@@ -253,23 +281,39 @@ def test_an_error_status_raises_service_error_with_the_status_and_the_field():
     assert err.value.status == 422 and err.value.field == "observation.t"
 
 
-@pytest.mark.parametrize("response", [
-    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY[:10],  # closed mid-answer
-    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n5\r\n{\"st",  # mid-chunk
-    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\nzz\r\n",  # not a chunk size
-    b"SMTP ready\r\n\r\n",  # not HTTP
-    b"HTTP/1.1 200 OK\r\nno colon here\r\n\r\n",
-    b"HTTP/1.1 200 OK\r\ncontent-length: -3\r\n\r\n",
-    b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n",  # closed within the headers
-    b"",  # closed without a word
-    b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n-1\r\n",  # a negative size
-    b"HTTP/1.1 200 OK\r\ntransfer-encoding: gzip, chunked\r\n\r\n0\r\n\r\n",
-    b"HTTP/1.1 200 OK\r\ncontent-length: 99999999999999\r\n\r\n",  # not to be allocated
-    b"HTTP/1.1 101 Switching Protocols\r\n\r\n",  # never asked for
-    b"HTTP/1.1 100 Continue\r\n\r\n" * 11,  # interim answers without end
-], ids=["short-body", "short-chunk", "bad-chunk-size", "not-http", "bad-header",
-        "bad-length", "cut-headers", "nothing", "negative-chunk", "gzip", "huge-length",
-        "switching", "endless-interim"])
+@pytest.mark.parametrize(
+    "response",
+    [
+        b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY[:10],  # closed mid-answer
+        b'HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n5\r\n{"st',  # mid-chunk
+        b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\nzz\r\n",  # not a chunk size
+        b"SMTP ready\r\n\r\n",  # not HTTP
+        b"HTTP/1.1 200 OK\r\nno colon here\r\n\r\n",
+        b"HTTP/1.1 200 OK\r\ncontent-length: -3\r\n\r\n",
+        b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n",  # closed within the headers
+        b"",  # closed without a word
+        b"HTTP/1.1 200 OK\r\ntransfer-encoding: chunked\r\n\r\n-1\r\n",  # a negative size
+        b"HTTP/1.1 200 OK\r\ntransfer-encoding: gzip, chunked\r\n\r\n0\r\n\r\n",
+        b"HTTP/1.1 200 OK\r\ncontent-length: 99999999999999\r\n\r\n",  # not to be allocated
+        b"HTTP/1.1 101 Switching Protocols\r\n\r\n",  # never asked for
+        b"HTTP/1.1 100 Continue\r\n\r\n" * 11,  # interim answers without end
+    ],
+    ids=[
+        "short-body",
+        "short-chunk",
+        "bad-chunk-size",
+        "not-http",
+        "bad-header",
+        "bad-length",
+        "cut-headers",
+        "nothing",
+        "negative-chunk",
+        "gzip",
+        "huge-length",
+        "switching",
+        "endless-interim",
+    ],
+)
 def test_a_broken_answer_raises_service_error_with_status_0(response):
     srv = ScriptedServer(response)
     try:
@@ -282,8 +326,10 @@ def test_a_broken_answer_raises_service_error_with_status_0(response):
 
 def test_interim_answers_are_skipped_and_bytes_past_an_answer_never_become_the_next():
     ok = b"HTTP/1.1 200 OK\r\ncontent-length: 35\r\n\r\n" + OK_BODY
-    srv = ScriptedServer(b"HTTP/1.1 100 Continue\r\n\r\n" + ok + b"HTTP/1.1 418 junk\r\n\r\n",
-                         b"HTTP/1.1 304 Not Modified\r\ncontent-length: 35\r\n\r\n")
+    srv = ScriptedServer(
+        b"HTTP/1.1 100 Continue\r\n\r\n" + ok + b"HTTP/1.1 418 junk\r\n\r\n",
+        b"HTTP/1.1 304 Not Modified\r\ncontent-length: 35\r\n\r\n",
+    )
     try:
         with RestClient(srv.url) as client:
             assert client.healthz() == {"status": "ok", "version": "test"}
@@ -306,5 +352,6 @@ def test_session_ids_travel_as_one_quoted_path_segment_and_unsafe_paths_are_refu
         srv.close()
     assert len(srv.requests) == 1 and srv.requests[0].startswith(
         b"GET /v1/sessions/a%20b%0D%0Ahost%3A%20x%0D%0A%0D%0ADELETE%20%2Fv1%2Fsessions%2Fvictim "
-        b"HTTP/1.1\r\n")
+        b"HTTP/1.1\r\n"
+    )
     assert err.value.status == 0 and err.value.field == "url"

@@ -31,24 +31,37 @@ def lone_client():
     client.close()
 
 
-CALLS = ["create_session", "session", "session_plan", "delete_session", "publish_observation",
-         "subscribe_plans"]
+CALLS = [
+    "create_session",
+    "session",
+    "session_plan",
+    "delete_session",
+    "publish_observation",
+    "subscribe_plans",
+]
 BAD_IDS = ["other/plan", "*", "**", "a$*b", "x?op=delete", "", "#"]
 # Not refused, by design: '*' subscribes to every session's plans; no id asks for a fresh one.
 MEANT = {("subscribe_plans", "*"), ("create_session", "")}
 
 
-@pytest.mark.parametrize(("call", "sid"), [(c, i) for c in CALLS for i in BAD_IDS
-                                           if (c, i) not in MEANT])
+@pytest.mark.parametrize(
+    ("call", "sid"), [(c, i) for c in CALLS for i in BAD_IDS if (c, i) not in MEANT]
+)
 def test_a_session_id_that_would_address_other_keys_is_refused_before_sending(
-        lone_client, monkeypatch, call, sid):
+    lone_client, monkeypatch, call, sid
+):
     """'other/plan' would reach session 'other's plan queryable, '*' every session: the client
     refuses such ids itself, naming the argument, and sends nothing."""
     sent = []
     monkeypatch.setattr(lone_client, "request", lambda *a, **k: sent.append(a))
-    args = {"create_session": (sid,), "session": (sid,), "delete_session": (sid,),
-            "session_plan": (sid, {"t": 0.0}), "publish_observation": (sid, {"t": 0.0}),
-            "subscribe_plans": (sid, lambda doc: None)}[call]
+    args = {
+        "create_session": (sid,),
+        "session": (sid,),
+        "delete_session": (sid,),
+        "session_plan": (sid, {"t": 0.0}),
+        "publish_observation": (sid, {"t": 0.0}),
+        "subscribe_plans": (sid, lambda doc: None),
+    }[call]
     with pytest.raises(ValueError, match="session_id"):
         getattr(lone_client, call)(*args)
     assert not sent

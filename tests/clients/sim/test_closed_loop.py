@@ -16,9 +16,11 @@ V_STAR = math.sqrt(151.0) - 1.0  # 0.2 v + v²/10 = 15, ≈ 11.288
 
 @pytest.fixture(scope="module")
 def traces() -> dict[tuple[str, str], dict]:
-    return {(s, p): simulate(load_scenario(s), p)
-            for s in ("crest-free", "crest-hidden")
-            for p in ("hope_only", "safety_filter", "contingency")}
+    return {
+        (s, p): simulate(load_scenario(s), p)
+        for s in ("crest-free", "crest-hidden")
+        for p in ("hope_only", "safety_filter", "contingency")
+    }
 
 
 def test_hope_only_hits_the_revealed_stationary_vehicle(traces):
@@ -109,9 +111,14 @@ def test_a_users_stopped_car_scenario_stops_with_the_standstill_gap():
     2 m behind a stopped car, not millimetres (the paper's built-ins keep their gap of 0)."""
     from clients.sim.scenario import scenario_from_dict
 
-    doc = {"name": "stopped-car", "duration": 16.0, "dt": 0.02,
-           "ego": {"p": 0.0, "v": 12.0}, "visibility": {"kind": "range", "r": 40.0},
-           "vehicles": [{"id": "stopped", "p": 80.0, "v": 0.0}]}
+    doc = {
+        "name": "stopped-car",
+        "duration": 16.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 12.0},
+        "visibility": {"kind": "range", "r": 40.0},
+        "vehicles": [{"id": "stopped", "p": 80.0, "v": 0.0}],
+    }
     trace = simulate(scenario_from_dict(doc), "contingency")
     gap = np.asarray(trace["vehicles"]["stopped"]["p"]) - np.asarray(trace["ego"]["p"])
     assert trace["config"]["min_gap"] == 2.0
@@ -126,10 +133,17 @@ def test_sensor_only_on_an_open_road_cruises_at_the_desired_speed():
     from clients.sim.scenario import scenario_from_dict
     from clients.sim.sweep import check_trace
 
-    doc = {"name": "open-road", "duration": 10.0, "dt": 0.02, "ego": {"p": 0.0, "v": 10.0},
-           "visibility": {"kind": "range", "r": 40.0}, "vehicles": []}
-    trace = simulate(scenario_from_dict(doc), "contingency",
-                     planner_visibility={"kind": "observed"})
+    doc = {
+        "name": "open-road",
+        "duration": 10.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 10.0},
+        "visibility": {"kind": "range", "r": 40.0},
+        "vehicles": [],
+    }
+    trace = simulate(
+        scenario_from_dict(doc), "contingency", planner_visibility={"kind": "observed"}
+    )
     assert trace["planner_visibility"] == {"kind": "observed"}
     assert check_trace(trace) == [] and trace["summary"]["fallbacks"] == 0
     t, v = np.asarray(trace["ego"]["t"]), np.asarray(trace["ego"]["v"])

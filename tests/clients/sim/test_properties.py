@@ -11,26 +11,39 @@ from hypothesis import strategies as st
 
 from clients.sim.sweep import Hidden, Lead, build_scenario, check_run
 
-hidden_st = st.builds(Hidden, beyond=st.floats(0, 60), v=st.one_of(st.just(0.0), st.floats(0, 4)),
-                      t_stop=st.floats(0, 8))
-lead_st = st.builds(Lead, ahead=st.floats(5, 60), v=st.floats(0, 20), a=st.floats(-1, 3),
-                    t_brake=st.floats(0, 8))
+hidden_st = st.builds(
+    Hidden,
+    beyond=st.floats(0, 60),
+    v=st.one_of(st.just(0.0), st.floats(0, 4)),
+    t_stop=st.floats(0, 8),
+)
+lead_st = st.builds(
+    Lead, ahead=st.floats(5, 60), v=st.floats(0, 20), a=st.floats(-1, 3), t_brake=st.floats(0, 8)
+)
 
 
 @st.composite
 def scenarios(draw):
     r_max = draw(st.floats(30, 80))
     sc = build_scenario(
-        v0=draw(st.floats(0, 15)), r_max=r_max, r_crest=draw(st.floats(8, min(25, r_max))),
+        v0=draw(st.floats(0, 15)),
+        r_max=r_max,
+        r_crest=draw(st.floats(8, min(25, r_max))),
         p_crest=draw(st.floats(20, 120)),
-        hidden=draw(st.lists(hidden_st, max_size=2)), leads=draw(st.lists(lead_st, max_size=2)),
-        duration=8.0)
+        hidden=draw(st.lists(hidden_st, max_size=2)),
+        leads=draw(st.lists(lead_st, max_size=2)),
+        duration=8.0,
+    )
     assume(sc is not None)
     return sc
 
 
-SETTINGS = settings(max_examples=110, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=110,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 
 
 @SETTINGS

@@ -26,14 +26,20 @@ def test_advance_caps_speed_at_v_max():
 
 
 def _scenario(vehicles, duration=3.0, v0=10.0, r=30.0):
-    return scenario_from_dict({"name": "t", "duration": duration, "dt": 0.02,
-                               "ego": {"p": 0.0, "v": v0},
-                               "visibility": {"kind": "range", "r": r}, "vehicles": vehicles})
+    return scenario_from_dict(
+        {
+            "name": "t",
+            "duration": duration,
+            "dt": 0.02,
+            "ego": {"p": 0.0, "v": v0},
+            "visibility": {"kind": "range", "r": r},
+            "vehicles": vehicles,
+        }
+    )
 
 
 def test_vehicles_are_seen_only_inside_the_field_of_view():
-    tr = simulate(_scenario([{"id": "far", "p": 45.0, "v": 0.0}]), "contingency",
-                  smoothing=False)
+    tr = simulate(_scenario([{"id": "far", "p": 45.0, "v": 0.0}]), "contingency", smoothing=False)
     rows = tr["vehicles"]["far"]
     fov = tr["ego"]["fov_end"]
     assert rows["seen"][0] is False
@@ -43,9 +49,11 @@ def test_vehicles_are_seen_only_inside_the_field_of_view():
 
 def test_collision_is_detected_and_ends_the_run():
     # hope_only ignores what it cannot see: 15 m of sight at 15 m/s is too short to stop.
-    tr = simulate(_scenario([{"id": "wall", "p": 40.0, "v": 0.0}], duration=6.0, v0=15.0,
-                            r=15.0),
-                  "hope_only", smoothing=False)
+    tr = simulate(
+        _scenario([{"id": "wall", "p": 40.0, "v": 0.0}], duration=6.0, v0=15.0, r=15.0),
+        "hope_only",
+        smoothing=False,
+    )
     s = tr["summary"]
     assert s["collision"] is True
     assert s["min_gap"] < 0.0
@@ -54,8 +62,11 @@ def test_collision_is_detected_and_ends_the_run():
 
 
 def test_vehicle_commands_are_clipped_to_the_environment_limits():
-    tr = simulate(_scenario([{"id": "lead", "p": 20.0, "v": 10.0,
-                              "accel": [[0.0, -50.0]]}]), "contingency", smoothing=False)
+    tr = simulate(
+        _scenario([{"id": "lead", "p": 20.0, "v": 10.0, "accel": [[0.0, -50.0]]}]),
+        "contingency",
+        smoothing=False,
+    )
     v = tr["vehicles"]["lead"]["v"]
     # clipped to -8 m/s²: 10 m/s takes 1.25 s to stop, not 0.2 s
     assert v[50] == pytest.approx(10.0 - 8.0 * 1.0)
@@ -63,8 +74,11 @@ def test_vehicle_commands_are_clipped_to_the_environment_limits():
 
 @pytest.mark.parametrize(
     ("doc", "field"),
-    [({"ego": {"p": 0, "v": 1}}, "t"), ({"t": 0, "ego": {"p": 0}}, "ego.v"),
-     ({"t": 0, "ego": {"p": 0, "v": 1}, "vehicles": [{"id": "a", "p": 3}]}, "vehicles.0.v")],
+    [
+        ({"ego": {"p": 0, "v": 1}}, "t"),
+        ({"t": 0, "ego": {"p": 0}}, "ego.v"),
+        ({"t": 0, "ego": {"p": 0, "v": 1}, "vehicles": [{"id": "a", "p": 3}]}, "vehicles.0.v"),
+    ],
 )
 def test_in_process_observation_missing_a_field_names_it(doc, field):
     with pytest.raises(ConfigError) as err:

@@ -67,8 +67,9 @@ def test_contingency_drives_every_shipped_scenario_safely_in_process(name):
 
 @pytest.mark.parametrize("transport", ["rest", "zenoh"])
 @pytest.mark.parametrize("name", NAMES)
-def test_contingency_drives_every_shipped_scenario_safely_over_the_service(service, name,
-                                                                             transport):
+def test_contingency_drives_every_shipped_scenario_safely_over_the_service(
+    service, name, transport
+):
     link = RestTransport(service.url) if transport == "rest" else ZenohTransport(service.zenoh)
     try:
         assert_sound(run(name, transport=link))
@@ -125,8 +126,13 @@ def test_a_user_drives_their_own_sumo_ego_in_ten_lines():
     cfg, _ = scenario_files("crest")
     traci.start([sumo_binary(), "-c", str(cfg), "--no-step-log", "true"])
     try:
-        ego = SumoEgo(traci, "ego", visibility={"kind": "range", "r": 40},
-                      transport=InprocTransport(), until=8.0)
+        ego = SumoEgo(
+            traci,
+            "ego",
+            visibility={"kind": "range", "r": 40},
+            transport=InprocTransport(),
+            until=8.0,
+        )
         while not ego.done:
             ego.step()
         trace = ego.trace()
@@ -138,9 +144,25 @@ def test_a_user_drives_their_own_sumo_ego_in_ten_lines():
 
 def test_the_command_writes_the_trace_and_the_figure(tmp_path):
     out, png = tmp_path / "t.json", tmp_path / "run.png"
-    done = subprocess.run([sys.executable, "-m", "clients.cli", "sumo", "merge", "--until",
-                           "12", "--out", str(out), "--plot", str(png)], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "clients.cli",
+            "sumo",
+            "merge",
+            "--until",
+            "12",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "SUMO: 0 collisions involving ego" in done.stdout
     trace = json.loads(out.read_text())
@@ -148,19 +170,34 @@ def test_the_command_writes_the_trace_and_the_figure(tmp_path):
     assert png.stat().st_size > 10_000
 
 
-@pytest.mark.parametrize(("argv", "needle"), [
-    (["sumo", "no-such-scenario"], "neither a shipped SUMO scenario"),
-    (["sumo", str(SCENARIOS / "crest" / "crest.sumocfg")], "--visibility: is required"),
-    (["sumo", "crest", "--visibility", '{"kind": "fog"}'], "visibility.kind"),
-    (["sumo", "crest", "--visibility", '{"kind": "observed"}'], "must model the world's view"),
-    (["sumo", "crest", "--deadline-ms", "50"], "--deadline-ms: only with --transport"),
-    (["sumo", "crest", "--ego", "nobody"], "did not depart before the run ended"),
-    (["sumo", str(NETWORKS / "dead-end" / "n.sumocfg"), "--visibility", json.dumps(RANGE_50)],
-     "before its route does"),
-])
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["sumo", "no-such-scenario"], "neither a shipped SUMO scenario"),
+        (["sumo", str(SCENARIOS / "crest" / "crest.sumocfg")], "--visibility: is required"),
+        (["sumo", "crest", "--visibility", '{"kind": "fog"}'], "visibility.kind"),
+        (["sumo", "crest", "--visibility", '{"kind": "observed"}'], "must model the world's view"),
+        (["sumo", "crest", "--deadline-ms", "50"], "--deadline-ms: only with --transport"),
+        (["sumo", "crest", "--ego", "nobody"], "did not depart before the run ended"),
+        (
+            [
+                "sumo",
+                str(NETWORKS / "dead-end" / "n.sumocfg"),
+                "--visibility",
+                json.dumps(RANGE_50),
+            ],
+            "before its route does",
+        ),
+    ],
+)
 def test_bad_sumo_input_is_one_line_naming_it(argv, needle):
-    done = subprocess.run([sys.executable, "-m", "clients.cli", *argv], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "clients.cli", *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], done.stderr
@@ -178,8 +215,7 @@ def drive_against_sumos_leader(cfg: Path, hook: Any = None) -> tuple[dict[str, A
 
     from clients.sim.sumo import SumoEgo, sumo_binary
 
-    traci.start([sumo_binary(), "-c", str(cfg), "--no-step-log", "true", "--no-warnings",
-                 "true"])
+    traci.start([sumo_binary(), "-c", str(cfg), "--no-step-log", "true", "--no-warnings", "true"])
     checks = []
     try:
         ego = SumoEgo(traci, "ego", RANGE_50)
@@ -190,9 +226,14 @@ def drive_against_sumos_leader(cfg: Path, hook: Any = None) -> tuple[dict[str, A
             leader = traci.vehicle.getLeader("ego", 300.0)
             if leader and leader[0]:
                 mine = ahead.get(leader[0])
-                checks.append((traci.simulation.getTime(), leader[0],
-                               None if mine is None else mine[0] - p,
-                               leader[1] + traci.vehicle.getMinGap("ego")))
+                checks.append(
+                    (
+                        traci.simulation.getTime(),
+                        leader[0],
+                        None if mine is None else mine[0] - p,
+                        leader[1] + traci.vehicle.getMinGap("ego"),
+                    )
+                )
             return seen, ahead
 
         ego._others = others  # type: ignore[method-assign]
@@ -223,15 +264,19 @@ def test_a_car_stopped_inside_a_junction_is_seen_and_not_hit():
     stopped = []
 
     def stop_in_the_junction(traci: Any) -> None:
-        if not stopped and "blocker" in traci.vehicle.getIDList() and \
-                traci.vehicle.getLaneID("blocker").startswith(":") and \
-                traci.vehicle.getLanePosition("blocker") > 15.0:
+        if (
+            not stopped
+            and "blocker" in traci.vehicle.getIDList()
+            and traci.vehicle.getLaneID("blocker").startswith(":")
+            and traci.vehicle.getLanePosition("blocker") > 15.0
+        ):
             traci.vehicle.setSpeedMode("blocker", 0)
             traci.vehicle.setSpeed("blocker", 0.0)
             stopped.append(traci.simulation.getTime())
 
-    trace, checks = drive_against_sumos_leader(NETWORKS / "junction" / "j.sumocfg",
-                                               stop_in_the_junction)
+    trace, checks = drive_against_sumos_leader(
+        NETWORKS / "junction" / "j.sumocfg", stop_in_the_junction
+    )
     assert stopped and [c for c in checks if c[2] is None] == []
     assert_sound(trace)
     assert trace["ego"]["v"][-1] < 0.05

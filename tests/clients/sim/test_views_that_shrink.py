@@ -31,9 +31,16 @@ def run(name: str, planner: str = "contingency", **kw) -> dict:
 
 
 @pytest.mark.parametrize("smoothing", [True, False], ids=["smoothed", "branch"])
-@pytest.mark.parametrize("name", ["vmax-lead-lost", "lead-past-corner",
-                                  "speeder-behind-occluder", "gentle-lead-brakes-early",
-                                  "gentle-lead-brakes-late"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "vmax-lead-lost",
+        "lead-past-corner",
+        "speeder-behind-occluder",
+        "gentle-lead-brakes-early",
+        "gentle-lead-brakes-late",
+    ],
+)
 def test_review_cases_are_safe_audited_and_free_of_phantom_fallbacks(name, smoothing, capfd):
     """No collision, braking now safe at every cycle start, no fallback at all, and nothing
     printed by a solver. (The gentle cases: a lead braking at -3 where the ego brakes at -5
@@ -71,8 +78,12 @@ class _ForgetfulSession(InprocSession):
 
 class _ForgetfulTransport(InprocTransport):
     def open_session(self, planner, config, visibility, smoothing):
-        p = Planner(PlannerConfig.from_dict(config), visibility_from_dict(visibility), planner,
-                    smoothing=smoothing)
+        p = Planner(
+            PlannerConfig.from_dict(config),
+            visibility_from_dict(visibility),
+            planner,
+            smoothing=smoothing,
+        )
         return _ForgetfulSession(PlanningSession(p))
 
 
@@ -106,9 +117,13 @@ def test_a_speeder_widens_the_assumptions_and_is_reported():
 
 
 def test_a_vehicle_faster_than_its_own_world_is_refused_naming_the_field():
-    doc = {"name": "x", "duration": 1.0, "ego": {"p": 0.0, "v": 5.0},
-           "visibility": {"kind": "range", "r": 50.0},
-           "vehicles": [{"id": "a", "p": 30.0, "v": 100.0}]}
+    doc = {
+        "name": "x",
+        "duration": 1.0,
+        "ego": {"p": 0.0, "v": 5.0},
+        "visibility": {"kind": "range", "r": 50.0},
+        "vehicles": [{"id": "a", "p": 30.0, "v": 100.0}],
+    }
     with pytest.raises(ScenarioError, match=r"vehicles\.0\.v: .*environment\.v_max"):
         scenario_from_dict(doc)
     with pytest.raises(ScenarioError, match=r"environment\.a_min"):
@@ -129,8 +144,7 @@ def test_the_world_keeps_its_own_limits_and_the_trace_says_what_the_planner_assu
     problems = audit_trace(trace)
     assert problems
     if trace["summary"]["collision"]:
-        assert float(problems[0].split(":")[0].removeprefix("t=")) < \
-            trace["summary"]["collision_t"]
+        assert float(problems[0].split(":")[0].removeprefix("t=")) < trace["summary"]["collision_t"]
     doc = load_scenario(str(SCENARIOS / "planner-assumes-gentle-braking.json")).to_dict()
     doc["planner"] = {}
     assert check_trace(simulate(scenario_from_dict(doc), "contingency")) == []
@@ -138,8 +152,14 @@ def test_the_world_keeps_its_own_limits_and_the_trace_says_what_the_planner_assu
 
 def test_an_initially_unsafe_state_is_served_braking_and_flagged():
     """15 m/s with 10 m of view: nothing can be proven safe; the plan brakes and says so."""
-    doc = {"name": "unsafe-start", "duration": 1.0, "dt": 0.02, "ego": {"p": 0.0, "v": 15.0},
-           "visibility": {"kind": "range", "r": 10.0}, "vehicles": []}
+    doc = {
+        "name": "unsafe-start",
+        "duration": 1.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 15.0},
+        "visibility": {"kind": "range", "r": 10.0},
+        "vehicles": [],
+    }
     trace = simulate(scenario_from_dict(doc), "contingency")
     first = trace["cycles"][0]
     assert first["status"] == "fallback"
@@ -150,8 +170,7 @@ def test_an_initially_unsafe_state_is_served_braking_and_flagged():
 def test_an_ego_outside_its_limits_brakes_and_is_told():
     from planner import EgoState, Observation
 
-    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 18.0, 25.0),
-                                                     fov_end=200.0))
+    plan = Planner(smoothing=False).plan(Observation(0.0, EgoState(0.0, 18.0, 25.0), fov_end=200.0))
     assert plan.status == "fallback"
     codes = [w.code for w in plan.warnings]
     assert codes.count("ego_outside_limits") == 2
@@ -167,10 +186,12 @@ CHUNK = 20
 SEEDS = {"plateau": 12, "corner": 13, "gentle": 14}
 
 
-@pytest.mark.parametrize(("family", "chunk"), [(f, c) for f, n in RUNS.items()
-                                               for c in range(n // CHUNK)])
+@pytest.mark.parametrize(
+    ("family", "chunk"), [(f, c) for f, n in RUNS.items() for c in range(n // CHUNK)]
+)
 def test_views_that_shrink_collide_never_and_fall_back_only_when_something_is_revealed(
-        family, chunk, capfd):
+    family, chunk, capfd
+):
     """Occluder plateaus (leads up to exactly one cycle of v_max short of the occluder, then
     braking at any time; parked vehicles behind it), leads driving away past a corner, and
     worlds whose others brake more gently than the ego: every run is safe, audited clean,
@@ -200,8 +221,9 @@ def shrinking_worlds(draw):
     return scenario, speeds
 
 
-@settings(max_examples=500, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=500, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(shrinking_worlds())
 def test_every_vehicle_not_seen_lies_in_the_belief(world):
     """At every cycle every vehicle of the simulator's world that the ego does not see lies in
@@ -224,11 +246,15 @@ def test_every_vehicle_not_seen_lies_in_the_belief(world):
         for vid, (x, u) in traffic.state.items():
             if vid in seen:
                 continue
-            in_untracked = any(iv.lo - 1e-9 <= x <= iv.hi + 1e-9
-                               for iv in session.tracker.intervals)
+            in_untracked = any(
+                iv.lo - 1e-9 <= x <= iv.hi + 1e-9 for iv in session.tracker.intervals
+            )
             mine = [b for b in belief.tracked if b.id == vid]
-            in_own = bool(mine) and mine[0].p_min - 1e-9 <= x <= mine[0].p_max + 1e-9 \
+            in_own = (
+                bool(mine)
+                and mine[0].p_min - 1e-9 <= x <= mine[0].p_max + 1e-9
                 and u >= mine[0].v_min - 1e-9
+            )
             assert in_untracked or in_own, (vid, t, x, u, fov, session.tracker.to_dict())
             assert x >= belief.nearest - 1e-9
         assert belief.lower >= min(fov - POSITION_SLACK, ego + 1e6)
