@@ -30,12 +30,14 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from clients.sim.scenario import load_scenario
 from clients.sim.simulator import simulate
 from clients.sim.transport import observation_from_dict
 from planner import Planner, PlannerConfig, Trajectory, visibility_from_dict
 from planner.planners import output_times
+from planner.smoothing import EXACT_STEPS
 
 SCENARIOS = ("crest-free", "crest-hidden")
 SIGNIFICANT_JERK = 1e-2  # [m²/s⁵] ∫j² over the horizon below which a branch counts as jerk-free
@@ -222,6 +224,123 @@ def run(
     return out
 
 
+class _Probe:
+    """Wraps a smoother's solve to record, per solved QP, how far its point is beyond the
+    QP's bounds (every row, in deviation units) and its cost (for optimality across steps)."""
+
+    def __init__(self, sm: Any) -> None:
+        self.sm = sm
+        self.inner = sm._solve_working_set
+        self.last: tuple[float, float] | None = None
+        full = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
+        self.full = full
+
+    def __call__(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, *rest: Any) -> Any:
+        sol, working = self.inner(q, lo, hi, *rest)
+        self.last = None
+        if sol.x is not None:
+            z = self.sm.A @ sol.x
+            beyond = float(max(0.0, np.max(z - hi), np.max(lo - z)))
+            self.last = (beyond, float(0.5 * sol.x @ (self.full @ sol.x) + q @ sol.x))
+        return sol, working
+
+
+def compare_exact_steps(
+    steps: tuple[str, ...], report: Callable[[str], None] = print, quick: bool = False
+) -> dict[str, dict[str, Any]]:
+    """The exact final steps side by side, in one run, on the same states: every step's
+    planner replays the same recorded observations (its own warm starts, as in the loop)."""
+    planners = ("contingency",) if quick else PLANNERS
+    loops = []
+    for name in SCENARIOS:
+        for variant in planners:
+            sc, cycles = _states(name, variant)
+            loops.append((sc, variant, cycles))
+    gc.collect()
+    per: dict[str, dict[tuple[int, int], dict[str, Any]]] = {s: {} for s in steps}
+    for li, (sc, variant, cycles) in enumerate(loops):
+        planners_by_step: dict[str, tuple[Planner, _Probe]] = {}
+        for step in steps:
+            planner = _planner(sc, variant, smoothing=True)
+            sm = planner._smoother
+            assert sm is not None
+            sm.exact_step = step
+            probe = _Probe(sm)
+            setattr(sm, "_solve_working_set", probe)  # noqa: B010 (instrumentation)
+            planners_by_step[step] = (planner, probe)
+        times = output_times(planners_by_step[steps[0]][0].config)
+        for ci, cyc in enumerate(cycles):
+            obs, lower = _inputs(cyc)
+            for step in steps:  # interleaved: the machine's load falls on every step alike
+                planner, probe = planners_by_step[step]
+                plan = planner.plan(obs, lower)
+                if plan.status != "nominal" or plan.branch is None:
+                    continue
+                p, v, a = plan.branch.sample(times, joints="right")
+                j_branch = Trajectory.from_samples(
+                    planner.config.dt_out, times, p, v, a
+                ).jerk_cost()
+                per[step][(li, ci)] = {
+                    "applied": plan.smoothing["applied"],
+                    "status": plan.smoothing["status"],
+                    "reason": plan.smoothing["reason"],
+                    "solve_ms": plan.smoothing["solve_ms"],
+                    "beyond": None if probe.last is None else probe.last[0],
+                    "cost": None if probe.last is None else probe.last[1],
+                    "j_branch": j_branch,
+                    "j_served": plan.trajectory.jerk_cost(),
+                }
+    states = sorted(set.intersection(*(set(d) for d in per.values())))
+    best_cost = {
+        k: min((c for s in steps if (c := per[s][k]["cost"]) is not None), default=None)
+        for k in states
+    }
+    out: dict[str, dict[str, Any]] = {}
+    report(
+        f"exact final steps over the same {len(states)} nominal states of "
+        f"{', '.join(SCENARIOS)} x {', '.join(planners)}"
+    )
+    report(
+        f"  {'step':12s} {'solve p50':>10s} {'p99':>8s} {'served':>8s} {'solved':>7s} "
+        f"{'beyond max':>11s} {'cost>best max':>14s} {'∫j² red. med':>13s}"
+    )
+    for step in steps:
+        rows = [per[step][k] for k in states]
+        ms = np.array([r["solve_ms"] for r in rows if r["solve_ms"] > 0])
+        solved = [r for r in rows if r["beyond"] is not None]
+        worse = [
+            r["cost"] - best_cost[k]
+            for k, r in zip(states, rows, strict=True)
+            if r["cost"] is not None and best_cost[k] is not None
+        ]
+        red = [x for r in rows if (x := _reduction(r["j_served"], r["j_branch"])) is not None]
+        fig: dict[str, Any] = {
+            "solve_ms_p50": float(np.percentile(ms, 50)),
+            "solve_ms_p99": float(np.percentile(ms, 99)),
+            "served_share": float(np.mean([r["applied"] for r in rows])),
+            "solved_share": len(solved) / len(rows),
+            "beyond_max": max((r["beyond"] for r in solved), default=0.0),
+            "cost_above_best_max": max(worse, default=0.0),
+            "jerk_reduction_median": float(np.median(red)) if red else None,
+            "not_served": {},
+        }
+        for r in rows:
+            if not r["applied"]:
+                why = r["reason"] or r["status"]
+                fig["not_served"][why] = fig["not_served"].get(why, 0) + 1
+        out[step] = fig
+        report(
+            f"  {step:12s} {fig['solve_ms_p50']:8.3f} ms {fig['solve_ms_p99']:5.3f} ms "
+            f"{100 * fig['served_share']:7.1f}% {100 * fig['solved_share']:6.1f}% "
+            f"{fig['beyond_max']:11.1e} {fig['cost_above_best_max']:14.1e} "
+            f"{100 * (fig['jerk_reduction_median'] or 0.0):12.1f}%"
+        )
+    for step in steps:
+        for why, n in sorted(out[step]["not_served"].items(), key=lambda kv: -kv[1]):
+            report(f"  {step}: not served ({n}): {why}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the contingency planner only")
@@ -231,9 +350,21 @@ def main(argv: list[str] | None = None) -> int:
         default=3,
         help="replays for the per-state best solve time (1: none; default 3)",
     )
+    ap.add_argument(
+        "--exact-steps",
+        default=None,
+        help="compare these exact final steps side by side instead (comma-separated, of "
+        f"{', '.join(EXACT_STEPS)})",
+    )
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")
+    if args.exact_steps:
+        steps = tuple(s.strip() for s in args.exact_steps.split(",") if s.strip())
+        if not steps or any(s not in EXACT_STEPS for s in steps):
+            ap.error(f"--exact-steps: each of {', '.join(EXACT_STEPS)}")
+        compare_exact_steps(steps, quick=args.quick)
+        return 0
     run(quick=args.quick, repeats=args.repeats)
     return 0
 

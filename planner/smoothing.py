@@ -106,6 +106,17 @@ VIOLATION_TOL = 1e-9  # a left-out row beyond its bound by more than this joins 
 DA_FLOOR = 2.0  # [m/s²] most the acceleration may drop below the reference at a bound instant
 
 
+# The final steps measured side by side (benchmarks.smoothing --exact-steps): OSQP's first
+# stage then DAQP (served), DAQP alone from its previous working set, OSQP's own polish.
+EXACT_STEPS = ("daqp", "daqp_alone", "osqp_polish", "active_set")
+OSQP_GUESS = (1e-3, 25)  # OSQP's stage before DAQP: (tolerance, iteration cap)
+GUESS_DUAL = 1e-8  # an OSQP multiplier beyond this puts its row in DAQP's starting set
+DAQP_PRIMAL_TOL = 1e-10  # DAQP's own default (1e-6) lets bounds be broken by up to 1e-6
+_DAQP_INF = 1e30  # DAQP's infinity
+_ACTIVE, _LOWER = 1, 2  # DAQP's sense flags: in the starting working set; at the lower bound
+_DAQP_OVERDETERMINED = -6  # DAQP's exit flag for a starting working set it cannot hold
+
+
 class SmoothingStatus(enum.StrEnum):
     """Outcome of the smoothing QP, in the project's own terms (not OSQP's codes)."""
 
@@ -136,6 +147,36 @@ def _status_map() -> dict[int, SmoothingStatus]:
         int(s.OSQP_TIME_LIMIT_REACHED): SmoothingStatus.TIME_LIMIT,
         int(s.OSQP_NON_CVX): SmoothingStatus.NON_CONVEX,
     }
+
+
+# DAQP's exit flags (1: optimal) in the project's terms.
+_DAQP_STATUS = {
+    -1: SmoothingStatus.INFEASIBLE,
+    -3: SmoothingStatus.UNBOUNDED,
+    -4: SmoothingStatus.MAX_ITER,
+    -5: SmoothingStatus.NON_CONVEX,
+    -7: SmoothingStatus.TIME_LIMIT,
+}
+
+
+def _daqp_model(H: np.ndarray, A: np.ndarray) -> Any:
+    """A DAQP workspace for `min ½ xᵀHx + fᵀx` subject to rows `A` (data set per solve)."""
+    import daqp
+
+    model = daqp.Model()
+    m = A.shape[0]
+    flag, _ = model.setup(
+        H,
+        np.zeros(H.shape[0]),
+        A,
+        np.full(m, _DAQP_INF),
+        np.full(m, -_DAQP_INF),
+        np.zeros(m, dtype=np.int32),
+    )
+    if flag < 0:
+        raise SmoothingError(f"DAQP refused the smoothing QP (exit flag {flag})")
+    model.settings = {"primal_tol": DAQP_PRIMAL_TOL}
+    return model
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,8 +298,17 @@ class Smoother:
     """The smoothing QP of one configuration: set up once, updated and re-solved per cycle."""
 
     def __init__(
-        self, cfg: PlannerConfig, visibility: Visibility, *, prepare: bool, first_level: bool
+        self,
+        cfg: PlannerConfig,
+        visibility: Visibility,
+        *,
+        prepare: bool,
+        first_level: bool,
+        exact_step: str = "daqp",
     ) -> None:
+        if exact_step not in EXACT_STEPS:
+            raise ValueError(f"exact_step must be one of {EXACT_STEPS}, not {exact_step!r}")
+        self.exact_step = exact_step
         self.cfg = cfg
         self.visibility = visibility
         self.prepare = prepare
@@ -366,7 +416,8 @@ class Smoother:
             M[:, i] = np.concatenate([unit.p, unit.v, unit.a, unit.j])
         full_p = (self.P + sp.triu(self.P, 1).T).toarray()
         self._M, self._AM = M, np.asarray(A @ M)
-        self._Pc_inv = np.linalg.inv(M.T @ full_p @ M)
+        self._Hc = M.T @ full_p @ M  # the cost's Hessian in the jerks
+        self._Pc_inv = np.linalg.inv(self._Hc)
         self._AM_Pinv = self._AM @ self._Pc_inv
         self._row_norm = np.abs(self._AM).sum(axis=1)
         self._margin_hi = np.zeros(self.m, dtype=bool)
@@ -400,6 +451,7 @@ class Smoother:
             max_iter=4000,
         )
         self._deadline = 0.0
+        self._daqp = _daqp_model(self._Hc, self._AM[self._free_rows])
 
     # One cycle --------------------------------------------------------------------------------
 
@@ -845,6 +897,131 @@ class Smoother:
         return dj, False
 
     def _solve(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray, hi_all: np.ndarray
+    ) -> _Solution:
+        """OSQP on the working set's bounds `lo`, `hi`, then the exact step (`exact_step`)
+        on all of them (`lo_all`, `hi_all`)."""
+        if self.exact_step in ("daqp", "daqp_alone"):
+            return self._solve_daqp(q, lo, hi, lo_all, hi_all)
+        if self.exact_step == "osqp_polish":
+            return self._solve_osqp_polish(q, lo, hi, lo_all, hi_all)
+        return self._solve_active_set(q, lo, hi, lo_all, hi_all)
+
+    def _solve_daqp(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray, hi_all: np.ndarray
+    ) -> _Solution:
+        """OSQP's first stage, then DAQP's exact solution of the QP in the jerks alone.
+
+        ADMM finds the active set long before it is accurate: OSQP's iterate (its multipliers'
+        signs) is DAQP's starting working set. DAQP, a dual active-set method, solves the
+        QP with the dynamics eliminated (`x = M dj`) and every row held, to the optimum.
+        """
+        t0 = time.perf_counter()
+        if self.exact_step == "daqp_alone":
+            dj, status, its = self._exact(q, lo_all, hi_all, None)
+            ms = (time.perf_counter() - t0) * 1e3
+            x = None if dj is None else self._M @ dj
+            return _Solution(status, x, its, ms, np.zeros(self.m))
+        self._solver.update(q=q, l=lo, u=hi)
+        eps, max_iter = OSQP_GUESS
+        left = self._deadline - time.perf_counter()
+        if left <= 0.0:
+            return _Solution(SmoothingStatus.TIME_LIMIT, None, 0, 0.0)
+        self._solver.update_settings(eps_abs=eps, eps_rel=eps, time_limit=left, max_iter=max_iter)
+        res = self._solver.solve(raise_error=False)
+        its = int(res.info.iter)
+        status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
+        if status not in (
+            SmoothingStatus.SOLVED,
+            SmoothingStatus.MAX_ITER,
+            SmoothingStatus.INACCURATE,
+        ):
+            return _Solution(status, None, its, (time.perf_counter() - t0) * 1e3)
+        y = np.array(res.y)
+        dj, status, more = self._exact(q, lo_all, hi_all, y)
+        ms = (time.perf_counter() - t0) * 1e3
+        return _Solution(status, None if dj is None else self._M @ dj, its + more, ms, y)
+
+    def _exact(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, y: np.ndarray | None
+    ) -> tuple[np.ndarray | None, SmoothingStatus, int]:
+        """DAQP on the jerks from the working set OSQP's multipliers `y` guess (None: DAQP's
+        own last one): `(dj, status, iterations)`; `dj` meets every row to `VIOLATION_TOL`,
+        else it is None."""
+        free = self._free_rows
+        sense = None
+        if y is not None:
+            yf = y[free]
+            upper = (yf > GUESS_DUAL) & np.isfinite(hi[free])
+            lower = (yf < -GUESS_DUAL) & np.isfinite(lo[free])
+            sense = np.where(upper, _ACTIVE, np.where(lower, _ACTIVE | _LOWER, 0))
+            sense = sense.astype(np.int32)
+        left = self._deadline - time.perf_counter()
+        if left <= 0.0:
+            return None, SmoothingStatus.TIME_LIMIT, 0
+        model = self._daqp
+        model.update(
+            f=self._M.T @ q,
+            bupper=np.minimum(hi[free], _DAQP_INF),
+            blower=np.maximum(lo[free], -_DAQP_INF),
+            sense=sense,
+        )
+        model.settings = {"time_limit": left}
+        dj, _, flag, info = model.solve()
+        its = int(info["iterations"])
+        if flag == _DAQP_OVERDETERMINED:  # the guessed rows depend on each other: from nothing
+            model.update(sense=np.zeros(int(free.sum()), dtype=np.int32))
+            dj, _, flag, info = model.solve()
+            its += int(info["iterations"])
+        if flag != 1:
+            return None, _DAQP_STATUS.get(flag, SmoothingStatus.FAILED), its
+        z = self._AM[free] @ dj
+        if np.any((z > hi[free] + VIOLATION_TOL) | (z < lo[free] - VIOLATION_TOL)):
+            return None, SmoothingStatus.INACCURATE, its
+        return np.asarray(dj), SmoothingStatus.SOLVED, its
+
+    def _solve_osqp_polish(
+        self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray, hi_all: np.ndarray
+    ) -> _Solution:
+        """OSQP in stages, each followed by OSQP's own polish; a polished point that meets
+        every row (rows left out of the working set join it when it breaks them) is solved."""
+        t0 = time.perf_counter()
+        self._solver.update(q=q, l=lo, u=hi)
+        its = 0
+        status = SmoothingStatus.FAILED
+        y = None
+        for eps, max_iter in (*OSQP_STAGES, *OSQP_STAGES):
+            left = self._deadline - time.perf_counter()
+            if left <= 0.0:
+                status = SmoothingStatus.TIME_LIMIT
+                break
+            self._solver.update_settings(
+                eps_abs=eps, eps_rel=eps, time_limit=left, max_iter=max_iter, polishing=True
+            )
+            res = self._solver.solve(raise_error=False)
+            its += int(res.info.iter)
+            status = self._status_of.get(int(res.info.status_val), SmoothingStatus.FAILED)
+            if status not in (
+                SmoothingStatus.SOLVED,
+                SmoothingStatus.MAX_ITER,
+                SmoothingStatus.INACCURATE,
+            ):
+                break
+            x, y = np.array(res.x), np.array(res.y)
+            z = self.A @ x
+            broken = (z > hi_all + VIOLATION_TOL) | (z < lo_all - VIOLATION_TOL)
+            if not broken.any() and int(res.info.status_polish) == 1:
+                ms = (time.perf_counter() - t0) * 1e3
+                return _Solution(SmoothingStatus.SOLVED, x, its, ms, y)
+            out = broken & ~np.isfinite(lo) & ~np.isfinite(hi)
+            if out.any():
+                lo, hi = np.where(out, lo_all, lo), np.where(out, hi_all, hi)
+                self._solver.update(l=lo, u=hi)
+            status = SmoothingStatus.INACCURATE
+        ms = (time.perf_counter() - t0) * 1e3
+        return _Solution(status, None, its, ms, y)
+
+    def _solve_active_set(
         self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_all: np.ndarray, hi_all: np.ndarray
     ) -> _Solution:
         """OSQP in stages of growing effort, each iterate followed by the exact polish.

@@ -303,22 +303,33 @@ def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
     assert slow.smoothing["status"] == "time_limit"
 
 
-def test_warm_start_cuts_the_iterations_of_a_similar_solve():
+def test_warm_start_is_the_previous_solution_shifted_by_the_elapsed_time(monkeypatch):
     planner = Planner(CFG, PAPER_CREST, smoothing=False)
     world = World(np.zeros(0), np.zeros(0), 50.0)
-    first = Observation(0.0, EgoState(10.0, 13.0, -0.8))
-    second = Observation(0.0, EgoState(10.0, 13.02, -0.8))
-    b1 = planner.plan(first, 50.0).branch
-    b2 = planner.plan(second, 50.0).branch
-    warm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
-    cold = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
-    r1 = warm.smooth((10.0, 13.0, -0.8), b1, world)
-    r2 = warm.smooth((10.0, 13.02, -0.8), b2, world)
-    r2_cold = cold.smooth((10.0, 13.02, -0.8), b2, world)
-    assert r1.status == r2.status == r2_cold.status == SmoothingStatus.SOLVED
-    assert r2.iterations < r2_cold.iterations
-    again = warm.smooth((10.0, 13.02, -0.8), b2, world)  # the very same problem
-    assert again.iterations <= r2_cold.iterations / 2
+    ego1, ego2 = (10.0, 13.0, -0.8), (12.6, 12.85, -0.7)
+    b1 = planner.plan(Observation(0.0, EgoState(*ego1)), 50.0).branch
+    b2 = planner.plan(Observation(0.0, EgoState(*ego2)), 50.0).branch
+    sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
+    r1 = sm.smooth(ego1, b1, world, t0=0.0)
+    assert r1.status == SmoothingStatus.SOLVED
+    starts: list[np.ndarray] = []
+    real = sm._solver.warm_start
+
+    def record(x: np.ndarray, y: np.ndarray) -> None:
+        starts.append(np.array(x))
+        real(x=x, y=y)
+
+    monkeypatch.setattr(sm._solver, "warm_start", record)
+    knots = 2
+    r2 = sm.smooth(ego2, b2, world, t0=knots * CFG.qp_dt)
+    assert r2.status == SmoothingStatus.SOLVED and len(starts) == 1
+    n = sm.n
+    ref2 = sm.reference(ego2, b2)
+    j_start = ref2.j + starts[0][3 * n + 3 :]
+    assert r1.profile is not None
+    np.testing.assert_allclose(j_start, np.concatenate([r1.profile.j[knots:], np.zeros(knots)]))
+    sm.smooth(ego2, b2, world, t0=knots * CFG.qp_dt + 0.013)  # not a whole number of knots
+    assert len(starts) == 1  # no shifted start: OSQP keeps its last iterate
 
 
 def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle():
