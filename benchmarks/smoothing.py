@@ -4,8 +4,8 @@ The states are the planning cycles of closed-loop runs of both paper scenarios w
 planner variant (smoothing on). Each run's observations are replayed in order through a fresh
 planner, so the QP sees the same sequence (and warm starts) as in the closed loop. Figures:
 
-- QP solve time (`smoothing.solve_ms`, wall clock: OSQP updates and solves and the exact
-  polish) p50/p99, and the CPU time smoothing adds to a plan (the same
+- QP solve time (`smoothing.solve_ms`, wall clock: OSQP's stage and DAQP's exact step)
+  p50/p99, and the CPU time smoothing adds to a plan (the same
   state planned without smoothing subtracted; not inflated by other processes on the machine);
 - the same solve time, per state the best of `--repeats` replays (default 3): on a shared
   machine the single run's tail is partly other processes' time;
@@ -230,16 +230,16 @@ class _Probe:
 
     def __init__(self, sm: Any) -> None:
         self.sm = sm
-        self.inner = sm._solve_working_set
+        self.inner = sm.solver._solve_working_set
         self.last: tuple[float, float] | None = None
-        full = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
+        full = sm.model.P + sm.model.P.T - sp.diags(sm.model.P.diagonal())
         self.full = full
 
     def __call__(self, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, *rest: Any) -> Any:
         sol, working = self.inner(q, lo, hi, *rest)
         self.last = None
         if sol.x is not None:
-            z = self.sm.A @ sol.x
+            z = self.sm.model.A @ sol.x
             beyond = float(max(0.0, np.max(z - hi), np.max(lo - z)))
             self.last = (beyond, float(0.5 * sol.x @ (self.full @ sol.x) + q @ sol.x))
         return sol, working
@@ -264,9 +264,9 @@ def compare_exact_steps(
             planner = _planner(sc, variant, smoothing=True)
             sm = planner._smoother
             assert sm is not None
-            sm.exact_step = step
+            sm.solver.exact_step = step
             probe = _Probe(sm)
-            setattr(sm, "_solve_working_set", probe)  # noqa: B010 (instrumentation)
+            setattr(sm.solver, "_solve_working_set", probe)  # noqa: B010 (instrumentation)
             planners_by_step[step] = (planner, probe)
         times = output_times(planners_by_step[steps[0]][0].config)
         for ci, cyc in enumerate(cycles):

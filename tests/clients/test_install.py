@@ -48,7 +48,7 @@ def run(code: str, blocked: set[str]) -> subprocess.CompletedProcess[str]:
 def test_the_planner_and_the_client_extra_pull_in_no_service_stack():
     groups = extras()
     wheels = {n.replace("_", "-") for n in SERVICE_STACK}
-    assert names(groups[""]) == {"numpy", "scipy", "casadi", "osqp", "pydantic"}
+    assert names(groups[""]) == {"numpy", "scipy", "casadi", "osqp", "daqp", "pydantic"}
     assert names(groups["client"]) & wheels == set()
     assert "hopeplan" not in names(groups["client"])
     assert wheels - {"starlette"} <= names(groups["service"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import scipy.sparse as sp
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.planners import output_times
 from planner.segments import Segments
-from planner.smoothing import Smoother, SmoothingStatus, _psd_solve, _Solution, qp_grid
+from planner.smoothing import QPModel, QPSolution, QPSolver, Smoother, SmoothingStatus, qp_grid
 from planner.trajcheck import (
     JerkProfile,
     feasible,
@@ -83,15 +84,15 @@ def test_qp_dynamics_rows_hold_exactly_for_integrated_jerks():
     of the constraint matrix vanish on profiles integrated by JerkProfile.simulate."""
     sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
     rng = np.random.default_rng(7)
-    j = rng.uniform(-10, 10, size=sm.n)
-    prof = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, j)
+    j = rng.uniform(-10, 10, size=sm.model.n)
+    prof = JerkProfile.simulate(sm.model.t, 0.0, 0.0, 0.0, j)
     x = np.concatenate([prof.p, prof.v, prof.a, prof.j])
-    residual = (sm.A @ x)[sm.sl["dyn"]]
+    residual = (sm.model.A @ x)[sm.model.sl["dyn"]]
     assert np.abs(residual).max() < 1e-12
     # A wrong integration (Euler) would not satisfy them.
-    euler_v = np.concatenate([[0.0], np.cumsum(prof.a[:-1] * sm.h)])
+    euler_v = np.concatenate([[0.0], np.cumsum(prof.a[:-1] * sm.model.h)])
     x_bad = np.concatenate([prof.p, euler_v, prof.a, prof.j])
-    assert np.abs((sm.A @ x_bad)[sm.sl["dyn"]]).max() > 1e-4
+    assert np.abs((sm.model.A @ x_bad)[sm.model.sl["dyn"]]).max() > 1e-4
 
 
 def test_grid_has_the_planning_instants_as_knots():
@@ -190,8 +191,8 @@ def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
 
 def test_smoother_is_set_up_once_per_planner(monkeypatch):
     built = []
-    original = Smoother._build
-    monkeypatch.setattr(Smoother, "_build", lambda self: built.append(1) or original(self))
+    original = QPModel._build
+    monkeypatch.setattr(QPModel, "_build", lambda self: built.append(1) or original(self))
     planner = Planner(CFG, PAPER_CREST)
     for k in range(3):
         planner.plan(Observation(0.2 * k, EgoState(2.8 * k, 14.0, 0.0)))
@@ -205,16 +206,16 @@ def test_smoother_is_set_up_once_per_planner(monkeypatch):
 
 
 def _hair_solution(
-    smoother: Smoother, ego: tuple[float, float, float], ref: JerkProfile, excess: float
-) -> _Solution:
+    model: QPModel, ego: tuple[float, float, float], ref: JerkProfile, excess: float
+) -> QPSolution:
     """A 'solution' that accelerates over two pieces to `v_max + excess` and holds it."""
-    h = smoother.h[0]
+    h = model.h[0]
     jump = (LIM.v_max + excess - ego[1]) / (h * h)
-    j = np.zeros(smoother.n)
+    j = np.zeros(model.n)
     j[0], j[1] = jump, -jump
-    prof = JerkProfile.simulate(smoother.t, *ego, j)
+    prof = JerkProfile.simulate(model.t, *ego, j)
     x = np.concatenate([prof.p - ref.p, prof.v - ref.v, prof.a - ref.a, j - ref.j])
-    return _Solution(SmoothingStatus.SOLVED, x, 1, 0.1, np.zeros(smoother.m))
+    return QPSolution(SmoothingStatus.SOLVED, x, 1, 0.1, np.zeros(model.m))
 
 
 @pytest.mark.parametrize(("excess", "served"), [(1e-7, False), (-1e-7, True)])
@@ -225,9 +226,9 @@ def test_a_solution_a_hair_beyond_a_bound_is_refused_and_the_branch_served(
     obs = Observation(0.0, EgoState(0.0, 14.9, 0.0))
 
     def fake(self, q, lo, hi, t0, ego, ref):
-        return _hair_solution(self, ego, ref, excess), np.zeros(self.m, dtype=bool)
+        return _hair_solution(self.model, ego, ref, excess), np.zeros(self.m, dtype=bool)
 
-    monkeypatch.setattr(Smoother, "_solve_working_set", fake)
+    monkeypatch.setattr(QPSolver, "_solve_working_set", fake)
     plan = planner.plan(obs)
     assert plan.smoothing["applied"] is served
     times = output_times(CFG)
@@ -245,7 +246,7 @@ def test_an_infeasible_qp_serves_the_branch(monkeypatch):
 
     def impossible(self, ref, world, vis=None):
         lo, hi = original(self, ref, world, vis)
-        hi[self.sl["p"].stop - 1] = -1000.0  # end 1 km behind the branch in 5 s: impossible
+        hi[self.model.sl["p"].stop - 1] = -1000.0  # end 1 km behind the branch in 5 s: impossible
         return lo, hi
 
     monkeypatch.setattr(Smoother, "bounds", impossible)
@@ -265,13 +266,15 @@ def test_crossed_bounds_never_reach_the_solver_and_nothing_is_printed(monkeypatc
 
     def crossed(self, ref, world, vis=None):
         lo, hi = original(self, ref, world, vis)
-        row = self.sl["v"].start + 3
+        row = self.model.sl["v"].start + 3
         lo[row], hi[row] = hi[row] + 0.5, hi[row]
         return lo, hi
 
     monkeypatch.setattr(Smoother, "bounds", crossed)
     monkeypatch.setattr(
-        planner._smoother._solver, "update", lambda **kw: pytest.fail("crossed bounds reached OSQP")
+        planner._smoother.solver._solver,
+        "update",
+        lambda **kw: pytest.fail("crossed bounds reached OSQP"),
     )
     plan = planner.plan(obs)
     assert plan.status == "nominal" and plan.smoothing["applied"] is False
@@ -289,7 +292,7 @@ def test_a_solver_error_or_time_out_serves_the_branch(monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(planner._smoother._solver, "solve", boom)
+    monkeypatch.setattr(planner._smoother.solver._solver, "solve", boom)
     plan = planner.plan(obs)
     assert plan.smoothing == {
         "applied": False,
@@ -313,17 +316,17 @@ def test_warm_start_is_the_previous_solution_shifted_by_the_elapsed_time(monkeyp
     r1 = sm.smooth(ego1, b1, world, t0=0.0)
     assert r1.status == SmoothingStatus.SOLVED
     starts: list[np.ndarray] = []
-    real = sm._solver.warm_start
+    real = sm.solver._solver.warm_start
 
     def record(x: np.ndarray, y: np.ndarray) -> None:
         starts.append(np.array(x))
         real(x=x, y=y)
 
-    monkeypatch.setattr(sm._solver, "warm_start", record)
+    monkeypatch.setattr(sm.solver._solver, "warm_start", record)
     knots = 2
     r2 = sm.smooth(ego2, b2, world, t0=knots * CFG.qp_dt)
     assert r2.status == SmoothingStatus.SOLVED and len(starts) == 1
-    n = sm.n
+    n = sm.model.n
     ref2 = sm.reference(ego2, b2)
     j_start = ref2.j + starts[0][3 * n + 3 :]
     assert r1.profile is not None
@@ -350,38 +353,7 @@ def test_the_served_plan_passes_the_checks_of_its_variant_near_a_stopped_vehicle
     assert served >= 2  # the test is about served smoothed plans: some must be served
 
 
-# The exact polish -----------------------------------------------------------------------------
-
-
-def test_psd_solve_skips_dependent_rows_and_solves_the_others():
-    rng = np.random.default_rng(3)
-    G = rng.normal(size=(6, 10))
-    G[4] = 2.0 * G[1] - G[0]  # depends on rows 0 and 1
-    G[5] = 0.0  # a row that is zero in the jerks
-    S = G @ G.T
-    rhs = S @ rng.normal(size=6)  # consistent
-    x, kept = _psd_solve(S, rhs)
-    assert kept.sum() == 4 and not kept[5]
-    np.testing.assert_allclose(S @ x, rhs, atol=1e-9)
-    assert np.all(x[~kept] == 0.0)
-    x0, kept0 = _psd_solve(np.zeros((3, 3)), np.zeros(3))
-    assert not kept0.any() and np.all(x0 == 0.0)
-
-
-@pytest.mark.parametrize("rank", [8, 7, 5, 1])
-def test_psd_solve_finds_the_rank_of_full_and_deficient_sets_alike(rank):
-    # Full sets take the plain factor, deficient ones the pivoted: same contract for both.
-    rng = np.random.default_rng(rank)
-    G = rng.normal(size=(rank, 12))
-    G = np.vstack([G, rng.normal(size=(8 - rank, rank)) @ G])  # 8 rows of rank `rank`
-    S = G @ G.T
-    rhs = S @ rng.normal(size=8)
-    x, kept = _psd_solve(S, rhs)
-    assert kept.sum() == rank == np.linalg.matrix_rank(G)
-    np.testing.assert_allclose(S @ x, rhs, atol=1e-8 * np.abs(rhs).max())
-    assert np.all(x[~kept] == 0.0)
-    if rank == 8:
-        np.testing.assert_allclose(x, np.linalg.solve(S, rhs), rtol=1e-9)
+# The exact step (DAQP) ---------------------------------------------------------------------
 
 
 def _planner_problem(
@@ -404,7 +376,7 @@ def _planner_problem(
 
 def _cost(sm: Smoother, q: np.ndarray, x: np.ndarray) -> float:
     """The QP's objective at `x` (OSQP holds the upper triangle of `P`)."""
-    full = sm.P + sm.P.T - sp.diags(sm.P.diagonal())
+    full = sm.model.P + sm.model.P.T - sp.diags(sm.model.P.diagonal())
     return float(0.5 * x @ (full @ x) + q @ x)
 
 
@@ -415,15 +387,15 @@ def _stopping_problem():
     )
 
 
-def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
+def _tight(sm: Smoother, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Any:
+    """OSQP to 1e-10 with its polish: the optimum to compare against."""
     import osqp
 
-    sm, q, lo, hi = _stopping_problem()
     tight = osqp.OSQP()
     tight.setup(
-        sm.P,
+        sm.model.P,
         q,
-        sm.A,
+        sm.model.A,
         lo,
         hi,
         verbose=False,
@@ -433,35 +405,69 @@ def test_polish_reaches_the_exact_optimum_from_a_poor_guess():
         polishing=True,
     )
     res = tight.solve(raise_error=False)
-    assert res.info.status == "solved"
-    sm._deadline = math.inf  # the polish alone, without a solve's time limit
-    for guess in (np.zeros(sm.nv), np.array(res.x) + 0.05):  # nothing known; a perturbed point
-        x, certified = sm._polish(q, lo, hi, guess, np.zeros(sm.m))
-        assert certified
-        z = sm.A @ x
-        assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
-        np.testing.assert_allclose(x, res.x, atol=1e-5)
-        assert _cost(sm, q, x) <= _cost(sm, q, np.array(res.x)) + 1e-9
+    assert res.info.status in ("solved", "solved inaccurate")
+    return res
+
+
+def _assert_optimal(sm: Smoother, q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dj, best):
+    x = sm.model.M @ dj
+    z = sm.model.A @ x
+    assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)  # every row, dynamics included
+    least = _cost(sm, q, np.array(best.x))
+    assert _cost(sm, q, x) <= least + 1e-7 * max(1.0, abs(least))  # none better than it
+    np.testing.assert_allclose(x, best.x, atol=1e-5)
+
+
+def test_exact_step_reaches_the_optimum_from_any_starting_set():
+    sm, q, lo, hi = _stopping_problem()
+    best = _tight(sm, q, lo, hi)
+    sm.solver._deadline = math.inf  # the exact step alone, without a solve's time limit
+    rng = np.random.default_rng(5)
+    guesses = {
+        "nothing": np.zeros(sm.model.m),
+        "osqp's optimum": np.array(best.y),
+        "random signs": rng.choice([-1.0, 0.0, 1.0], size=sm.model.m),
+        "every row": np.ones(sm.model.m),  # far more rows than jerks
+    }
+    for why, y in guesses.items():
+        dj, status, _ = sm.solver._exact(q, lo, hi, y)
+        assert status is SmoothingStatus.SOLVED, why
+        _assert_optimal(sm, q, lo, hi, dj, best)
+
+
+def test_exact_step_reports_an_infeasible_qp_as_infeasible():
+    sm, q, lo, hi = _stopping_problem()
+    hi = hi.copy()
+    hi[sm.model.sl["p"].stop - 1] = -1000.0  # end 1 km behind the branch: no point meets it
+    sm.solver._deadline = math.inf
+    dj, status, _ = sm.solver._exact(q, lo, hi, np.zeros(sm.model.m))
+    assert dj is None and status is SmoothingStatus.INFEASIBLE
 
 
 def test_margins_keep_a_reference_at_a_limit_feasible():
     sm = Smoother(CFG, PAPER_CREST, prepare=False, first_level=False)
     free = World(np.zeros(0), np.zeros(0), 1e3)
-    braking = JerkProfile.simulate(sm.t, 0.0, 14.0, LIM.a_min, np.zeros(sm.n))  # a = a_min
+    braking = JerkProfile.simulate(
+        sm.model.t, 0.0, 14.0, LIM.a_min, np.zeros(sm.model.n)
+    )  # a = a_min
     lo, hi = sm.bounds(braking, free)
-    a_rows = sm.sl["a"]
+    a_rows = sm.model.sl["a"]
     assert np.all(lo[a_rows] == 0.0)  # a_min itself, not a_min + margin: the reference is allowed
     assert np.all(hi[a_rows] > 7.0)
-    cruise = JerkProfile.simulate(sm.t, 0.0, LIM.v_max, 0.0, np.zeros(sm.n))  # v = v_max
+    cruise = JerkProfile.simulate(
+        sm.model.t, 0.0, LIM.v_max, 0.0, np.zeros(sm.model.n)
+    )  # v = v_max
     _, hi_c = sm.bounds(cruise, free)
-    assert np.all(hi_c[sm.sl["v"]] == 0.0)
-    stop = JerkProfile.simulate(sm.t, 0.0, 0.0, 0.0, np.zeros(sm.n))  # standing still
+    assert np.all(hi_c[sm.model.sl["v"]] == 0.0)
+    stop = JerkProfile.simulate(sm.model.t, 0.0, 0.0, 0.0, np.zeros(sm.model.n))  # standing still
     lo_s, _ = sm.bounds(stop, free)
-    assert np.all(lo_s[sm.sl["v"]] == 0.0)
-    moving = JerkProfile.simulate(sm.t, 0.0, 5.0, 0.0, np.zeros(sm.n))  # far from the limits
+    assert np.all(lo_s[sm.model.sl["v"]] == 0.0)
+    moving = JerkProfile.simulate(
+        sm.model.t, 0.0, 5.0, 0.0, np.zeros(sm.model.n)
+    )  # far from the limits
     lo_m, hi_m = sm.bounds(moving, free)
-    np.testing.assert_allclose(lo_m[sm.sl["v"]], 1e-6 - 5.0)  # the margin is kept elsewhere
-    np.testing.assert_allclose(hi_m[sm.sl["v"]], LIM.v_max - 1e-6 - 5.0)
+    np.testing.assert_allclose(lo_m[sm.model.sl["v"]], 1e-6 - 5.0)  # the margin is kept elsewhere
+    np.testing.assert_allclose(hi_m[sm.model.sl["v"]], LIM.v_max - 1e-6 - 5.0)
 
 
 def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
@@ -472,9 +478,11 @@ def test_a_branch_that_stops_between_knots_gives_a_reference_at_rest():
     obs = Observation(5.2, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),))
     branch = planner.plan(obs, 71.81).branch
     sm = Smoother(CFG, PAPER_CREST, prepare=False, first_level=True)
-    _, v_b, a_b = branch.sample(sm.t, joints="right")
+    _, v_b, a_b = branch.sample(sm.model.t, joints="right")
     assert v_b[-1] <= 1e-9  # the branch brakes to a stop
-    raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)
+    raw = JerkProfile.simulate(
+        sm.model.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.model.h
+    )
     assert raw.v.min() < -1e-3  # the overshoot this is about
     ref = sm.reference(ego, branch)
     assert ref.v.min() >= 0.0  # no overshoot below zero
@@ -492,9 +500,11 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
         Planner(CFG, PAPER_CREST, variant="contingency", smoothing=False).plan(obs, 78.417).branch
     )
     sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
-    _, v_b, a_b = branch.sample(sm.t, joints="right")
+    _, v_b, a_b = branch.sample(sm.model.t, joints="right")
     assert v_b[8:13].max() <= 1e-9 and v_b[-1] > 0.5  # at rest, then pulling away
-    raw = JerkProfile.simulate(sm.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.h)
+    raw = JerkProfile.simulate(
+        sm.model.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.model.h
+    )
     assert raw.v[8:13].max() < -0.1  # the overshoot this is about
     ref = sm.reference(ego, branch)
     assert ref.v.min() >= 0.0
@@ -504,7 +514,7 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
     after = moving[moving > rest[-1]]
     assert after.size >= 8
     np.testing.assert_allclose(ref.v[after], v_b[after], atol=0.01)  # with the branch again
-    again = JerkProfile.simulate(sm.t, *ego, ref.j)  # the exact zeros are the jerks' own
+    again = JerkProfile.simulate(sm.model.t, *ego, ref.j)  # the exact zeros are the jerks' own
     np.testing.assert_allclose(again.v, ref.v, atol=1e-12)
     np.testing.assert_allclose(again.a, ref.a, atol=1e-12)
 
@@ -538,45 +548,28 @@ def test_served_speeds_a_rounding_error_below_zero_are_zero():
         ),
     ],
 )
-def test_polish_certifies_the_optimum_from_a_loose_iterate(variant, t, ego, vehicles, hidden):
-    """States of the paper's closed loops where the polish, from OSQP's first-stage iterate,
-    once ran out of rounds."""
+def test_exact_step_reaches_the_optimum_from_a_loose_iterate(variant, t, ego, vehicles, hidden):
+    """States of the paper's closed loops where the former home-made polish, from OSQP's
+    first-stage iterate, once ran out of rounds."""
     import osqp
 
     sm, q, lo, hi = _planner_problem(variant, t, ego, vehicles, hidden)
-    tight = osqp.OSQP()
-    tight.setup(
-        sm.P,
-        q,
-        sm.A,
-        lo,
-        hi,
-        verbose=False,
-        eps_abs=1e-10,
-        eps_rel=1e-10,
-        max_iter=200000,
-        polishing=True,
-    )
-    best = tight.solve(raise_error=False)
-    assert best.info.status in ("solved", "solved inaccurate")
-    loose = osqp.OSQP()  # what the first stage of a solve hands the polish
+    best = _tight(sm, q, lo, hi)
+    loose = osqp.OSQP()  # what OSQP's stage hands the exact step
     loose.setup(
-        sm.P,
+        sm.model.P,
         q,
-        sm.A,
+        sm.model.A,
         lo,
         hi,
         verbose=False,
         eps_abs=1e-3,
         eps_rel=1e-3,
-        max_iter=100,
+        max_iter=25,
         polishing=False,
     )
     res = loose.solve(raise_error=False)
-    sm._deadline = math.inf
-    x, certified = sm._polish(q, lo, hi, np.array(res.x), np.array(res.y))
-    assert certified
-    z = sm.A @ x
-    assert np.all(z <= hi + 1e-9) and np.all(z >= lo - 1e-9)
-    least = _cost(sm, q, np.array(best.x))
-    assert _cost(sm, q, x) <= least + 1e-7 * max(1.0, abs(least))  # none better than it
+    sm.solver._deadline = math.inf
+    dj, status, _ = sm.solver._exact(q, lo, hi, np.array(res.y))
+    assert status is SmoothingStatus.SOLVED
+    _assert_optimal(sm, q, lo, hi, dj, best)
