@@ -10,9 +10,12 @@ bound: cruising at `v_max`, braking at `a_min`), the bound is the reference's ow
 Prepare. At each planning instant the fallback's rest position is `S = q + w² / (2 |a_min|)`
 with `q = p + v t_p + a t_p²/2` (where the ego is after holding its acceleration for one
 cycle) and `w = v + a t_p` (its speed then). For each constraint family — hidden participants
-at `max(h0, fov_end(p))` (the better of the two pieces; `fov_end` linearised with slope `σ` at
-the reference, a lower bound where it is convex), and each seen participant at its predicted
-state (the exact closed-form gap, with the rest position as the moving part) — the exact
+at `max(h0, g)` with `g` the running max of `fov_end` over the instants, as in the check
+(`fov_end` linearised with slope `σ` at the reference where the instant itself attains the
+max, a lower bound where it is convex; held at the reference's `g` where an earlier instant
+does, so that a point lagging behind the reference there is refused by the verification),
+each seen participant at its predicted state and each tracked one braking since now, raised
+to `g` (the exact closed-form gap, with the rest position as the moving part) — the exact
 checks leave a slack `s` at the reference. The matrix is fixed, so the slack is split between
 rows with constant coefficients: `δq ≤ (1-α) s` (both `δq` and `δq - δp` where `0 < σ < 1`)
 and `δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`. Where `fov_end` moves with
@@ -42,7 +45,7 @@ from planner.reach import (
     other_lower,
 )
 from planner.smoothing.model import QPModel
-from planner.trajcheck import JerkProfile
+from planner.trajcheck import JerkProfile, view_bounds
 from planner.tree import World
 from planner.visibility import Visibility
 
@@ -216,6 +219,13 @@ class QPBounds:
         fov = np.asarray(vis.fov_end(p), dtype=float)
         d = 1e-3
         sigma = np.clip((fov - np.asarray(vis.fov_end(p - d), dtype=float)) / d, 0.0, 1.0)
+        # The check's bound is the running max `g` of fov_end over the instants. Where an
+        # earlier instant attains it (a view that shrinks) it is held at the reference's value,
+        # σ = 0: a point that lags behind the reference there is refused by the verification.
+        g = view_bounds(p, vis)
+        earlier = g > fov
+        fov = np.where(earlier, g, fov)
+        sigma = np.where(earlier, 0.0, sigma)
         s_h0 = world.h0 - gap - MARGIN - stop
         s_fov = fov - gap - MARGIN - stop
         use_fov = s_fov > s_h0
@@ -241,13 +251,14 @@ class QPBounds:
         r = np.where(moving, r_move, r)
         da_lo = np.where(moving, -da_floor, -np.inf)
         ti = self.t[k]
-        # Seen participants at their predicted states; tracked ones braking since now (not
-        # raised to the branch's view: a budget may be smaller than the check allows).
+        # Seen participants at their predicted states; tracked ones braking since now, raised
+        # to the reference's `g` as in the check (held there, like the hidden bound above).
         lows = [
             (x + uu * ti, np.full_like(ti, uu))
             for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True)
         ]
-        lows += list(zip(*world.tracked_at(ti, env.a_min), strict=True))
+        x_tr, v_tr = world.tracked_at(ti, env.a_min)
+        lows += [(np.maximum(x, g), u) for x, u in zip(x_tr, v_tr, strict=True)]
         for X, U in lows:
             ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))

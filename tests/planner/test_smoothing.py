@@ -573,3 +573,37 @@ def test_exact_step_reaches_the_optimum_from_a_loose_iterate(variant, t, ego, ve
     dj, status, _ = sm.solver._exact(q, lo, hi, np.array(res.y))
     assert status is SmoothingStatus.SOLVED
     _assert_optimal(sm, q, lo, hi, dj, best)
+
+
+def test_a_reference_that_passes_the_prepare_check_gets_prepare_budgets_it_meets(monkeypatch):
+    # Behind a corner the lead is tracked, and the check raises its lowest position to what the
+    # ego will have seen by then; budgets from its raw position would ask for slack the
+    # reference does not need (and the QP was infeasible where the branch was fine).
+    from clients.sim.simulator import simulate
+    from clients.sim.sweep import corner_scenario, plateau_scenario
+
+    seen = {"checked": 0, "tracked": 0, "unmet": []}
+    original = Smoother.smooth
+
+    def spy(self, ego, branch, world, t0=None, vis=None):
+        ref = self.reference(ego, branch)
+        vis_ = vis if vis is not None else self.visibility
+        if (
+            self.prepare
+            and prepare_failure(ref, world, self.cfg, vis_) == ""
+            and feasible(ref, self.cfg.ego_limits)
+        ):
+            _, hi = self.bounds(ref, world, vis_)
+            seen["checked"] += 1
+            seen["tracked"] += bool(world.tracked_x.size)
+            rows = np.r_[self.model.sl["q"], self.model.sl["q_rel"], self.model.sl["w"]]
+            if np.any(hi[rows] < 0.0):
+                seen["unmet"].append((ego, float(hi[rows].min())))
+        return original(self, ego, branch, world, t0, vis)
+
+    monkeypatch.setattr(Smoother, "smooth", spy)
+    rng = np.random.default_rng(5)
+    for make in (corner_scenario, plateau_scenario, corner_scenario, plateau_scenario):
+        simulate(make(rng), "contingency", smoothing=True)
+    assert seen["tracked"] >= 20  # the case this is about is there
+    assert seen["unmet"] == []
