@@ -167,19 +167,28 @@ class QPModel:
     def reference(self, ego: tuple[float, float, float], branch: Branch) -> JerkProfile:
         """The branch projected onto the grid (its knot accelerations, exact dynamics).
 
-        Where the branch comes to rest between knots, the knot accelerations alone overshoot
-        the stop (the speed ends below zero and stays there, violating every later speed
-        row); there the two pieces before the first negative knot speed are replaced by the
-        jerks that reach rest (`v = a = 0`) exactly at that knot, if that keeps every speed
-        on the way at or above zero; from rest the reference follows the branch's knot
-        accelerations again (standing still while the branch does, pulling away with it)."""
+        Where the branch comes to rest between knots, the knot accelerations alone miss the
+        stop: they overshoot it (the speed ends below zero and stays there, violating every
+        later speed row) or fall short of it (the speed stays above zero and the reference
+        creeps on, metres past where the branch stands by the horizon's end, breaking its hope
+        rows). There the two pieces before the first knot where the branch is at rest (or the
+        reference's speed below zero) are replaced by the jerks that reach rest (`v = a = 0`)
+        exactly at that knot, if that keeps every speed on the way at or above zero; from rest
+        the reference follows the branch's knot accelerations again (standing still while the
+        branch does, pulling away with it)."""
         _, v_b, a_b = branch.sample(self.t, joints="right")
         a_knots = np.concatenate([[ego[2]], a_b[1:]])
         j = np.diff(a_knots) / self.h
         ref = JerkProfile.simulate(self.t, ego[0], ego[1], ego[2], j)
         below = np.flatnonzero(ref.v < 0.0)
-        if below.size and below[0] >= 2 and v_b[below[0]] <= 1e-9:
-            settled = self._settle(ref, int(below[0]), ego, a_b)
+        k = int(below[0]) if below.size and v_b[below[0]] <= 1e-9 else ref.v.size
+        # ... or where the branch is at rest and the reference still moving (it would creep on
+        # over the rest of the horizon, past where the branch stands).
+        rest = np.flatnonzero((v_b <= 1e-9) & (np.abs(ref.v) > 1e-9))
+        if rest.size:
+            k = min(k, int(rest[0]))
+        if 2 <= k < ref.v.size:
+            settled = self._settle(ref, k, ego, a_b)
             if settled is not None:
                 return settled
         return ref

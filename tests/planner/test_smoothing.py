@@ -519,6 +519,28 @@ def test_a_branch_that_stops_and_pulls_away_gives_a_reference_at_rest_then_movin
     np.testing.assert_allclose(again.a, ref.a, atol=1e-12)
 
 
+def test_a_branch_that_stops_where_its_knot_accelerations_fall_short_gives_a_reference_at_rest():
+    # Approaching a stopped car, the branch comes to rest between knots; its knot
+    # accelerations alone leave the reference creeping on (above zero to the horizon's end),
+    # past where the branch stands: every later hope row broken.
+    ego = (70.0 - 1.74**2 / 10 - 1.5, 1.74, 0.0)
+    obs = Observation(5.2, EgoState(*ego), (VehicleObs("stopped", 70.0, 0.0),), ego[0] + 15)
+    branch = Planner(CFG, PAPER_CREST, variant="contingency", smoothing=False).plan(obs).branch
+    sm = Smoother(CFG, PAPER_CREST, prepare=True, first_level=True)
+    p_b, v_b, a_b = branch.sample(sm.model.t, joints="right")
+    raw = JerkProfile.simulate(
+        sm.model.t, *ego, np.diff(np.concatenate([[ego[2]], a_b[1:]])) / sm.model.h
+    )
+    assert v_b[-1] <= 1e-9 and raw.v[-1] > 0.02  # the creep this is about
+    assert raw.p[-1] - p_b[-1] > 0.1
+    ref = sm.reference(ego, branch)
+    at_rest = int(np.flatnonzero(v_b <= 1e-9)[0])
+    np.testing.assert_allclose(ref.v[at_rest:], 0.0, atol=1e-12)  # at rest from there on
+    np.testing.assert_allclose(ref.a[at_rest:], 0.0, atol=1e-12)
+    assert ref.v.min() >= 0.0
+    assert ref.p[-1] - p_b[-1] < 0.05  # it stands within centimetres of the branch
+
+
 def test_served_speeds_a_rounding_error_below_zero_are_zero():
     from planner import Trajectory
 
