@@ -23,7 +23,7 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.smoothing.bounds import QP_MARGIN, QPBounds
-from planner.smoothing.model import QPModel, qp_grid
+from planner.smoothing.model import QPModel, qp_grid, shared_model
 from planner.smoothing.solve import EXACT_STEPS, QPSolution, QPSolver, SmoothingStatus
 from planner.smoothing.verify import SmoothingResult, failure, not_applied
 from planner.trajcheck import JerkProfile
@@ -61,7 +61,7 @@ class Smoother:
         self.visibility = visibility
         self.prepare = prepare
         self.first_level = first_level
-        self.model = QPModel(cfg)
+        self.model = shared_model(cfg)
         self.bounds_of = QPBounds(self.model, prepare=prepare, first_level=first_level)
         self.solver = QPSolver(self.model, prepare=prepare, exact_step=exact_step)
 

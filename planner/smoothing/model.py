@@ -20,6 +20,7 @@ eliminated (`x = M dj`: Hessian `Hc`, rows `AM`) for DAQP.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -43,6 +44,14 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
     t = np.unique(np.round(np.concatenate([uniform, extra]), 9))
     keep = np.concatenate([[True], np.diff(t) > 1e-6])
     return t[keep]
+
+
+@functools.lru_cache(maxsize=32)
+def shared_model(cfg: PlannerConfig) -> QPModel:
+    """The `QPModel` of a configuration, built once per process and shared by every smoother
+    of it (its arrays are read-only): setting one up takes ~35 ms of CasADi, which every
+    session of the same configuration would otherwise pay again."""
+    return QPModel(cfg)
 
 
 class QPModel:
@@ -159,6 +168,11 @@ class QPModel:
         # Rows other than the dynamics and the initial state (which `x = M dj` meets exactly).
         self.free_rows = np.ones(self.m, dtype=bool)
         self.free_rows[self.sl["dyn"]] = self.free_rows[self.sl["init"]] = False
+        # Shared by every smoother of this configuration (`shared_model`): read-only.
+        for arr in (self.t, self.h, self.inst, M, self.AM, self.Hc, self.free_rows):
+            arr.setflags(write=False)
+        for arr in (self._q_jref, self._q_vres, self.P.data, self.A.data):
+            arr.setflags(write=False)
 
     def jerks(self, x: np.ndarray) -> np.ndarray:
         """The jerk deviations of a point `x` of the QP."""

@@ -84,9 +84,13 @@ _DAQP_STATUS = {
 
 
 def _daqp_model(H: np.ndarray, A: np.ndarray) -> Any:
-    """A DAQP workspace for `min ½ xᵀHx + fᵀx` subject to rows `A` (data set per solve)."""
+    """A DAQP workspace for `min ½ xᵀHx + fᵀx` subject to rows `A` (data set per solve).
+
+    DAQP's setup takes writable buffers only: it gets copies, not the shared model's read-only
+    arrays."""
     import daqp
 
+    H, A = np.array(H, dtype=float, order="C"), np.array(A, dtype=float, order="C")
     model = daqp.Model()
     m = A.shape[0]
     flag, _ = model.setup(

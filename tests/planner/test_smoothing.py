@@ -189,7 +189,10 @@ def test_smoothed_plan_is_served_and_much_smoother_than_its_branch():
     assert plan.trajectory.jerk_cost() < 0.7 * branch.jerk_cost()
 
 
-def test_smoother_is_set_up_once_per_planner(monkeypatch):
+def test_the_qp_model_is_set_up_once_per_configuration(monkeypatch):
+    from planner.smoothing.model import shared_model
+
+    shared_model.cache_clear()
     built = []
     original = QPModel._build
     monkeypatch.setattr(QPModel, "_build", lambda self: built.append(1) or original(self))
@@ -197,6 +200,11 @@ def test_smoother_is_set_up_once_per_planner(monkeypatch):
     for k in range(3):
         planner.plan(Observation(0.2 * k, EgoState(2.8 * k, 14.0, 0.0)))
     assert built == [1]
+    again = Planner(CFG, PAPER_CREST)  # another session of the same configuration
+    assert again.plan(Observation(0.0, EgoState(0.0, 14.0, 0.0))).smoothing["applied"] is True
+    assert built == [1]
+    Planner(CFG.replace(qp_w_jerk=CFG.qp_w_jerk + 1.0), PAPER_CREST)  # another configuration
+    assert built == [1, 1]
     assert (
         Planner(CFG, PAPER_CREST, smoothing=False)
         .plan(Observation(0.0, EgoState(0.0, 14.0)))
