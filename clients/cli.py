@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -196,19 +197,18 @@ def cmd_serve(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """The benchmarks of a source checkout (`benchmarks/` is not part of the package)."""
+    """The benchmarks of a source checkout (`benchmarks/` is not part of the package): run as
+    `python -m benchmarks` there, in a process of their own."""
     root = Path(__file__).resolve().parents[1]
     if not (root / "benchmarks" / "plan.py").is_file():
         raise ScenarioError(
             "bench: the benchmarks live in the source tree (benchmarks/), not "
             "in the installed package: run it from a checkout (make bench)"
         )
-    if str(root) not in sys.path:
-        sys.path.insert(0, str(root))
-    from benchmarks.plan import run
-
-    run(quick=args.quick, only=args.only)
-    return 0
+    cmd = [sys.executable, "-m", "benchmarks"]
+    cmd += ["--quick"] if args.quick else []
+    cmd += ["--only", args.only] if args.only else []
+    return subprocess.call(cmd, cwd=root)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -128,3 +128,9 @@ def test_a_service_that_does_not_answer_is_one_line_and_exit_1():
     assert r.returncode == 1
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "service error" in lines[0] and "127.0.0.1:9" in lines[0]
+
+
+def test_bench_runs_the_checkout_s_benchmarks_from_anywhere(tmp_path):
+    r = run("bench", "--quick", "--only", "smoothing", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "smoothed plan served in" in r.stdout
