@@ -16,7 +16,7 @@ from typing import Any
 
 from planner import Belief, Observation
 from service.convert import PlannerSpec, observation, planner_spec
-from service.errors import ServiceError
+from service.errors import InvalidInput, ServiceError
 from service.fallback import braking_plan
 from service.schemas import ObservationIn, PlanRequest, SessionCreate
 from service.sessions import SessionStore
@@ -60,6 +60,12 @@ class PlanningService:
         spec = self._spec(req)
         obs = observation(req.observation, "observation.")
         fov = spec.fov_end(obs, "observation.")
+        if req.hidden_lower is not None and req.hidden_lower < obs.ego.p:
+            raise InvalidInput(
+                "hidden_lower",
+                f"must not lie behind the ego front ({req.hidden_lower} < "
+                f"observation.ego.p = {obs.ego.p})",
+            )
         lower = fov if req.hidden_lower is None else req.hidden_lower
         return self._submit(spec, obs, req.hidden_lower, lower, self._deadline(req))
 

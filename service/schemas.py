@@ -219,10 +219,10 @@ class PlanRequest(Strict):
     config: ConfigIn = Field(default_factory=ConfigIn)
     visibility: VisibilityIn = Field(default_factory=_observed)
     observation: ObservationIn
-    hidden_lower: float | None = Field(
+    hidden_lower: Position | None = Field(
         None,
-        description="lowest position a hidden participant may occupy [m]; "
-        "null: the hidden set starts at fov_end",
+        description="lowest position a hidden participant may occupy [m], not behind the "
+        "ego front; null: the hidden set starts at fov_end",
     )
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC)

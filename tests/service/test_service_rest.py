@@ -246,6 +246,8 @@ BAD_PLANS = [
     ("visibility", {"kind": "crest", "r_max": 10, "r_crest": 20}, "visibility.r_crest"),
     ("visibility", {"kind": "table", "points": [[0, 10], [0, 20]]}, "visibility.points.1.0"),
     ("hidden_lower", "far", "hidden_lower"),
+    ("hidden_lower", 5.0, "hidden_lower"),  # behind the ego front (ego.p = 16.8)
+    ("hidden_lower", 1e308, "hidden_lower"),  # beyond every position the service takes
     # configurations that would make a plan enormous
     ("config.samples", 100_000, "config.samples"),
     ("config.bins", 10_000, "config.bins"),

@@ -81,6 +81,11 @@ def test_plan_reply_is_json_encoded(zclient):
         (b'{"observation": {"t": 0, "ego": {"p": 0}}}', "observation.ego.v"),
         (b'{"observation": {"t": 0, "ego": {"p": 0, "v": -2}}}', "observation.ego.v"),
         (
+            b'{"observation": {"t": 0, "ego": {"p": 10, "v": 1}, "fov_end": 40}, '
+            b'"hidden_lower": 5}',
+            "hidden_lower",
+        ),
+        (
             b'{"config": {"samples": 100000}, "observation": {"t": 0, "ego": {"p": 0, "v": 1}}}',
             "config.samples",
         ),
