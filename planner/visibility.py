@@ -21,6 +21,8 @@ import numpy as np
 from planner.errors import ConfigError
 from planner.errors import checked_number as _num
 
+R_MAX = 1e4  # [m] the longest range a model may have
+
 
 class Visibility(Protocol):
     """What the planner asks of a model (`monotone`, `range_nonincreasing`: see above; a model
@@ -53,8 +55,8 @@ class CrestVisibility:
     kind: str = "crest"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "r_max", _num("visibility.r_max", self.r_max, 0.0, 1e4))
-        object.__setattr__(self, "r_crest", _num("visibility.r_crest", self.r_crest, 0.0, 1e4))
+        object.__setattr__(self, "r_max", _num("visibility.r_max", self.r_max, 0.0, R_MAX))
+        object.__setattr__(self, "r_crest", _num("visibility.r_crest", self.r_crest, 0.0, R_MAX))
         object.__setattr__(self, "p_crest", _num("visibility.p_crest", self.p_crest, -1e6, 1e6))
         if self.r_crest > self.r_max:
             raise ConfigError("visibility.r_crest", "must not exceed r_max")
@@ -88,7 +90,7 @@ class RangeVisibility:
     kind: str = "range"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "r", _num("visibility.r", self.r, 0.0, 1e4))
+        object.__setattr__(self, "r", _num("visibility.r", self.r, 0.0, R_MAX))
 
     def fov_end(self, p: Any) -> Any:
         return p + self.r
@@ -177,8 +179,9 @@ class ObservedVisibility:
         )
 
     def at(self, fov_end: float, p_ego: float) -> RangeVisibility:
-        """The model one plan uses: the range seen now, held."""
-        return RangeVisibility(max(float(fov_end) - float(p_ego), 0.0))
+        """The model one plan uses: the range seen now, held — at most `R_MAX` (a prediction
+        of less than is seen is on the safe side, and 10 km lie far beyond any horizon)."""
+        return RangeVisibility(min(max(float(fov_end) - float(p_ego), 0.0), R_MAX))
 
     @property
     def monotone(self) -> bool:

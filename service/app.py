@@ -19,6 +19,7 @@ from typing import Annotated, Any, TypeVar
 from fastapi import Depends, FastAPI, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi.routing import APIRoute
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
@@ -168,6 +169,11 @@ class PlanRoutes:
             response = JSONResponse(exc.to_dict(), status_code=exc.status)
         except StarletteHTTPException as exc:  # from BodyLimit, as the body grew past it
             response = http_error_response(exc, self.limit)
+        except ClientDisconnect:
+            raise
+        except Exception:  # a defect: logged once, answered with the error document
+            log.exception("planning request failed")
+            response = _error(500, "service", "internal error (logged)")
         await response(scope, receive, send)
 
 
@@ -193,6 +199,15 @@ def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Res
     if exc.headers:
         response.headers.update(exc.headers)
     return response
+
+
+def allowed_methods(app: FastAPI, scope: Scope) -> list[str]:
+    """Every method of every route whose path matches the request's (what `Allow` lists)."""
+    methods: set[str] = set()
+    for route in app.router.routes:
+        if isinstance(route, APIRoute) and route.path_regex.match(scope.get("path", "")):
+            methods |= route.methods or set()
+    return sorted(methods)
 
 
 def json_body(model: type[BaseModel]) -> dict[str, Any]:
@@ -280,7 +295,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
-        return http_error_response(exc, settings.max_body_bytes)
+        response = http_error_response(exc, settings.max_body_bytes)
+        if exc.status_code == 405:  # Starlette names the first route's methods only
+            response.headers["allow"] = ", ".join(allowed_methods(app, request.scope))
+        return response
 
     @app.get("/healthz", response_model=Health, tags=["service"])
     async def healthz() -> dict[str, str]:

@@ -19,6 +19,7 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
+    WithJsonSchema,
 )
 
 from planner import PlannerConfig
@@ -86,7 +87,7 @@ class ConfigIn(Strict):
 class CrestIn(Strict):
     """The paper's crest: range `r_max` shrinking to `r_crest` near `p_crest` [m]."""
 
-    kind: Literal["crest"] = "crest"
+    kind: Literal["crest"]
     r_max: float = 50.0
     r_crest: float = 15.0
     p_crest: float = 50.0
@@ -164,7 +165,13 @@ def _lane_id(value: Any) -> str:
     return text
 
 
-LaneId = Annotated[str, BeforeValidator(_lane_id)]
+LaneId = Annotated[
+    str,
+    BeforeValidator(_lane_id),
+    WithJsonSchema(
+        {"anyOf": [{"type": "string", "minLength": 1, "maxLength": 128}, {"type": "integer"}]}
+    ),
+]
 Length = Annotated[float, Field(ge=0.0, le=LENGTH_MAX)]
 
 

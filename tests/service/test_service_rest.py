@@ -633,3 +633,33 @@ def test_other_methods_and_paths_near_the_planning_routes_get_error_documents(ht
     assert_error(http.put("/v1/sessions/abc/plan", json=obs_at(0.0)), 405, "path")
     r = post(http, "/v1/sessions/abc/def/plan", obs_at(0.0))
     assert r.status_code == 404 and r.json()["status"] == 404
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "allow"),
+    [
+        ("PUT", "/v1/sessions/abc", "DELETE, GET"),
+        ("OPTIONS", "/v1/sessions/abc", "DELETE, GET"),
+        ("GET", "/v1/plan", "POST"),
+        ("PUT", "/v1/sessions/abc/plan", "POST"),
+        ("DELETE", "/v1/sessions", "POST"),
+    ],
+)
+def test_a_405_lists_every_method_of_its_path(http, method, path, allow):
+    r = http.request(method, path)
+    assert r.status_code == 405 and r.headers["allow"] == allow
+
+
+def test_an_observed_view_beyond_any_range_is_planned_and_said_held_at_the_longest(http):
+    # Without a model the plan holds the range seen now; one of 10 000 km is held at 10 km.
+    far = {"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 1e7}
+    r = post(http, "/v1/plan", {"observation": far, "smoothing": False})
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert plan["status"] == "nominal" and plan["visibility"]["r"] == 1e4
+    sid = post(http, "/v1/sessions", {}).json()["id"]
+    try:
+        r = post(http, f"/v1/sessions/{sid}/plan", far)
+        assert r.status_code == 200 and r.json()["status"] == "nominal", r.text
+    finally:
+        http.delete(f"/v1/sessions/{sid}")

@@ -623,3 +623,27 @@ def test_a_worker_lacking_a_spec_gets_the_job_again_with_it():
         assert list(pool._workers[0].specs) == [spec.key]
     finally:
         pool.close()
+
+
+def test_a_defect_in_a_planning_route_is_answered_with_the_json_500_document(caplog):
+    class Broken:
+        def plan(self, req):
+            raise RuntimeError("a defect")
+
+    owner = SimpleNamespace(state=SimpleNamespace(service=Broken()))
+    routes = PlanRoutes(app=None, owner=owner, max_body_bytes=1 << 20)  # type: ignore[arg-type]
+    body = orjson.dumps({"observation": {"t": 0, "ego": {"p": 0, "v": 1}, "fov_end": 40}})
+    sent = []
+
+    async def receive():
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    async def send(message):
+        sent.append(message)
+
+    asyncio.run(routes({"type": "http", "method": "POST", "path": "/v1/plan"}, receive, send))
+    assert sent[0]["status"] == 500
+    assert dict(sent[0]["headers"])[b"content-type"] == b"application/json"
+    doc = orjson.loads(sent[1]["body"])
+    assert doc["status"] == 500 and doc["field"] == "service"
+    assert "planning request failed" in caplog.text and "a defect" in caplog.text
