@@ -7,12 +7,15 @@ Every flag defaults to its `HOPEPLAN_*` environment variable, else to `Settings`
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import signal
+import socket
 import sys
 from typing import Any
 
 import uvicorn
+from fastapi import FastAPI
 
 from service.app import create_app
 from service.settings import Settings, from_args
@@ -21,6 +24,23 @@ from service.settings import Settings, from_args
 def settings_from_args(argv: list[str] | None = None) -> Settings:
     """Defaults, then the environment, then the flags (`service.settings`)."""
     return from_args(argv, description=(__doc__ or "").splitlines()[0])
+
+
+class _Server(uvicorn.Server):
+    """uvicorn's server, which stops planning before it waits for the requests in flight: they
+    are answered at once (503, the JSON error document: the service is stopping) rather than
+    cut off after the graceful period with a text/plain 500, and a stopped or wedged worker
+    is killed (`PlanPool.close`), so that the process ends in bounded time."""
+
+    def __init__(self, config: uvicorn.Config, app: FastAPI) -> None:
+        super().__init__(config)
+        self.app = app
+
+    async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
+        service = getattr(self.app.state, "service", None)
+        if service is not None:
+            await asyncio.to_thread(service.close)
+        await super().shutdown(sockets)
 
 
 def serve(settings: Settings | None = None, **overrides: Any) -> int:
@@ -33,8 +53,9 @@ def serve(settings: Settings | None = None, **overrides: Any) -> int:
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    app = create_app(settings)
     config = uvicorn.Config(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
@@ -42,7 +63,7 @@ def serve(settings: Settings | None = None, **overrides: Any) -> int:
         lifespan="on",
         timeout_graceful_shutdown=3,
     )
-    server = uvicorn.Server(config)
+    server = _Server(config, app)
     # uvicorn re-raises the stopping signal after its graceful shutdown: make that a no-op so
     # the process exits with 0 rather than dying of the signal.
     for sig in (signal.SIGTERM, signal.SIGINT):

@@ -60,6 +60,8 @@ log = logging.getLogger("hopeplan.workers")
 PLANNER_CACHE = 16
 SPEC_SLOTS = 64  # planner specs a worker keeps by key (the pool mirrors which, to send keys)
 READ_CHUNK = 1 << 16  # bytes the event loop reads from a worker at once (a PLAN is ~22 KB)
+KILL_AFTER = 2.0  # [s] a worker that ignores SIGTERM this long at shutdown is killed
+STOPPING = "the service is stopping"
 _FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
 _BIG_FRAME = struct.Struct("!Q")
 
@@ -365,8 +367,10 @@ class PlanPool:
                 f.result()
 
     def close(self, timeout: float = 1.0) -> None:
-        """Fail what is queued or running (fallbacks), stop the workers (terminating those
-        still busy after `timeout` s: what they compute is stale), join the threads."""
+        """Fail what is queued or running (503: the service is stopping), stop the workers
+        (terminating those still busy after `timeout` s: what they compute is stale; killing
+        those that do not end `KILL_AFTER` s later, e.g. a stopped process), join the
+        threads. Bounded: it returns within about `timeout + KILL_AFTER + 1` s."""
         with self._cond:
             if self._closed:
                 return
@@ -378,7 +382,7 @@ class PlanPool:
                 w.queue.clear()
             self._cond.notify_all()
         for job in jobs:
-            self._finish(job, None, "the service is stopping")
+            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), fallback=False)
         self._unwatch_all()  # before the workers exit: their ends are no failures to read
         for w in self._workers:
             w.send(None)
@@ -390,6 +394,10 @@ class PlanPool:
             w.process.join(max(0.0, end - time.monotonic()))
             if w.process.is_alive():
                 w.process.terminate()
+                w.process.join(KILL_AFTER)
+            if w.process.is_alive():  # a stopped or wedged process ignores SIGTERM
+                log.warning("planning worker %s did not stop: killed", w.process.pid)
+                w.process.kill()
                 w.process.join(1.0)
         for t in self._threads:
             t.join(max(0.1, end - time.monotonic()))
@@ -476,7 +484,7 @@ class PlanPool:
                     if idle is not None:
                         self._pump(idle)
         if closed:
-            self._finish(job, None, "the service is stopping")
+            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), fallback=False)
         return job.future
 
     def _pump(self, w: _Worker) -> None:
@@ -521,9 +529,15 @@ class PlanPool:
             )
 
     def _finish(
-        self, job: _Job, result: Any, reason: str, error: ServiceError | None = None
+        self,
+        job: _Job,
+        result: Any,
+        reason: str,
+        error: ServiceError | None = None,
+        fallback: bool = True,
     ) -> None:
-        """Resolve a job once: with its result, else with its fallback (or an error)."""
+        """Resolve a job once: with its result, else with its fallback (or, without one or
+        with `fallback` False, the error)."""
         with self._lock:
             if job.done:
                 return
@@ -531,7 +545,7 @@ class PlanPool:
         if result is not None:
             job.future.set_result(None if job.fallback is None else result)
             return
-        if job.fallback is None:
+        if job.fallback is None or not fallback:
             job.future.set_exception(error or Unavailable("planner", reason))
             return
         try:
@@ -722,6 +736,13 @@ class PlanPool:
         with self._lock:
             if self._closed:
                 return  # told to stop: not a failure
+            # Its pipe is closed (it has exited, or is about to) or wrote what no worker writes
+            # (it is of no use): reap it, killed if need be, so that it leaves no zombie and its
+            # exit status is known (a negative one is the signal).
+            dead.process.join(0.1)
+            if dead.process.is_alive():
+                dead.process.kill()
+                dead.process.join(1.0)
             log.error("planning worker %s exited with %s", dead.process.pid, dead.process.exitcode)
             job, dead.busy = dead.busy, None
             fresh = _Worker(self._ctx, self.niceness)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -176,3 +179,53 @@ def test_sigint_stops_cleanly_too():
         svc.process.send_signal(signal.SIGINT)
         assert svc.process.wait(5.0) == 0
         assert "Traceback" not in svc.log()
+
+
+def _children(pid: int) -> list[int]:
+    kids: list[int] = []
+    with contextlib.suppress(OSError):
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as f:
+                kids += [int(k) for k in f.read().split()]
+    return kids
+
+
+def test_sigterm_with_a_stopped_worker_ends_in_bounded_time_and_answers_in_json():
+    """A worker stopped (SIGSTOP) mid-plan: the lock-step request waiting on it is answered
+    with the JSON 503 once SIGTERM arrives, and the process exits within 10 s."""
+    with start_service(["--workers", "1"], zenoh=False, stop_timeout=10.0) as svc:
+        workers = _children(svc.process.pid)
+        assert workers, "the service's planning worker"
+        with RestClient(svc.url) as client:
+            sid = client.create_session(deadline_ms=None)["id"]
+            obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}, "fov_end": 50.0}
+            client.session_plan(sid, obs)  # the worker holds the session's planner
+        for pid in workers:
+            os.kill(pid, signal.SIGSTOP)
+        answer: list[httpx.Response] = []
+
+        def waiting() -> None:
+            body = json.dumps({"t": 0.2, "ego": {"p": 2.8, "v": 14.0}, "fov_end": 52.8})
+            with httpx.Client(timeout=30.0) as http:
+                answer.append(
+                    http.post(
+                        f"{svc.url}/v1/sessions/{sid}/plan",
+                        content=body,
+                        headers={"content-type": "application/json"},
+                    )
+                )
+
+        t = threading.Thread(target=waiting)
+        t.start()
+        t.join(1.0)
+        assert t.is_alive()  # waiting on the stopped worker, without a deadline
+        start = time.monotonic()
+        assert svc.stop(timeout=10.0) == 0  # raises if it has not exited 10 s after SIGTERM
+        took = time.monotonic() - start
+        t.join(5.0)
+        log = svc.log()
+    assert took <= 10.0
+    assert len(answer) == 1 and answer[0].status_code == 503, log
+    assert answer[0].headers["content-type"] == "application/json"
+    assert answer[0].json()["detail"] == "service: the service is stopping"
+    assert "killed" in log and "Traceback" not in log, log

@@ -224,6 +224,26 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_lo
         pool.close()
 
 
+def test_a_killed_worker_is_reaped_and_logged_with_its_signal(reader_loop, caplog):
+    spec = planner_spec(
+        "contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"}, False
+    )
+    obs = Observation(0.0, EgoState(0.0, 10.0))
+    pool = _pool(1, reader_loop)
+    pool.start(warm_up=(spec, obs))
+    try:
+        pid = pool._workers[0].process.pid
+        os.kill(pid, 9)  # not joined here: the pool must reap it itself
+        end = time.monotonic() + 30.0
+        while pool._workers[0].process.pid == pid and time.monotonic() < end:
+            time.sleep(0.01)
+        assert pool._workers[0].process.pid != pid  # replaced
+        assert f"planning worker {pid} exited with -9" in caplog.text
+        assert not os.path.exists(f"/proc/{pid}")  # reaped: no zombie left
+    finally:
+        pool.close()
+
+
 @pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux scheduling policy")
 def test_pool_workers_plan_at_low_priority_as_batch_processes():
     """Woken by a job, a worker must not preempt the transport thread that sent it."""
@@ -342,7 +362,15 @@ def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
     worker.queue, worker.pinned, worker.inbox, worker.reader = deque(), 0, bytearray(), ours
     worker.chunk = memoryview(bytearray(READ_CHUNK))
     worker.conn = SimpleNamespace(close=lambda: None)
-    worker.process = SimpleNamespace(pid=0, exitcode=None, terminate=lambda: None)
+    killed: list[bool] = []
+    worker.process = SimpleNamespace(
+        pid=0,
+        exitcode=None,
+        terminate=lambda: None,
+        join=lambda timeout=None: None,
+        is_alive=lambda: not killed,
+        kill=lambda: killed.append(True),
+    )
     job = _Job(3, ("plan",), time.monotonic() + 60.0, 60.0, lambda r: r.encode())
     worker.busy = job
     pool._workers = [worker]
@@ -351,6 +379,7 @@ def test_loop_reader_replaces_a_worker_that_sends_a_malformed_result(frame):
         loop.call_soon_threadsafe(pool._on_readable, worker)
         assert job.future.result(timeout=30.0) == b"the planning worker failed"
         assert pool._workers[0] is not worker and pool._workers[0].process.is_alive()
+        assert killed == [True]  # the worker that wrote it is of no use: killed, not left
     finally:
         pool.close()
         theirs.close()
