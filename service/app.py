@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Annotated, Any, TypeVar
@@ -166,7 +167,7 @@ class PlanRoutes:
             else:
                 response = _json(await plan_session(service, sid, body))
         except ServiceError as exc:
-            response = JSONResponse(exc.to_dict(), status_code=exc.status)
+            response = error_response(exc)
         except StarletteHTTPException as exc:  # from BodyLimit, as the body grew past it
             response = http_error_response(exc, self.limit)
         except ClientDisconnect:
@@ -189,6 +190,15 @@ async def _read_body(receive: Receive) -> bytes:
         if not message.get("more_body", False):
             break
     return b"".join(chunks)
+
+
+def error_response(exc: ServiceError) -> JSONResponse:
+    """The error document, with `Retry-After` where the service says when to try again."""
+    response = JSONResponse(exc.to_dict(), status_code=exc.status)
+    retry = getattr(exc, "retry_after", None)
+    if retry is not None:
+        response.headers["retry-after"] = str(math.ceil(retry))
+    return response
 
 
 def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Response:
@@ -285,7 +295,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(ServiceError)
     async def service_error(request: Request, exc: ServiceError) -> JSONResponse:
-        return JSONResponse(exc.to_dict(), status_code=exc.status)
+        return error_response(exc)
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:

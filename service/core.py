@@ -86,7 +86,9 @@ class PlanningService:
                 self.sessions.delete(session.id)
             out.set_exception(exc)
 
-        self.pool.open_session(session.id, session.spec, session.worker).add_done_callback(built)
+        self.pool.open_session(
+            session.id, session.spec, session.worker, self.settings.session_setup_s
+        ).add_done_callback(built)
         return out
 
     def session_plan(self, sid: str, obs_in: ObservationIn) -> Future[bytes]:

@@ -62,7 +62,19 @@ class PayloadTooLarge(ServiceError):
 
 
 class Unavailable(ServiceError):
+    """503; `retry_after` [s], if given, is sent as `Retry-After` (REST) and in the document."""
+
     status = 503
+
+    def __init__(self, field: str, message: str, retry_after: float | None = None) -> None:
+        super().__init__(field, message)
+        self.retry_after = retry_after
+
+    def to_dict(self) -> dict[str, Any]:
+        doc = super().to_dict()
+        if self.retry_after is not None:
+            doc["retry_after"] = self.retry_after
+        return doc
 
 
 def from_planner(exc: HopeplanError, prefix: str = "") -> ServiceError:

@@ -367,3 +367,6 @@ class ErrorOut(BaseModel):
     detail: str
     field: str
     errors: list[ErrorItem]
+    retry_after: float | None = Field(
+        None, description="[s] with some 503s: when to try again (also the Retry-After header)"
+    )

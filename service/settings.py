@@ -58,6 +58,13 @@ class Settings(BaseSettings):
         description="a plan later than this is replaced by braking "
         "(a session or plan may set its own)",
     )
+    session_setup_s: float = Field(
+        10.0,
+        gt=0.0,
+        le=600.0,
+        description="seconds a session's planner may take to be set up on its worker; "
+        "later: 503, the session is not made",
+    )
     max_sessions: int = Field(256, ge=1, description="sessions held at most")
     session_ttl_s: float = Field(
         600.0, gt=0.0, description="seconds a session lives after its last use"

@@ -421,10 +421,10 @@ class PlanPool:
             return self._workers.index(w)
 
     def open_session(
-        self, sid: str, spec: PlannerSpec, worker: int, timeout: float = 60.0
+        self, sid: str, spec: PlannerSpec, worker: int, timeout: float = 10.0
     ) -> Future[None]:
         """Build the session's planner on its worker; the future raises InvalidInput if the
-        planner refuses the configuration."""
+        planner refuses the configuration, Unavailable if it is not built within `timeout` s."""
         return self._submit(("open", sid, spec), timeout, None, worker)
 
     def close_session(self, sid: str, worker: int) -> None:
@@ -571,6 +571,11 @@ class PlanPool:
                     return
                 _, _, job = heapq.heappop(self._deadlines)
             if not job.done and job.timeout is not None:
+                if job.body[0] == "open":
+                    why = f"its planning worker did not set the session up within {job.timeout:g} s"
+                    busy = Unavailable("session", why, retry_after=max(1.0, job.timeout))
+                    self._finish(job, None, why, busy)
+                    continue
                 self._finish(job, None, f"planning missed its deadline of {job.timeout * 1e3:g} ms")
 
     def _read_loop(self) -> None:

@@ -229,3 +229,30 @@ def test_sigterm_with_a_stopped_worker_ends_in_bounded_time_and_answers_in_json(
     assert answer[0].headers["content-type"] == "application/json"
     assert answer[0].json()["detail"] == "service: the service is stopping"
     assert "killed" in log and "Traceback" not in log, log
+
+
+def test_a_session_create_with_a_stalled_worker_is_503_with_retry_after_in_time():
+    with start_service(
+        ["--workers", "1", "--session-setup-s", "1.5"], zenoh=False, stop_timeout=10.0
+    ) as svc:
+        workers = _children(svc.process.pid)
+        for pid in workers:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            with httpx.Client(timeout=30.0) as http:
+                start = time.monotonic()
+                r = http.post(f"{svc.url}/v1/sessions", json={"smoothing": False})
+                took = time.monotonic() - start
+                assert r.status_code == 503, r.text
+                assert 1.5 <= took < 5.0
+                assert r.headers["retry-after"] == "2"
+                doc = r.json()
+                assert doc["field"] == "session" and "within 1.5 s" in doc["detail"]
+                assert doc["retry_after"] == 1.5
+        finally:
+            for pid in workers:
+                os.kill(pid, signal.SIGCONT)
+        with RestClient(svc.url) as client:  # nothing was left of it; the worker serves again
+            sid = client.create_session(smoothing=False)["id"]
+            plan = client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 60})
+            assert plan["status"] == "nominal"
