@@ -72,13 +72,35 @@ def _error(status: int, field: str, message: str) -> JSONResponse:
     )
 
 
+class ClientGone:
+    """A client that disconnects before its body is complete is one INFO line, not a
+    traceback: there is no one left to answer."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        try:
+            await self.app(scope, receive, send)
+        except ClientDisconnect:
+            client = scope.get("client") or ("?", 0)
+            log.info(
+                "client %s:%s left before its request body was complete (%s %s)",
+                *client,
+                scope.get("method", ""),
+                scope.get("path", ""),
+            )
+
+
 class BodyLimit:
     """413 (an error document) for a body over the limit: at once for a declared
-    `content-length`, else as soon as the streamed body grows past it."""
+    `content-length`, else as soon as the streamed body grows past it; 408 for a body whose
+    next part takes longer than `body_timeout` seconds to arrive."""
 
-    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_body_bytes: int, body_timeout: float = 10.0) -> None:
         self.app = app
         self.limit = max_body_bytes
+        self.timeout = body_timeout
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -90,13 +112,19 @@ class BodyLimit:
                 response.headers["connection"] = "close"
                 await response(scope, receive, send)
                 return
-        seen = 0
+        seen, complete = 0, False
 
         async def limited() -> Message:
-            nonlocal seen
-            message = await receive()
+            nonlocal seen, complete
+            if complete:  # after the body: waiting for a disconnect has no limit
+                return await receive()
+            try:
+                message = await asyncio.wait_for(receive(), self.timeout)
+            except TimeoutError:
+                raise StarletteHTTPException(408) from None
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
+                complete = not message.get("more_body", False)
                 if seen > self.limit:
                     raise StarletteHTTPException(413)
             return message
@@ -203,9 +231,14 @@ def error_response(exc: ServiceError) -> JSONResponse:
 
 def http_error_response(exc: StarletteHTTPException, max_body_bytes: int) -> Response:
     """The error document of an HTTP error (413 a body over the limit; else path errors)."""
-    field = "body" if exc.status_code == 413 else "path"
-    message = {413: f"is larger than {max_body_bytes} bytes"}.get(exc.status_code, str(exc.detail))
+    field = "body" if exc.status_code in (408, 413) else "path"
+    message = {
+        408: "was not received in time (the connection is closed)",
+        413: f"is larger than {max_body_bytes} bytes",
+    }.get(exc.status_code, str(exc.detail))
     response = _error(exc.status_code, field, message)
+    if exc.status_code == 408:
+        response.headers["connection"] = "close"
     if exc.headers:
         response.headers.update(exc.headers)
     return response
@@ -291,7 +324,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
 
     app.add_middleware(PlanRoutes, owner=app, max_body_bytes=settings.max_body_bytes)
-    app.add_middleware(BodyLimit, max_body_bytes=settings.max_body_bytes)  # outside PlanRoutes
+    app.add_middleware(  # outside PlanRoutes
+        BodyLimit, max_body_bytes=settings.max_body_bytes, body_timeout=settings.body_timeout_s
+    )
+    app.add_middleware(ClientGone)  # outermost of ours
 
     @app.exception_handler(ServiceError)
     async def service_error(request: Request, exc: ServiceError) -> JSONResponse:

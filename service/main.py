@@ -16,14 +16,63 @@ from typing import Any
 
 import uvicorn
 from fastapi import FastAPI
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from service.app import create_app
 from service.settings import Settings, from_args
+
+log = logging.getLogger("hopeplan.service")
 
 
 def settings_from_args(argv: list[str] | None = None) -> Settings:
     """Defaults, then the environment, then the flags (`service.settings`)."""
     return from_args(argv, description=(__doc__ or "").splitlines()[0])
+
+
+class HeaderTimeout(HttpToolsProtocol):
+    """uvicorn's HTTP/1.1 protocol with a bound on the headers: from a request's first byte
+    (and from a connection's opening) to the end of its headers at most `timeout` seconds,
+    else the connection is closed (one INFO line). uvicorn bounds only the idle time between
+    requests; without this a client sending a byte every few seconds holds a connection for
+    good."""
+
+    timeout = 10.0
+    _timer: asyncio.TimerHandle | None = None
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        self._arm()
+
+    def on_message_begin(self) -> None:
+        super().on_message_begin()
+        self._arm()
+
+    def on_headers_complete(self) -> None:
+        self._disarm()
+        super().on_headers_complete()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+    def _arm(self) -> None:
+        self._disarm()
+        self._timer = self.loop.call_later(self.timeout, self._too_slow)
+
+    def _disarm(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+    def _too_slow(self) -> None:
+        self._timer = None
+        if not self.transport.is_closing():
+            log.info(
+                "client %s:%s sent no complete request headers within %g s: connection closed",
+                *(self.client or ("?", 0)),
+                self.timeout,
+            )
+            self.transport.close()
 
 
 class _Server(uvicorn.Server):
@@ -62,6 +111,7 @@ def serve(settings: Settings | None = None, **overrides: Any) -> int:
         access_log=settings.access_log,
         lifespan="on",
         timeout_graceful_shutdown=3,
+        http=type("HeaderTimeout", (HeaderTimeout,), {"timeout": settings.header_timeout_s}),
     )
     server = _Server(config, app)
     # uvicorn re-raises the stopping signal after its graceful shutdown: make that a no-op so

@@ -70,6 +70,19 @@ class Settings(BaseSettings):
         600.0, gt=0.0, description="seconds a session lives after its last use"
     )
     max_body_bytes: int = Field(256 * 1024, ge=1024, description="largest request body")
+    header_timeout_s: float = Field(
+        10.0,
+        gt=0.0,
+        le=600.0,
+        description="seconds a client may take from a request's first byte to the end of its "
+        "headers (and a new connection to its first byte); later: the connection is closed",
+    )
+    body_timeout_s: float = Field(
+        10.0,
+        gt=0.0,
+        le=600.0,
+        description="seconds a client may take for each part of a request body; later: 408",
+    )
     log_level: str = Field(
         "info",
         pattern="^(critical|error|warning|info|debug)$",

@@ -6,6 +6,7 @@ import contextlib
 import json
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -256,3 +257,55 @@ def test_a_session_create_with_a_stalled_worker_is_503_with_retry_after_in_time(
             sid = client.create_session(smoothing=False)["id"]
             plan = client.session_plan(sid, {"t": 0.0, "ego": {"p": 0.0, "v": 10.0}, "fov_end": 60})
             assert plan["status"] == "nominal"
+
+
+def test_slow_and_vanishing_clients_are_bounded_and_logged_in_a_line():
+    with start_service(["--header-timeout-s", "1", "--body-timeout-s", "1"], zenoh=False) as svc:
+        host, port = svc.url.removeprefix("http://").split(":")
+        head = b"POST /v1/plan HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+
+        # Headers a byte at a time, never complete: the connection is closed after ~1 s.
+        with socket.create_connection((host, int(port))) as s:
+            s.settimeout(10.0)
+            start = time.monotonic()
+            s.sendall(head)
+            closed = False
+            for _ in range(40):
+                try:
+                    s.sendall(b"X")
+                except OSError:
+                    closed = True
+                    break
+                s.settimeout(0.25)
+                try:
+                    if s.recv(1024) == b"":
+                        closed = True
+                        break
+                except TimeoutError:
+                    pass
+            assert closed and time.monotonic() - start < 5.0
+
+        # A body that stops arriving: 408, the JSON error document, after ~1 s.
+        with socket.create_connection((host, int(port))) as s:
+            s.settimeout(10.0)
+            s.sendall(head + b"Content-Length: 100\r\n\r\n" + b'{"observation": ')
+            chunks = []
+            while chunk := s.recv(65536):  # connection: close ends it
+                chunks.append(chunk)
+            reply = b"".join(chunks).decode()
+            assert reply.startswith("HTTP/1.1 408"), reply
+            assert '"field":"body"' in reply and "application/json" in reply
+
+        # A client gone mid-body: one INFO line, no traceback.
+        for path in ("/v1/plan", "/v1/sessions"):
+            with socket.create_connection((host, int(port))) as s:
+                s.sendall(
+                    head.replace(b"/v1/plan", path.encode()) + b"Content-Length: 1000\r\n\r\n{"
+                )
+        assert httpx.get(f"{svc.url}/healthz").status_code == 200  # it carries on
+        end = time.monotonic() + 10.0
+        while svc.log().count("left before its request body was complete") < 2:
+            assert time.monotonic() < end, svc.log()
+            time.sleep(0.05)
+        log = svc.log()
+    assert "Traceback" not in log and "ERROR" not in log, log
