@@ -39,6 +39,7 @@ from service.schemas import (
     SessionCreate,
     SessionInfo,
     SessionOut,
+    StatusOut,
 )
 from service.settings import Settings
 
@@ -349,6 +350,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/healthz", response_model=Health, tags=["service"])
     async def healthz() -> dict[str, str]:
         return {"status": "ok", "version": planner.__version__}
+
+    @app.get(
+        "/v1/status",
+        response_model=StatusOut,
+        tags=["service"],
+        summary="Load: sessions, plans per second by outcome, plan cost, utilisation",
+    )
+    async def status(service: Service) -> dict[str, Any]:
+        return service.status()
 
     @app.get("/v1/defaults", tags=["planning"], summary="The default planner configuration")
     async def defaults() -> dict[str, Any]:

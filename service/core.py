@@ -106,6 +106,10 @@ class PlanningService:
             (session.id, session.worker),
         )
 
+    def status(self) -> dict[str, Any]:
+        """The service's load: sessions held, and the planning pool's `status`."""
+        return {"sessions": len(self.sessions), **self.pool.status()}
+
     def session_info(self, sid: str) -> dict[str, Any]:
         return self.sessions.get(sid).info(self.sessions.ttl)
 

@@ -357,6 +357,21 @@ class SessionInfo(SessionOut):
     expires_in: float = Field(description="seconds until the session expires unless used")
 
 
+class StatusOut(BaseModel):
+    sessions: int
+    workers: int
+    busy: int = Field(description="workers planning now")
+    queued: int = Field(description="plans waiting for a worker")
+    plan_ms: float = Field(description="measured time a plan takes a worker (recent mean)")
+    utilisation: float = Field(description="share of the workers' time spent planning, recently")
+    plans_per_s: dict[str, float] = Field(
+        description="over the last 10 s, by outcome: the planner's status (nominal, fallback, "
+        "intervention) or why it was not planned (deadline, skipped_late, superseded, "
+        "stopping, worker_failed, refused)"
+    )
+    plans: dict[str, int] = Field(description="the same, counted since the start")
+
+
 class ErrorItem(BaseModel):
     field: str
     message: str

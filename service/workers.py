@@ -32,7 +32,7 @@ import socket
 import struct
 import threading
 import time
-from collections import OrderedDict, deque
+from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -60,6 +60,7 @@ log = logging.getLogger("hopeplan.workers")
 PLANNER_CACHE = 16
 SPEC_SLOTS = 64  # planner specs a worker keeps by key (the pool mirrors which, to send keys)
 READ_CHUNK = 1 << 16  # bytes the event loop reads from a worker at once (a PLAN is ~22 KB)
+RECENT = 10.0  # [s] the window of the status's rates
 KILL_AFTER = 2.0  # [s] a worker that ignores SIGTERM this long at shutdown is killed
 STOPPING = "the service is stopping"
 _FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
@@ -275,6 +276,17 @@ class _Job:
     fallback: Callable[[str], bytes] | None  # None: an `open`, which fails instead
     future: Future[Any] = field(default_factory=Future)
     done: bool = False
+    early: str = ""  # why it is answered before its deadline without being planned
+    started: float = 0.0  # monotonic time it went to a worker
+    waited: bool = False  # it found its worker (or every worker) busy
+    cold: bool = False  # its worker had to build the planner first: no measure of a plan
+
+    @property
+    def spec_key(self) -> str | None:
+        """The planner spec's key of a plan job, else None."""
+        if self.body[0] == "plan" and len(self.body) > 2:
+            return getattr(self.body[2], "key", None)
+        return None
 
 
 class _Worker:
@@ -327,6 +339,9 @@ class PlanPool:
         self._wake_r: Connection | None = None
         self._wake_w: Connection | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
+        self.costs = PlanCosts()
+        self.outcomes: Counter[str] = Counter()  # how plans were answered, since the start
+        self._recent: deque[tuple[float, str]] = deque()  # (time, outcome), the last RECENT s
 
     # Life cycle -----------------------------------------------------------------------------
 
@@ -409,6 +424,30 @@ class PlanPool:
             if c is not None:
                 c.close()
 
+    def status(self) -> dict[str, Any]:
+        """What the pool has done: plans per second over the last `RECENT` s by outcome,
+        every outcome since the start, the measured plan cost and the workers' utilisation."""
+        now = time.monotonic()
+        with self._lock:
+            while self._recent and self._recent[0][0] < now - RECENT:
+                self._recent.popleft()
+            recent = Counter(o for _, o in self._recent)
+            busy = sum(w.busy is not None for w in self._workers)
+            queued = len(self._shared) + sum(len(w.queue) for w in self._workers)
+            total = dict(self.outcomes)
+        rate = {k: round(v / RECENT, 2) for k, v in sorted(recent.items())}
+        cost = self.costs.overall
+        served = sum(v for k, v in recent.items() if k in ("nominal", "fallback", "intervention"))
+        return {
+            "workers": self.n_workers,
+            "busy": busy,
+            "queued": queued,
+            "plan_ms": round(cost * 1e3, 2),
+            "utilisation": round(served * cost / RECENT / max(self.n_workers, 1), 3),
+            "plans_per_s": rate,
+            "plans": total,
+        }
+
     # Sessions -------------------------------------------------------------------------------
 
     def pin(self) -> int:
@@ -476,10 +515,14 @@ class PlanPool:
                     self._inline.submit(self._run_inline, job)
                 elif worker is not None:
                     w = self._workers[worker]
+                    if body[0] == "plan" and body[1] is not None:
+                        self._supersede(w.queue, body[1])
+                    job.waited = w.busy is not None or bool(w.queue)
                     w.queue.append(job)
                     self._pump(w)
                 else:
                     idle = next((w for w in self._workers if w.busy is None and not w.queue), None)
+                    job.waited = idle is None
                     self._shared.append(job)
                     if idle is not None:
                         self._pump(idle)
@@ -491,15 +534,44 @@ class PlanPool:
         """Give a free worker its oldest live job, else the oldest shared one (lock held)."""
         if w.busy is not None:
             return
+        now = time.monotonic()
         for queue in (w.queue, self._shared):
             while queue:
                 job = queue.popleft()
-                if not job.done:
-                    w.busy = job
-                    body = wire_job(job.body, w.specs)
-                    if w.send((job.job_id, body)):
-                        delivered(body, w.specs)
-                    return
+                if job.done:
+                    continue
+                key = job.spec_key
+                if job.waited and key is not None and job.deadline < math.inf:
+                    # It waited for a busy worker (an idle one always plans, and so keeps the
+                    # measure of a plan's cost true); if it could only be late, it is not run.
+                    cost = self.costs.expected(key)
+                    if now + cost > job.deadline:
+                        self._answer_now(
+                            job,
+                            "no time left to plan before the deadline (a plan takes "
+                            f"~{cost * 1e3:.0f} ms here now)",
+                        )
+                        continue
+                w.busy = job
+                job.started = now
+                body = wire_job(job.body, w.specs)
+                job.cold = body[0] == "plan" and len(body) > 3 and body[3] is not None
+                if w.send((job.job_id, body)):
+                    delivered(body, w.specs)
+                return
+
+    def _answer_now(self, job: _Job, why: str) -> None:
+        """Have the deadline thread answer `job` with its fallback now (lock held)."""
+        job.early = why
+        heapq.heappush(self._deadlines, (-math.inf, job.job_id, job))
+        self._cond.notify()
+
+    def _supersede(self, queue: deque[_Job], sid: str) -> None:
+        """A session's newer observation makes its older ones that are still queued moot:
+        answered now, not planned (lock held)."""
+        for job in queue:
+            if not job.done and not job.early and job.body[0] == "plan" and job.body[1] == sid:
+                self._answer_now(job, "superseded by a newer observation of the session")
 
     def _run_inline(self, job: _Job) -> None:
         if job.done:
@@ -542,6 +614,10 @@ class PlanPool:
             if job.done:
                 return
             job.done = True
+            if job.body[0] == "plan":
+                outcome = _outcome(result, reason)
+                self.outcomes[outcome] += 1
+                self._recent.append((time.monotonic(), outcome))
         if result is not None:
             job.future.set_result(None if job.fallback is None else result)
             return
@@ -570,6 +646,9 @@ class PlanPool:
                 if self._closed:
                     return
                 _, _, job = heapq.heappop(self._deadlines)
+            if job.early:
+                self._finish(job, None, job.early)
+                continue
             if not job.done and job.timeout is not None:
                 if job.body[0] == "open":
                     why = f"its planning worker did not set the session up within {job.timeout:g} s"
@@ -607,6 +686,9 @@ class PlanPool:
         with self._lock:
             job = worker.busy
             worker.busy = None
+            key = job.spec_key if job is not None and job.job_id == job_id and ok else None
+            if job is not None and key is not None and not job.cold:
+                self.costs.add(key, time.monotonic() - job.started)
             if (
                 job is not None
                 and job.job_id == job_id
@@ -759,6 +841,57 @@ class PlanPool:
         dead.conn.close()
         if job is not None:
             self._finish(job, None, "the planning worker failed")
+
+
+class PlanCosts:
+    """What a plan costs a worker, measured: the median of the last `KEEP` times from sending
+    a job to its result, per planner spec (and over all, for a spec not yet measured). Plans
+    whose worker first built the planner are not measured; the median keeps an odd slow one
+    (a rebuilt planner, a busy machine for a moment) from moving it."""
+
+    KEEP = 9
+
+    def __init__(self) -> None:
+        self._by_spec: OrderedDict[str, deque[float]] = OrderedDict()
+        self._all: deque[float] = deque(maxlen=4 * self.KEEP)
+
+    def add(self, key: str, seconds: float) -> None:
+        times = self._by_spec.pop(key, None) or deque(maxlen=self.KEEP)
+        times.append(seconds)
+        self._by_spec[key] = times  # the newest last
+        while len(self._by_spec) > 4 * SPEC_SLOTS:
+            self._by_spec.popitem(last=False)
+        self._all.append(seconds)
+
+    def expected(self, key: str) -> float:
+        """Its measured cost [s], else the overall one (0 before any plan)."""
+        times = self._by_spec.get(key) or self._all
+        return float(np.median(times)) if times else 0.0
+
+    @property
+    def overall(self) -> float:
+        return float(np.median(self._all)) if self._all else 0.0
+
+
+def _outcome(result: Any, reason: str) -> str:
+    """How a plan was answered, for the counters: the planner's own status, or why not."""
+    if result is not None:
+        head = bytes(result[:40]) if isinstance(result, bytes | bytearray) else b""
+        for status in (b"nominal", b"fallback", b"intervention"):
+            if head.startswith(b'{"status":"' + status):
+                return status.decode()
+        return "served"
+    for key, label in (
+        ("no time left", "skipped_late"),
+        ("superseded", "superseded"),
+        ("missed its deadline", "deadline"),
+        (STOPPING, "stopping"),
+        ("worker failed", "worker_failed"),
+        ("planning failed", "refused"),
+    ):
+        if key in reason:
+            return label
+    return "other"
 
 
 def _no_fallback(reason: str) -> bytes:

@@ -663,3 +663,23 @@ def test_an_observed_view_beyond_any_range_is_planned_and_said_held_at_the_longe
         assert r.status_code == 200 and r.json()["status"] == "nominal", r.text
     finally:
         http.delete(f"/v1/sessions/{sid}")
+
+
+def test_status_shows_the_load_and_how_plans_were_answered(http):
+    before = http.get("/v1/status").json()
+    r = post(http, "/v1/plan", {"observation": OBS, "smoothing": False})
+    assert r.status_code == 200 and r.json()["status"] == "nominal"
+    doc = http.get("/v1/status").json()
+    assert set(doc) == {
+        "sessions",
+        "workers",
+        "busy",
+        "queued",
+        "plan_ms",
+        "utilisation",
+        "plans_per_s",
+        "plans",
+    }
+    assert doc["plans"]["nominal"] == before["plans"].get("nominal", 0) + 1
+    assert doc["plans_per_s"]["nominal"] > 0 and doc["plan_ms"] > 0 and doc["workers"] >= 1
+    assert 0.0 <= doc["utilisation"] <= 1.0

@@ -31,6 +31,7 @@ from service.settings import Settings
 from service.workers import (
     READ_CHUNK,
     SPEC_SLOTS,
+    PlanCosts,
     PlanPool,
     _Job,
     _plan_json,
@@ -676,3 +677,67 @@ def test_a_defect_in_a_planning_route_is_answered_with_the_json_500_document(cap
     doc = orjson.loads(sent[1]["body"])
     assert doc["status"] == 500 and doc["field"] == "service"
     assert "planning request failed" in caplog.text and "a defect" in caplog.text
+
+
+def _heavy_and_light():
+    heavy = planner_spec(
+        "contingency", {"levels": 8, "bins": 64, "samples": 256}, {"kind": "crest"}, False
+    )
+    light = planner_spec(
+        "contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"}, False
+    )
+    return heavy, light, Observation(0.0, EgoState(0.0, 14.0))
+
+
+def test_a_plan_that_could_only_be_late_is_answered_at_once_not_planned():
+    heavy, light, obs = _heavy_and_light()
+    pool = PlanPool(1)
+    pool.start(warm_up=(light, obs))
+    try:
+        pool.plan(heavy, obs, None, None, lambda r: b"{}").result(timeout=60.0)  # builds it
+        assert pool.costs.expected(heavy.key) == pool.costs.overall  # a build is no measure
+        slow = pool.plan(heavy, obs, None, None, lambda r: b"{}").result(timeout=60.0)
+        cost = pool.costs.expected(heavy.key)
+        assert orjson.loads(slow)["status"] == "nominal" and cost > 0.0
+        busy = pool.plan(heavy, obs, None, None, lambda r: b"{}")  # holds the only worker
+        start = time.monotonic()
+        # Queued behind it with less time than a plan of its kind takes: answered at its
+        # turn, not handed to the worker (where it would have run past its deadline).
+        late = pool.plan(heavy, obs, None, 30.0, lambda r: orjson.dumps({"why": r}))
+        assert orjson.loads(busy.result(timeout=60.0))["status"] == "nominal"
+        for _ in range(PlanCosts.KEEP):  # a plan of it takes a minute now
+            pool.costs.add(heavy.key, 60.0)
+        again = pool.plan(heavy, obs, None, None, lambda r: b"{}")  # the worker busy again
+        doomed = pool.plan(heavy, obs, None, 5.0, lambda r: orjson.dumps({"why": r}))
+        idle_first = pool.plan(light, obs, None, None, lambda r: b"{}")
+        why = orjson.loads(doomed.result(timeout=10.0))["why"]
+        assert why.startswith("no time left to plan before the deadline")
+        assert time.monotonic() - start < 30.0
+        assert orjson.loads(late.result(timeout=60.0))["status"] == "nominal"  # had time
+        assert orjson.loads(again.result(timeout=60.0))["status"] == "nominal"
+        assert orjson.loads(idle_first.result(timeout=60.0))["status"] == "nominal"
+        # An idle worker plans whatever the estimate says (so that the estimate stays true).
+        fresh = pool.plan(heavy, obs, None, 5.0, lambda r: orjson.dumps({"why": r}))
+        assert orjson.loads(fresh.result(timeout=60.0))["status"] == "nominal"
+        assert pool.outcomes["skipped_late"] == 1
+        assert pool.status()["plans"]["skipped_late"] == 1
+    finally:
+        pool.close()
+
+
+def test_a_session_s_newer_observation_supersedes_its_queued_older_one():
+    heavy, light, obs = _heavy_and_light()
+    pool = PlanPool(1)
+    pool.start(warm_up=(light, obs))
+    try:
+        pool.open_session("s", heavy, 0).result(timeout=60.0)
+        first = pool.plan(heavy, obs, None, None, lambda r: b"{}", ("s", 0))  # the worker's
+        older = pool.plan(heavy, obs, None, 60.0, lambda r: orjson.dumps({"why": r}), ("s", 0))
+        newer = pool.plan(heavy, obs, None, 60.0, lambda r: orjson.dumps({"why": r}), ("s", 0))
+        why = orjson.loads(older.result(timeout=10.0))["why"]
+        assert why == "superseded by a newer observation of the session"
+        assert orjson.loads(first.result(timeout=60.0))["status"] == "nominal"
+        assert orjson.loads(newer.result(timeout=60.0))["status"] == "nominal"
+        assert pool.outcomes["superseded"] == 1 and pool.outcomes["nominal"] >= 2
+    finally:
+        pool.close()
