@@ -10,20 +10,21 @@ bound: cruising at `v_max`, braking at `a_min`), the bound is the reference's ow
 Prepare. At each planning instant the fallback's rest position is `S = q + w² / (2 |a_min|)`
 with `q = p + v t_p + a t_p²/2` (where the ego is after holding its acceleration for one
 cycle) and `w = v + a t_p` (its speed then). For each constraint family — hidden participants
-at `max(h0, g)` with `g` the running max of `fov_end` over the instants, as in the check
-(`fov_end` linearised with slope `σ` at the reference where the instant itself attains the
-max, a lower bound where it is convex; held at the reference's `g` where an earlier instant
-does, so that a point lagging behind the reference there is refused by the verification),
-each seen participant at its predicted state and each tracked one braking since now, raised
-to `g` (the exact closed-form gap, with the rest position as the moving part) — the exact
-checks leave a slack `s` at the reference. The matrix is fixed, so the slack is split between
-rows with constant coefficients: `δq ≤ (1-α) s` (both `δq` and `δq - δp` where `0 < σ < 1`)
-and `δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`. Where `fov_end` moves with
-the ego (`σ = 1`) the position cancels, and one row `δw ≤ r` with a floor on `δa` carries it
-(no second, nearly parallel row). Because `S` is exactly quadratic in `w`, a point meeting
-these rows meets `δS ≤ s`, the fallback check itself — in the unclipped regime: where the
-fallback stops within the cycle (`w < 0`) it does not hold, and the re-verification refuses
-such a point.
+at `max(h0, g)` with `g` the running max of `fov_end` over the instants, as in the check; each
+seen participant at its predicted state; each tracked one braking since now, raised to `g` as
+in the check (the exact closed-form gap, with the rest position as the moving part) — the
+exact checks leave a slack `s` at the reference. A bound at `g` moves with the ego: where the
+instant itself attains the max, `fov_end` is linearised with slope `σ` at the reference (a
+lower bound where it is convex); where an earlier instant does (a view that shrinks), it is
+held at the reference's `g`. The matrix is fixed, so the slack is split between rows with
+constant coefficients: `δq ≤ (1-α) s` (both `δq` and `δq - δp` where `0 < σ < 1`) and
+`δw ≤ r` with `c r + r²/(2|a_min|) = α s`, `c = w/|a_min|`. Where the bound moves with the ego
+at `σ = 1` the position cancels, and one row `δw ≤ r` with a floor on `δa` carries it (no
+second, nearly parallel row). Because `S` is exactly quadratic in `w`, a point meeting these
+rows meets `δS ≤ s`, the fallback check itself, with three exceptions, where the rows are a
+heuristic and the re-verification (`planner.smoothing.verify`) decides: where the fallback
+stops within the cycle (`w < 0`); where `fov_end` is not convex at the reference; and where
+`g` is held while the point lags behind the reference at the instant that attains it.
 
 Hope and the first level. The hope predictions bound `p` at every knot; first-level safety
 bounds `p` and `v` at the end of the first level (braking now) and `p` during it; rows
@@ -75,6 +76,33 @@ def _split(
         alpha * s / ce,
     )
     return (1.0 - alpha) * s, r
+
+
+def _family(
+    s: np.ndarray, sig: np.ndarray, c: np.ndarray, t_p: float, a_brake: float
+) -> tuple[np.ndarray, ...]:
+    """The rows' budgets `(b1, b3, r, da_lo)` of one constraint family with slack `s` at the
+    reference, whose bound moves with the ego's position at slope `sig` per instant (see the
+    module doc): `δq ≤ b1`; `δq - δp ≤ b3` where `0 < σ < 1` (with the first, `δq - σ δp`
+    is bounded); `δw ≤ r`; and where `σ = 1` a floor `δa ≥ da_lo` (else `-inf`)."""
+    b, r = _split(s, c, t_p, a_brake)
+    inf = np.full_like(b, np.inf)
+    b1 = np.where(sig < 1.0, b, inf)
+    b3 = np.where((sig > 0.0) & (sig < 1.0), b, inf)
+    # Where the bound moves with the ego (σ = 1) the position cancels:
+    # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
+    # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
+    s_pos = _room(s)
+    da_floor = np.clip(0.25 * s_pos / (0.5 * t_p * t_p), 0.0, DA_FLOOR)
+    rest = s_pos - 0.5 * t_p * t_p * da_floor
+    ct = t_p + c
+    r_move = np.where(
+        rest >= 0,
+        a_brake * (np.sqrt(ct * ct + 2.0 * np.maximum(rest, 0.0) / a_brake) - ct),
+        rest / ct,
+    )
+    moving = sig >= 1.0
+    return b1, b3, np.where(moving, r_move, r), np.where(moving, -da_floor, -np.inf)
 
 
 class QPBounds:
@@ -229,40 +257,26 @@ class QPBounds:
         s_h0 = world.h0 - gap - MARGIN - stop
         s_fov = fov - gap - MARGIN - stop
         use_fov = s_fov > s_h0
-        s_hid = np.where(use_fov, s_fov, s_h0)
-        sig = np.where(use_fov, sigma, 0.0)
-        b, r = _split(s_hid, c, tp, brake)
-        inf = np.full_like(b, np.inf)
-        b1 = np.where(sig < 1.0, b, inf)
-        b3 = np.where((sig > 0.0) & (sig < 1.0), b, inf)
-        # Where the view's end moves with the ego (σ = 1) the position cancels:
-        # δ(S - h) = (t_p + c) δw - (t_p²/2) δa + δw²/(2|a_min|). One row on δw and a floor on
-        # δa (spending at most a quarter of the slack) bound it; no second, nearly parallel row.
-        s_pos = _room(s_hid)
-        da_floor = np.clip(0.25 * s_pos / (0.5 * tp * tp), 0.0, DA_FLOOR)
-        rest = s_pos - 0.5 * tp * tp * da_floor
-        ct = tp + c
-        r_move = np.where(
-            rest >= 0,
-            brake * (np.sqrt(ct * ct + 2.0 * np.maximum(rest, 0.0) / brake) - ct),
-            rest / ct,
+        b1, b3, r, da_lo = _family(
+            np.where(use_fov, s_fov, s_h0), np.where(use_fov, sigma, 0.0), c, tp, brake
         )
-        moving = sig >= 1.0
-        r = np.where(moving, r_move, r)
-        da_lo = np.where(moving, -da_floor, -np.inf)
         ti = self.t[k]
-        # Seen participants at their predicted states; tracked ones braking since now, raised
-        # to the reference's `g` as in the check (held there, like the hidden bound above).
+        # Seen participants at their predicted states (fixed: σ = 0); tracked ones braking
+        # since now, raised to `g` as in the check — where raised, they move with `g` like the
+        # hidden bound (σ where the instant attains its own max, held where an earlier does).
         lows = [
-            (x + uu * ti, np.full_like(ti, uu))
+            (x + uu * ti, np.full_like(ti, uu), np.zeros_like(ti))
             for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True)
         ]
         x_tr, v_tr = world.tracked_at(ti, env.a_min)
-        lows += [(np.maximum(x, g), u) for x, u in zip(x_tr, v_tr, strict=True)]
-        for X, U in lows:
-            ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
+        lows += [
+            (np.maximum(x, g), u, np.where(g > x, sigma, 0.0))
+            for x, u in zip(x_tr, v_tr, strict=True)
+        ]
+        ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
+        for X, U, sig in lows:
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
-            bs, rs = _split(gmin - gap - MARGIN, c, tp, brake)
-            b1 = np.minimum(b1, bs)
-            r = np.minimum(r, rs)
+            f1, f3, fr, fda = _family(gmin - gap - MARGIN, sig, c, tp, brake)
+            b1, b3, r = np.minimum(b1, f1), np.minimum(b3, f3), np.minimum(r, fr)
+            da_lo = np.maximum(da_lo, fda)
         return b1, b3, r, w, da_lo
