@@ -49,7 +49,8 @@ def qp_grid(cfg: PlannerConfig) -> np.ndarray:
 @functools.lru_cache(maxsize=32)
 def shared_model(cfg: PlannerConfig) -> QPModel:
     """The `QPModel` of a configuration, built once per process and shared by every smoother
-    of it (its arrays are read-only): setting one up takes ~35 ms of CasADi, which every
+    of it (nothing writes to it after set-up; its dense arrays are flagged read-only): setting
+    one up takes ~9 ms of CasADi once warm (~220 ms the first time in a process), which every
     session of the same configuration would otherwise pay again."""
     return QPModel(cfg)
 
@@ -168,7 +169,7 @@ class QPModel:
         # Rows other than the dynamics and the initial state (which `x = M dj` meets exactly).
         self.free_rows = np.ones(self.m, dtype=bool)
         self.free_rows[self.sl["dyn"]] = self.free_rows[self.sl["init"]] = False
-        # Shared by every smoother of this configuration (`shared_model`): read-only.
+        # Shared by every smoother of this configuration (`shared_model`): never written.
         for arr in (self.t, self.h, self.inst, M, self.AM, self.Hc, self.free_rows):
             arr.setflags(write=False)
         for arr in (self._q_jref, self._q_vres, self.P.data, self.A.data):

@@ -71,3 +71,28 @@ def test_the_command_prints_a_table_per_family(capsys):
     assert [line.split()[0] for line in out[2:]] == ["corner", "crest", "all"]
     with pytest.raises(SystemExit):
         main(["--families", "nowhere"])
+
+
+def test_the_first_step_after_limit_braking_is_counted_where_it_belongs():
+    # Cycles of 10 steps: 0 brakes to a_min, 1 holds it, 2 releases (it starts at a_min: out
+    # too) and ends with one hard step, 3 jerks at 5 m/s³ (above the bound), the rest is
+    # still. Left: cycles 3 to 9, 70 steps, 10 of them above (the hard step is not theirs).
+    j = np.concatenate(
+        [
+            np.full(10, -25.0),
+            np.zeros(10),
+            np.full(9, 0.5),
+            [10.0],
+            np.full(10, 5.0),
+            np.zeros(60),
+        ]
+    )
+    c = comfort(_trace(j))
+    assert math.isclose(c.limit_share, 30 / 100)
+    assert math.isclose(c.above_share, 10 / 70)
+
+
+def test_the_smoothed_share_counts_nominal_cycles_only():
+    trace = _trace(np.zeros(100))  # 10 nominal cycles, every other one smoothed
+    trace["cycles"] += [{"t": 2.0, "status": "fallback", "smoothed": False}] * 10
+    assert math.isclose(comfort(trace).smoothed_share, 0.5)
