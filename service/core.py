@@ -16,7 +16,7 @@ from typing import Any
 
 from planner import Belief, Observation
 from service.convert import PlannerSpec, observation, planner_spec
-from service.errors import InvalidInput, ServiceError
+from service.errors import InvalidInput, ServiceError, Unavailable
 from service.fallback import braking_plan
 from service.schemas import ObservationIn, PlanRequest, SessionCreate
 from service.sessions import SessionStore
@@ -47,7 +47,9 @@ class PlanningService:
         )
 
     def start(self) -> None:
-        spec = planner_spec("contingency", {}, {"kind": "crest"}, True)
+        # The spec of a session or plan that sets nothing: the first measure of a plan's cost
+        # (what admission counts until real plans are measured) is of what most will ask.
+        spec = self._spec(SessionCreate())
         self.pool.start(warm_up=(spec, observation(ObservationIn.model_validate(_WARM_UP_OBS))))
 
     def close(self) -> None:
@@ -72,9 +74,10 @@ class PlanningService:
     def create_session(self, req: SessionCreate, sid: str | None = None) -> Future[dict[str, Any]]:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
-        session = self.sessions.create(
-            self._spec(req), self.pool.pin, sid, self._deadline(req), tuple(req.entries)
-        )
+        spec, deadline = self._spec(req), self._deadline(req)
+        if deadline is not None:
+            self._admit(spec)
+        session = self.sessions.create(spec, self.pool.pin, sid, deadline, tuple(req.entries))
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:
@@ -106,9 +109,42 @@ class PlanningService:
             (session.id, session.worker),
         )
 
+    def _admit(self, spec: PlannerSpec) -> None:
+        """Admission control: a real-time session is refused (503, Retry-After) if its plans
+        and those of the real-time sessions held, one per cycle at the measured cost, would
+        take more than `admit_utilisation` of the workers' time. Lock-step sessions wait for
+        their plans and are not counted (nor refused)."""
+        limit = self.settings.admit_utilisation
+        cost = self.pool.costs.expected
+        new = cost(spec.key) / spec.config.t_p
+        if limit <= 0.0 or new <= 0.0:
+            return
+        held = self.sessions.real_time()
+        load = sum(cost(s.spec.key) / s.spec.config.t_p for s in held)
+        capacity = limit * max(self.pool.n_workers, 1)
+        if load + new > capacity:
+            raise Unavailable(
+                "session",
+                f"at capacity: the {len(held)} real-time sessions held take {load:.2f} of the "
+                f"{capacity:.2f} workers' time the service admits (a plan of this "
+                f"configuration takes ~{cost(spec.key) * 1e3:.0f} ms here); try again later, "
+                "or plan lock-step (deadline_ms null)",
+                retry_after=ADMIT_RETRY_S,
+            )
+
     def status(self) -> dict[str, Any]:
-        """The service's load: sessions held, and the planning pool's `status`."""
-        return {"sessions": len(self.sessions), **self.pool.status()}
+        """The service's load: sessions held, the share of the workers' time its real-time
+        sessions take (what admission counts) and the planning pool's `status`."""
+        cost = self.pool.costs.expected
+        held = self.sessions.real_time()
+        load = sum(cost(s.spec.key) / s.spec.config.t_p for s in held)
+        return {
+            "sessions": len(self.sessions),
+            "real_time_sessions": len(held),
+            "admitted_load": round(load / max(self.pool.n_workers, 1), 3),
+            "admit_utilisation": self.settings.admit_utilisation,
+            **self.pool.status(),
+        }
 
     def session_info(self, sid: str) -> dict[str, Any]:
         return self.sessions.get(sid).info(self.sessions.ttl)
@@ -148,6 +184,8 @@ class PlanningService:
 
         return self.pool.plan(spec, obs, hidden, deadline_s, fallback, session)
 
+
+ADMIT_RETRY_S = 5.0  # [s] the Retry-After of a session refused at capacity
 
 _SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}
 SPEC_CACHE = 256

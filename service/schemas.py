@@ -359,6 +359,12 @@ class SessionInfo(SessionOut):
 
 class StatusOut(BaseModel):
     sessions: int
+    real_time_sessions: int = Field(description="sessions with a deadline (not lock-step)")
+    admitted_load: float = Field(
+        description="share of the workers' time the real-time sessions' plans take, one per "
+        "cycle at the measured cost (a new one is refused past admit_utilisation)"
+    )
+    admit_utilisation: float
     workers: int
     busy: int = Field(description="workers planning now")
     queued: int = Field(description="plans waiting for a worker")

@@ -146,6 +146,11 @@ class SessionStore:
             self._on_close(s)
         return session
 
+    def real_time(self) -> list[ServiceSession]:
+        """The sessions that plan against a deadline (not lock-step)."""
+        with self._lock:
+            return [s for s in self._sessions.values() if s.deadline_s is not None]
+
     def get(self, sid: str) -> ServiceSession:
         with self._lock:
             # expired sessions (this one included) go at most once a second, so that their

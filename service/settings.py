@@ -65,6 +65,14 @@ class Settings(BaseSettings):
         description="seconds a session's planner may take to be set up on its worker; "
         "later: 503, the session is not made",
     )
+    admit_utilisation: float = Field(
+        0.7,
+        ge=0.0,
+        le=4.0,
+        description="real-time sessions are admitted while their plans (at one per cycle, "
+        "at the measured cost) take at most this share of the workers' time; more: 503 with "
+        "Retry-After (0: admit every session)",
+    )
     max_sessions: int = Field(256, ge=1, description="sessions held at most")
     session_ttl_s: float = Field(
         600.0, gt=0.0, description="seconds a session lives after its last use"

@@ -372,14 +372,15 @@ class PlanPool:
         )
         for t in self._threads:
             t.start()
-        if warm_up is not None:
+        if warm_up is not None:  # twice on each: the second is warm, a first measure of cost
             spec, obs = warm_up
-            futures = [
-                self._submit(("plan", None, spec, obs, None), 300.0, _no_fallback, i)
-                for i in range(max(self.n_workers, 1))
-            ]
-            for f in futures:
-                f.result()
+            for _ in range(2):
+                futures = [
+                    self._submit(("plan", None, spec, obs, None), 300.0, _no_fallback, i)
+                    for i in range(max(self.n_workers, 1))
+                ]
+                for f in futures:
+                    f.result()
 
     def close(self, timeout: float = 1.0) -> None:
         """Fail what is queued or running (503: the service is stopping), stop the workers

@@ -309,3 +309,21 @@ def test_slow_and_vanishing_clients_are_bounded_and_logged_in_a_line():
             time.sleep(0.05)
         log = svc.log()
     assert "Traceback" not in log and "ERROR" not in log, log
+
+
+def test_a_real_time_session_past_capacity_is_503_with_retry_after_a_lock_step_one_is_not():
+    with start_service(["--admit-utilisation", "0.0001"]) as svc:
+        with httpx.Client(timeout=30.0) as http:
+            r = http.post(f"{svc.url}/v1/sessions", json={"smoothing": False})
+            assert r.status_code == 503, r.text
+            assert r.headers["retry-after"] == "5"
+            doc = r.json()
+            assert doc["field"] == "session" and "at capacity" in doc["detail"]
+            ok = http.post(f"{svc.url}/v1/sessions", json={"deadline_ms": None})
+            assert ok.status_code == 201, ok.text  # lock-step: it waits for its plans
+            status = http.get(f"{svc.url}/v1/status").json()
+            assert status["sessions"] == 1 and status["real_time_sessions"] == 0
+        with ZenohClient(svc.zenoh) as z:
+            with pytest.raises(ServiceError) as err:
+                z.create_session("over", smoothing=False)
+            assert err.value.status == 503 and "at capacity" in str(err.value)

@@ -672,6 +672,9 @@ def test_status_shows_the_load_and_how_plans_were_answered(http):
     doc = http.get("/v1/status").json()
     assert set(doc) == {
         "sessions",
+        "real_time_sessions",
+        "admitted_load",
+        "admit_utilisation",
         "workers",
         "busy",
         "queued",
