@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
+import gc
 import heapq
 import itertools
 import logging
@@ -61,6 +63,7 @@ PLANNER_CACHE = 16
 SPEC_SLOTS = 64  # planner specs a worker keeps by key (the pool mirrors which, to send keys)
 READ_CHUNK = 1 << 16  # bytes the event loop reads from a worker at once (a PLAN is ~22 KB)
 RECENT = 10.0  # [s] the window of the status's rates
+TRIM_EVERY = 64  # sessions closed in a worker between giving freed memory back
 KILL_AFTER = 2.0  # [s] a worker that ignores SIGTERM this long at shutdown is killed
 STOPPING = "the service is stopping"
 _FRAME = struct.Struct("!i")  # `multiprocessing.connection.Connection`'s message length
@@ -145,6 +148,7 @@ class _WorkerState:
         self.sessions: dict[str, Planner] = {}
         self.cache: OrderedDict[str, Planner] = OrderedDict()
         self.specs: OrderedDict[str, PlannerSpec] = OrderedDict()  # mirrored by the pool
+        self.closed = 0  # sessions closed so far
 
     def _cached(self, spec: PlannerSpec) -> Planner:
         planner = self.cache.get(spec.key)
@@ -160,7 +164,10 @@ class _WorkerState:
         """One message → `(ok, payload)` (None for messages without a reply)."""
         kind = msg[0]
         if kind == "close":
-            self.sessions.pop(msg[1], None)
+            if self.sessions.pop(msg[1], None) is not None:
+                self.closed += 1
+                if self.closed % TRIM_EVERY == 0:
+                    _give_back_memory()
             return None
         if kind == "plan":  # first, as the pool did when it sent this
             if msg[3] is None and msg[2] not in self.specs:
@@ -184,6 +191,14 @@ class _WorkerState:
             return False, (exc.field, exc.reason)
         except Exception as exc:  # reported to the caller, who serves the fallback
             return False, ("", f"{type(exc).__name__}: {exc}")
+
+
+def _give_back_memory() -> None:
+    """Return the heap that closed sessions freed to the system (glibc keeps it otherwise: a
+    worker's memory stayed at the most sessions it ever held); a no-op elsewhere."""
+    gc.collect()
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
 
 
 def _plan_json(planner: Planner, obs: Observation, hidden: float | Belief | None) -> bytes:

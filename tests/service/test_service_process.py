@@ -10,6 +10,7 @@ import socket
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -327,3 +328,34 @@ def test_a_real_time_session_past_capacity_is_503_with_retry_after_a_lock_step_o
             with pytest.raises(ServiceError) as err:
                 z.create_session("over", smoothing=False)
             assert err.value.status == 503 and "at capacity" in str(err.value)
+
+
+def _rss_mib(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+def test_a_worker_gives_back_the_memory_of_sessions_that_ended():
+    with start_service(["--workers", "1", "--max-sessions", "1000"], zenoh=False) as svc:
+        kids = _children(svc.process.pid)
+        workers = [k for k in kids if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes()]
+        worker = max(workers, key=_rss_mib)
+        obs = {"t": 0.0, "ego": {"p": 0.0, "v": 14.0}, "fov_end": 50.0}
+        with httpx.Client(base_url=svc.url, timeout=60.0) as http:
+            start = _rss_mib(worker)
+            ids = []
+            for _ in range(320):
+                ids.append(http.post("/v1/sessions", json={"deadline_ms": None}).json()["id"])
+                assert http.post(f"/v1/sessions/{ids[-1]}/plan", json=obs).status_code == 200
+            peak = _rss_mib(worker)
+            for sid in ids:
+                assert http.delete(f"/v1/sessions/{sid}").status_code == 204
+            assert http.get("/healthz").status_code == 200  # the closes have reached it
+            end = time.monotonic() + 10.0
+            while _rss_mib(worker) > start + 0.3 * (peak - start):
+                assert time.monotonic() < end, (start, peak, _rss_mib(worker))
+                time.sleep(0.05)
+        assert peak - start > 40.0  # 320 sessions held cost memory (~0.28 MiB each)
