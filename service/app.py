@@ -49,10 +49,16 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorOut, "description": text}
     for code, text in (
         (404, "Unknown or expired session"),
+        (408, "Request body not received in time"),
         (409, "Observation not newer than the last"),
         (413, "Body over the size limit"),
         (422, "Invalid input; `field` names it"),
-        (503, "Session table full, or the service is stopping"),
+        (500, "A defect (logged)"),
+        (
+            503,
+            "Session table full, no capacity for another real-time session, a session not set "
+            "up in time (these with Retry-After), or the service stopping",
+        ),
     )
 }
 
