@@ -556,6 +556,7 @@ def reference_tree(
     rec = Recorder(bands)
     parents = [Node(None, None, 0.0, -math.inf, (float(p0), float(v0), float(a0)))]
     stats: list[LevelStats] = []
+    chain: Node | None = parents[0]  # the node that braked at every level so far
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
         proposals: list[tuple[Node, RefSegment]] = []
         for par in parents:
@@ -594,6 +595,14 @@ def reference_tree(
             cum = par.cost + segment_cost(seg, par.end[2], cfg)
             valid.append(Node(seg, par, cum, g, seg.end()))
         kept = _prune(valid, cfg.bins, rec)
+        # The brake chain stays, whatever the pruning (as `planner.tree.keep_chain`).
+        nxt = next(
+            (n for n in valid if n.parent is chain and n.seg is not None and n.seg.kind == "brake"),
+            None,
+        )
+        if nxt is not None and not any(n is nxt for n in kept):
+            kept.append(nxt)
+        chain = nxt
         stats.append(LevelStats(len(proposals), n_feas, n_hope, len(valid), len(kept)))
         if not kept:
             return ReferenceResult(None, stats, rec.ambiguities)

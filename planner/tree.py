@@ -508,6 +508,26 @@ def prune(v_end: np.ndarray, cum_cost: np.ndarray, bins: int) -> np.ndarray:
     return first[first < n]
 
 
+def keep_chain(
+    keep: np.ndarray, rows: np.ndarray, brake: int | None
+) -> tuple[np.ndarray, int | None]:
+    """The kept candidates (indices into `rows`, the candidates that passed) with the brake
+    chain's: the brake action of the node that braked at every level before (`brake`, its
+    index among all candidates; None once the chain failed a check). Pruning keeps the
+    cheapest node per velocity bin, and a cheaper node in the brake chain's bin may have no
+    future the brake chain has: kept, braking at every level is always a branch whenever it
+    passes every check. Returns the chain's index among the kept (None: it failed)."""
+    if brake is None:
+        return keep, None
+    at = np.flatnonzero(rows == brake)
+    if at.size == 0:
+        return keep, None
+    where = np.flatnonzero(keep == at[0])
+    if where.size:
+        return keep, int(where[0])
+    return np.append(keep, at[0]), int(keep.size)
+
+
 def build_tree(
     p0: float,
     v0: float,
@@ -528,6 +548,7 @@ def build_tree(
     history: list[tuple[Segments, np.ndarray]] = []  # kept segments and their parents
     stats: list[LevelStats] = []
     t_max = cfg.horizon
+    chain: int | None = 0  # the parent that braked at every level so far (see `keep_chain`)
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
         n_par = par_p.size
         v_f, t_f = sample_targets(
@@ -582,6 +603,7 @@ def build_tree(
         )
         p_end, v_end, a_end = valid.end_state()
         keep = prune(v_end, cum, cfg.bins)
+        keep, chain = keep_chain(keep, rows, None if chain is None else n_par * q + chain)
         stats.append(LevelStats(len(seg), n_feas, n_hope, rows.size, int(keep.size)))
         if keep.size == 0:
             return TreeResult(None, stats)
@@ -589,10 +611,10 @@ def build_tree(
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
         par_cost, par_g = cum[keep], g_end[rows[keep]]
     best = int(np.argmin(par_cost))
-    chain: list[Segments] = []
+    segments: list[Segments] = []
     node = best
     for seg_kept, parents in reversed(history):
-        chain.append(seg_kept.take(np.array([node])))
+        segments.append(seg_kept.take(np.array([node])))
         node = int(parents[node])
-    chain.reverse()
-    return TreeResult(Branch(chain, list(cfg.level_starts), float(par_cost[best])), stats)
+    segments.reverse()
+    return TreeResult(Branch(segments, list(cfg.level_starts), float(par_cost[best])), stats)

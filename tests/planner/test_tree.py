@@ -217,3 +217,18 @@ def test_prune_keeps_the_first_cheapest_candidate_of_each_bin(cands, bins) -> No
     cost = np.array([c[1] for c in cands])
     got = prune(v, cost, bins).tolist()
     assert got == (_prune_by_hand(v.tolist(), cost.tolist(), bins) if cands else [])
+
+
+def test_keep_chain_adds_the_brake_chain_only_where_pruning_dropped_it():
+    from planner.tree import keep_chain
+
+    rows = np.array([0, 3, 5, 9, 12])  # the candidates that passed
+    keep = np.array([0, 2])  # pruning kept rows[0] and rows[2]
+    kept, at = keep_chain(keep, rows, 9)  # the chain's brake action is candidate 9 = rows[3]
+    assert kept.tolist() == [0, 2, 3] and at == 2
+    kept, at = keep_chain(keep, rows, 5)  # already kept
+    assert kept.tolist() == [0, 2] and at == 1
+    kept, at = keep_chain(keep, rows, 7)  # it failed a check: the chain ends
+    assert kept.tolist() == [0, 2] and at is None
+    kept, at = keep_chain(keep, rows, None)
+    assert kept.tolist() == [0, 2] and at is None

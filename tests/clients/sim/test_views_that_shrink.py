@@ -53,6 +53,16 @@ def test_review_cases_are_safe_audited_and_free_of_phantom_fallbacks(name, smoot
     assert out == "" and err == ""
 
 
+def test_the_branch_that_brakes_at_every_level_survives_pruning():
+    """A sweep run (plateau, seed 7, run 813): the safety filter's smoothed plan brakes as
+    gently as hope allows, and a cycle later stopping behind the standing lead needs braking
+    at once. Pruning per velocity bin had kept a cheaper node in the brake chain's bin, with
+    no future: a fallback that no observation explains. The brake chain is kept now."""
+    trace = run("brake-chain-pruned", "safety_filter")
+    assert check_trace(trace) == []
+    assert trace["summary"]["fallbacks"] == 0 and not trace["summary"]["collision"]
+
+
 def test_a_lead_lost_by_rounding_at_the_occluder_is_kept_and_not_hit():
     """Case 1: the lead at v_max reaches the plateau at 14.000000000000004; the planner keeps
     its reachable set and stops behind where it stands (about 39 m), with the standstill gap
