@@ -17,7 +17,7 @@ import orjson
 
 from clients.client.errors import ServiceError
 from clients.client.http import HttpConnection, quote
-from clients.client.wire import SERVICE_DEADLINE, Doc, encode
+from clients.client.wire import SERVICE_DEADLINE, Doc, encode, plan_body, session_body
 
 
 class RestClient:
@@ -81,17 +81,9 @@ class RestClient:
         deadline_ms: float | str | None = SERVICE_DEADLINE,
     ) -> Doc:
         """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
-        body: Doc = {
-            "planner": planner,
-            "config": config or {},
-            "observation": observation,
-            "hidden_lower": hidden_lower,
-            "smoothing": smoothing,
-        }
-        if visibility is not None:
-            body["visibility"] = visibility
-        if deadline_ms != SERVICE_DEADLINE:
-            body["deadline_ms"] = deadline_ms
+        body = plan_body(
+            observation, planner, config, visibility, hidden_lower, smoothing, deadline_ms
+        )
         return self._call("POST", "/v1/plan", body)
 
     def create_session(
@@ -107,13 +99,7 @@ class RestClient:
         """Opens a session → `{"id", "config", ...}`; `deadline_ms` None: its plans have no
         deadline (lock-step), a number: that one, else the service's; `entries`: positions
         where participants may enter the lane."""
-        body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
-        if entries:
-            body["entries"] = list(entries)
-        if visibility is not None:
-            body["visibility"] = visibility
-        if deadline_ms != SERVICE_DEADLINE:
-            body["deadline_ms"] = deadline_ms
+        body = session_body(planner, config, visibility, smoothing, deadline_ms, entries)
         return self._call("POST", "/v1/sessions", body)
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:

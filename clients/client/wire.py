@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from typing import Any
 
 Doc = dict[str, Any]
@@ -13,3 +14,46 @@ SERVICE_DEADLINE = "service"  # a request's deadline_ms left out: the service's 
 def encode(doc: Any) -> bytes:
     """Strict JSON: NaN or infinity raise ValueError here rather than reach the service."""
     return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode()
+
+
+def plan_body(
+    observation: Doc,
+    planner: str,
+    config: Doc | None,
+    visibility: Doc | None,
+    hidden_lower: float | None,
+    smoothing: bool,
+    deadline_ms: float | str | None,
+) -> Doc:
+    """A stateless plan request (docs/CONTRACTS.md): what is left out takes the service's."""
+    body: Doc = {
+        "planner": planner,
+        "config": config or {},
+        "observation": observation,
+        "hidden_lower": hidden_lower,
+        "smoothing": smoothing,
+    }
+    return _options(body, visibility, deadline_ms)
+
+
+def session_body(
+    planner: str,
+    config: Doc | None,
+    visibility: Doc | None,
+    smoothing: bool,
+    deadline_ms: float | str | None,
+    entries: Sequence[float],
+) -> Doc:
+    """A session-create request (docs/CONTRACTS.md): what is left out takes the service's."""
+    body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
+    if entries:
+        body["entries"] = list(entries)
+    return _options(body, visibility, deadline_ms)
+
+
+def _options(body: Doc, visibility: Doc | None, deadline_ms: float | str | None) -> Doc:
+    if visibility is not None:
+        body["visibility"] = visibility
+    if deadline_ms != SERVICE_DEADLINE:
+        body["deadline_ms"] = deadline_ms
+    return body

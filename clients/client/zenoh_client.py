@@ -24,7 +24,7 @@ import orjson
 import zenoh
 
 from clients.client.errors import ServiceError
-from clients.client.wire import SERVICE_DEADLINE, Doc, encode
+from clients.client.wire import SERVICE_DEADLINE, Doc, encode, plan_body, session_body
 
 __all__ = ["PlanStream", "Subscription", "ZenohClient", "open_peer", "wait_alive"]
 
@@ -215,17 +215,9 @@ class ZenohClient:
         deadline_ms: float | str | None = SERVICE_DEADLINE,
     ) -> Doc:
         """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
-        body: Doc = {
-            "planner": planner,
-            "config": config or {},
-            "observation": observation,
-            "hidden_lower": hidden_lower,
-            "smoothing": smoothing,
-        }
-        if visibility is not None:
-            body["visibility"] = visibility
-        if deadline_ms != SERVICE_DEADLINE:
-            body["deadline_ms"] = deadline_ms
+        body = plan_body(
+            observation, planner, config, visibility, hidden_lower, smoothing, deadline_ms
+        )
         return self.plan_raw(encode(body))
 
     def plan_raw(self, payload: bytes) -> Doc:
@@ -249,13 +241,7 @@ class ZenohClient:
         """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`;
         `deadline_ms` None: its plans have no deadline (lock-step), a number: that one, else
         the service's; `entries`: positions where participants may enter the lane."""
-        body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
-        if entries:
-            body["entries"] = list(entries)
-        if visibility is not None:
-            body["visibility"] = visibility
-        if deadline_ms != SERVICE_DEADLINE:
-            body["deadline_ms"] = deadline_ms
+        body = session_body(planner, config, visibility, smoothing, deadline_ms, entries)
         return self.request(self._session_key(session_id or uuid.uuid4().hex), encode(body))
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:
