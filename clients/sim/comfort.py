@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from clients.sim.simulator import simulate
-from clients.sim.sweep import FAMILIES
+from clients.sim.sweep import FAMILIES, add_campaign_args, campaign_families
 
 COMFORT_JERK = 4.13  # [m/s³] nuPlan's comfort bound on |jerk|
 AT_LIMIT = 1e-3  # [m/s²] an acceleration this close to a_min is braking at the limit
@@ -134,21 +134,10 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("--runs", type=int, default=100, help="scenarios, spread over the families")
-    ap.add_argument("--seed", type=int, default=11)
-    ap.add_argument(
-        "--families",
-        default=",".join(FAMILIES),
-        help=f"comma-separated, of {', '.join(FAMILIES)} (default: all)",
-    )
+    add_campaign_args(ap, runs=100, seed=11)
     ap.add_argument("--planner", choices=("safety_filter", "contingency"), default="contingency")
     args = ap.parse_args(argv)
-    families = [f.strip() for f in args.families.split(",") if f.strip()]
-    unknown = sorted(set(families) - set(FAMILIES))
-    if unknown or not families:
-        ap.error(f"--families: unknown {', '.join(unknown) or '(none given)'}")
-    if args.runs < 1:
-        ap.error("--runs must be at least 1")
+    families = campaign_families(ap, args)
     for line in report(run(args.runs, args.seed, families, args.planner)):
         print(line)
     return 0

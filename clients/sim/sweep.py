@@ -327,22 +327,19 @@ def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[
     return check_trace(simulate(scenario, planner, smoothing=smoothing))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m clients.sim.sweep",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument("--runs", type=int, default=500, help="scenarios, spread over the families")
-    ap.add_argument("--seed", type=int, default=1)
+def add_campaign_args(ap: argparse.ArgumentParser, runs: int, seed: int) -> None:
+    """`--runs`, `--seed` and `--families`, as every campaign over the families takes them."""
+    ap.add_argument("--runs", type=int, default=runs, help="scenarios, spread over the families")
+    ap.add_argument("--seed", type=int, default=seed)
     ap.add_argument(
         "--families",
         default=",".join(FAMILIES),
         help=f"comma-separated, of {', '.join(FAMILIES)} (default: all)",
     )
-    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"), default="both")
-    ap.add_argument("--no-smoothing", action="store_true")
-    args = ap.parse_args(argv)
+
+
+def campaign_families(ap: argparse.ArgumentParser, args: argparse.Namespace) -> list[str]:
+    """The families asked for; a usage error (exit 2) for an unknown one or `--runs` < 1."""
     families = [f.strip() for f in args.families.split(",") if f.strip()]
     unknown = sorted(set(families) - set(FAMILIES))
     if unknown or not families:
@@ -350,6 +347,22 @@ def main(argv: list[str] | None = None) -> int:
             f"--families: unknown {', '.join(unknown) or '(none given)'}; "
             f"choose from {', '.join(FAMILIES)}"
         )
+    if args.runs < 1:
+        ap.error("--runs must be at least 1")
+    return families
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m clients.sim.sweep",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_campaign_args(ap, runs=500, seed=1)
+    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"), default="both")
+    ap.add_argument("--no-smoothing", action="store_true")
+    args = ap.parse_args(argv)
+    families = campaign_families(ap, args)
     planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
     rng = np.random.default_rng(args.seed)
     failures = 0
