@@ -24,6 +24,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -101,17 +102,32 @@ def build_scenario(
                 "accel": [[0.0, lead.a], [lead.t_brake, env.a_min]],
             }
         )
-    return scenario_from_dict(
-        {
-            "name": "random",
-            "duration": duration,
-            "dt": 0.02,
-            "ego": {"p": 0.0, "v": v0, "a": 0.0},
-            "visibility": vis_d,
-            "vehicles": vehicles,
-            "planner": {},
-        }
-    )
+    return _family_scenario("random", duration, v0, vis_d, vehicles)
+
+
+def _family_scenario(
+    name: str,
+    duration: float,
+    v0: float,
+    visibility: dict[str, Any],
+    vehicles: list[Any],
+    environment: dict[str, float] | None = None,
+    planner: dict[str, Any] | None = None,
+) -> Scenario:
+    """A family's scenario: the ego at position 0 and `v0`, steps of 0.02 s; the world's
+    limits and the planner's configuration the defaults unless given."""
+    doc: dict[str, Any] = {
+        "name": name,
+        "duration": duration,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": v0, "a": 0.0},
+        "visibility": visibility,
+        "vehicles": vehicles,
+        "planner": planner or {},
+    }
+    if environment is not None:
+        doc["environment"] = environment
+    return scenario_from_dict(doc)
 
 
 def random_scenario(rng: np.random.Generator, duration: float = 10.0) -> Scenario:
@@ -216,17 +232,7 @@ def plateau_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenari
             if parked <= r0:
                 leads.append((parked, 0.0))
         if braking_now_is_safe(v0, r0, leads, cfg):
-            return scenario_from_dict(
-                {
-                    "name": "plateau",
-                    "duration": duration,
-                    "dt": 0.02,
-                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
-                    "visibility": vis,
-                    "vehicles": vehicles,
-                    "planner": {},
-                }
-            )
+            return _family_scenario("plateau", duration, v0, vis, vehicles)
 
 
 def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario:
@@ -245,17 +251,8 @@ def corner_scenario(rng: np.random.Generator, duration: float = 6.0) -> Scenario
         if rng.random() < 0.7:
             accel.append([rng.uniform(0.5, 5.0), env.a_min])
         if x0 > 1.0 and braking_now_is_safe(v0, r0, [(x0, u)], cfg):
-            return scenario_from_dict(
-                {
-                    "name": "corner",
-                    "duration": duration,
-                    "dt": 0.02,
-                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
-                    "visibility": vis,
-                    "vehicles": [{"id": "lead", "p": x0, "v": u, "accel": accel}],
-                    "planner": {},
-                }
-            )
+            lead = {"id": "lead", "p": x0, "v": u, "accel": accel}
+            return _family_scenario("corner", duration, v0, vis, [lead])
 
 
 def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario:
@@ -273,19 +270,15 @@ def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario
         x0 = rng.uniform(5.0, 40.0)
         t_b = rng.uniform(0.0, 5.0)
         if x0 < r and braking_now_is_safe(v0, r, [(x0, u)], cfg):
-            return scenario_from_dict(
-                {
-                    "name": "gentle",
-                    "duration": duration,
-                    "dt": 0.02,
-                    "ego": {"p": 0.0, "v": v0, "a": 0.0},
-                    "visibility": {"kind": "range", "r": r},
-                    "environment": env,
-                    "vehicles": [
-                        {"id": "lead", "p": x0, "v": u, "accel": [[0.0, 0.0], [t_b, a_env]]}
-                    ],
-                    "planner": {"min_gap": cfg.min_gap},
-                }
+            lead = {"id": "lead", "p": x0, "v": u, "accel": [[0.0, 0.0], [t_b, a_env]]}
+            return _family_scenario(
+                "gentle",
+                duration,
+                v0,
+                {"kind": "range", "r": r},
+                [lead],
+                environment=env,
+                planner={"min_gap": cfg.min_gap},
             )
 
 
