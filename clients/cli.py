@@ -106,16 +106,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
-    for line in notes(trace):
-        print(line)
-    if args.out:
-        _write_json(Path(args.out), trace)
-        print(f"trace written to {args.out}")
-    if args.plot:
-        from clients.sim.plots import trace_figure
-
-        trace_figure(trace, Path(args.plot))
-        print(f"figure written to {args.plot}")
+    _finish(trace, args, "trace_figure")
     return 0
 
 
@@ -170,16 +161,7 @@ def cmd_sumo(args: argparse.Namespace) -> int:
             "note: the SUMO configuration's collision.action is 'none': SUMO counts no "
             "collisions (use 'warn')"
         )
-    for line in notes(trace):
-        print(line)
-    if args.out:
-        _write_json(Path(args.out), trace)
-        print(f"trace written to {args.out}")
-    if args.plot:
-        from clients.sim.plots import sumo_figure
-
-        sumo_figure(trace, Path(args.plot))
-        print(f"figure written to {args.plot}")
+    _finish(trace, args, "sumo_figure")
     return 0
 
 
@@ -188,6 +170,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     compare(Path(args.out), smoothing=not args.no_smoothing)
     return 0
+
+
+def _finish(trace: dict[str, Any], args: argparse.Namespace, figure: str) -> None:
+    """The notes on a closed loop's trace, then `--out` and `--plot` (with `figure`, the
+    name of a `clients.sim.plots` function: matplotlib is imported only when asked)."""
+    for line in notes(trace):
+        print(line)
+    if args.out:
+        _write_json(Path(args.out), trace)
+        print(f"trace written to {args.out}")
+    if args.plot:
+        from clients.sim import plots
+
+        getattr(plots, figure)(trace, Path(args.plot))
+        print(f"figure written to {args.plot}")
 
 
 def cmd_serve(args: argparse.Namespace, rest: list[str]) -> int:
