@@ -20,6 +20,11 @@ MAX_SAMPLES = 512
 MAX_BINS = 64
 MAX_LEVELS = 8
 MAX_HORIZON = 30.0
+# The least a limit may be: below these no vehicle is meant, and braking distances (v²/2|a|)
+# and times would overflow a float.
+LEAST_SPEED = 0.01  # [m/s], v_max
+LEAST_ACCEL = 0.01  # [m/s²], |a_min| and a_max
+LEAST_JERK = 0.01  # [m/s³], |j_min| and j_max
 PAPER_MIN_GAP = 0.0  # [m] the paper's standstill gap (the default is 2 m)
 
 
@@ -49,12 +54,12 @@ class Limits:
     def __post_init__(self) -> None:
         for name in ("v_max", "a_min", "a_max"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
-        if not 0.0 < self.v_max <= 100.0:
-            raise ConfigError("v_max", f"must be in (0, 100] m/s, got {self.v_max}")
-        if not -30.0 <= self.a_min < 0.0:
-            raise ConfigError("a_min", f"must be in [-30, 0) m/s², got {self.a_min}")
-        if not 0.0 < self.a_max <= 30.0:
-            raise ConfigError("a_max", f"must be in (0, 30] m/s², got {self.a_max}")
+        if not LEAST_SPEED <= self.v_max <= 100.0:
+            raise ConfigError("v_max", f"must be in [{LEAST_SPEED}, 100] m/s, got {self.v_max}")
+        if not -30.0 <= self.a_min <= -LEAST_ACCEL:
+            raise ConfigError("a_min", f"must be in [-30, -{LEAST_ACCEL}] m/s², got {self.a_min}")
+        if not LEAST_ACCEL <= self.a_max <= 30.0:
+            raise ConfigError("a_max", f"must be in [{LEAST_ACCEL}, 30] m/s², got {self.a_max}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], prefix: str, base: Limits) -> Limits:
@@ -129,10 +134,10 @@ class PlannerConfig:
             raise ConfigError("dt_out", f"must divide t_p = {self.t_p} s, got {self.dt_out}")
         if self.horizon / self.dt_out > 20000:
             raise ConfigError("dt_out", "gives more than 20000 trajectory samples")
-        if not -1000.0 <= self.j_min < 0.0:
-            raise ConfigError("j_min", f"must be in [-1000, 0) m/s³, got {self.j_min}")
-        if not 0.0 < self.j_max <= 1000.0:
-            raise ConfigError("j_max", f"must be in (0, 1000] m/s³, got {self.j_max}")
+        if not -1000.0 <= self.j_min <= -LEAST_JERK:
+            raise ConfigError("j_min", f"must be in [-1000, -{LEAST_JERK}] m/s³, got {self.j_min}")
+        if not LEAST_JERK <= self.j_max <= 1000.0:
+            raise ConfigError("j_max", f"must be in [{LEAST_JERK}, 1000] m/s³, got {self.j_max}")
         if not 0.01 <= self.qp_dt <= self.t_p or not _divides(self.qp_dt, self.t_p):
             raise ConfigError("qp_dt", f"must divide t_p and be ≥ 0.01 s, got {self.qp_dt}")
         if self.horizon / self.qp_dt > 500:

@@ -22,6 +22,7 @@ from planner.errors import ConfigError
 from planner.errors import checked_number as _num
 
 R_MAX = 1e4  # [m] the longest range a model may have
+P_MODEL = 1e6  # [m] |positions| a model is given in (p_crest, table points)
 
 
 class Visibility(Protocol):
@@ -57,7 +58,8 @@ class CrestVisibility:
     def __post_init__(self) -> None:
         object.__setattr__(self, "r_max", _num("visibility.r_max", self.r_max, 0.0, R_MAX))
         object.__setattr__(self, "r_crest", _num("visibility.r_crest", self.r_crest, 0.0, R_MAX))
-        object.__setattr__(self, "p_crest", _num("visibility.p_crest", self.p_crest, -1e6, 1e6))
+        p_crest = _num("visibility.p_crest", self.p_crest, -P_MODEL, P_MODEL)
+        object.__setattr__(self, "p_crest", p_crest)
         if self.r_crest > self.r_max:
             raise ConfigError("visibility.r_crest", "must not exceed r_max")
 
@@ -126,8 +128,8 @@ class TableVisibility:
         for i, pt in enumerate(pts):
             if not isinstance(pt, list | tuple) or len(pt) != 2:
                 raise ConfigError(f"visibility.points.{i}", "must be a pair [p_ego, fov_end]")
-            p = _num(f"visibility.points.{i}.0", pt[0], -1e6, 1e6)
-            f = _num(f"visibility.points.{i}.1", pt[1], -1e6, 1e6)
+            p = _num(f"visibility.points.{i}.0", pt[0], -P_MODEL, P_MODEL)
+            f = _num(f"visibility.points.{i}.1", pt[1], -P_MODEL, P_MODEL)
             if f < p:
                 raise ConfigError(f"visibility.points.{i}", "fov_end must not lie behind p_ego")
             if clean and p <= clean[-1][0]:

@@ -23,7 +23,16 @@ from pydantic import (
 )
 
 from planner import PlannerConfig
-from planner.config import MAX_BINS, MAX_HORIZON, MAX_LEVELS, MAX_SAMPLES
+from planner.config import (
+    LEAST_ACCEL,
+    LEAST_JERK,
+    LEAST_SPEED,
+    MAX_BINS,
+    MAX_HORIZON,
+    MAX_LEVELS,
+    MAX_SAMPLES,
+)
+from planner.visibility import P_MODEL, R_MAX
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
@@ -42,22 +51,33 @@ class Strict(BaseModel):
 _D = PlannerConfig()  # the defaults, from the planner itself
 
 
+def _whole(value: Any) -> Any:
+    """JSON has one number type: `128.0` is the integer 128 (JSON Schema agrees), so counts
+    accept it; `128.5`, strings and booleans stay refused."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)
+    return value
+
+
+Count = Annotated[int, BeforeValidator(_whole)]
+
+
 class EgoLimitsIn(Strict):
     """The ego's bounds: velocity [m/s], acceleration [m/s²]; omitted fields keep these
     defaults."""
 
-    v_max: float = Field(_D.ego_limits.v_max, gt=0.0, le=100.0, description="[m/s]")
-    a_min: float = Field(_D.ego_limits.a_min, ge=-30.0, lt=0.0, description="[m/s²]")
-    a_max: float = Field(_D.ego_limits.a_max, gt=0.0, le=30.0, description="[m/s²]")
+    v_max: float = Field(_D.ego_limits.v_max, ge=LEAST_SPEED, le=100.0, description="[m/s]")
+    a_min: float = Field(_D.ego_limits.a_min, ge=-30.0, le=-LEAST_ACCEL, description="[m/s²]")
+    a_max: float = Field(_D.ego_limits.a_max, ge=LEAST_ACCEL, le=30.0, description="[m/s²]")
 
 
 class EnvLimitsIn(Strict):
     """What the planner assumes of the others: velocity [m/s], acceleration [m/s²]; omitted
     fields keep these defaults."""
 
-    v_max: float = Field(_D.env_limits.v_max, gt=0.0, le=100.0, description="[m/s]")
-    a_min: float = Field(_D.env_limits.a_min, ge=-30.0, lt=0.0, description="[m/s²]")
-    a_max: float = Field(_D.env_limits.a_max, gt=0.0, le=30.0, description="[m/s²]")
+    v_max: float = Field(_D.env_limits.v_max, ge=LEAST_SPEED, le=100.0, description="[m/s]")
+    a_min: float = Field(_D.env_limits.a_min, ge=-30.0, le=-LEAST_ACCEL, description="[m/s²]")
+    a_max: float = Field(_D.env_limits.a_max, ge=LEAST_ACCEL, le=30.0, description="[m/s²]")
 
 
 class ConfigIn(Strict):
@@ -69,15 +89,15 @@ class ConfigIn(Strict):
     lambda_v: float = Field(_D.lambda_v, ge=0.0, le=1e6, description="speed-error weight")
     t_p: float = Field(_D.t_p, ge=0.01, le=2.0, description="planning cycle [s]")
     horizon: float = Field(_D.horizon, gt=0.01, le=MAX_HORIZON, description="[s]")
-    levels: int = Field(_D.levels, ge=1, le=MAX_LEVELS)
-    bins: int = Field(_D.bins, ge=1, le=MAX_BINS)
-    samples: int = Field(_D.samples, ge=2, le=MAX_SAMPLES)
+    levels: Count = Field(_D.levels, ge=1, le=MAX_LEVELS)
+    bins: Count = Field(_D.bins, ge=1, le=MAX_BINS)
+    samples: Count = Field(_D.samples, ge=2, le=MAX_SAMPLES)
     min_gap: float = Field(_D.min_gap, ge=0.0, le=100.0, description="standstill gap [m]")
     ego_limits: EgoLimitsIn = Field(default_factory=EgoLimitsIn)
     env_limits: EnvLimitsIn = Field(default_factory=EnvLimitsIn)
     dt_out: float = Field(_D.dt_out, ge=0.001, le=2.0, description="output step [s]")
-    j_min: float = Field(_D.j_min, ge=-1000.0, lt=0.0, description="[m/s³]")
-    j_max: float = Field(_D.j_max, gt=0.0, le=1000.0, description="[m/s³]")
+    j_min: float = Field(_D.j_min, ge=-1000.0, le=-LEAST_JERK, description="[m/s³]")
+    j_max: float = Field(_D.j_max, ge=LEAST_JERK, le=1000.0, description="[m/s³]")
     qp_dt: float = Field(_D.qp_dt, ge=0.01, le=2.0, description="QP grid [s]")
     qp_w_ref: float = Field(_D.qp_w_ref, ge=0.0, le=1e6)
     qp_w_jerk: float = Field(_D.qp_w_jerk, ge=0.01, le=1e6)
@@ -88,23 +108,26 @@ class CrestIn(Strict):
     """The paper's crest: range `r_max` shrinking to `r_crest` near `p_crest` [m]."""
 
     kind: Literal["crest"]
-    r_max: float = 50.0
-    r_crest: float = 15.0
-    p_crest: float = 50.0
+    r_max: float = Field(50.0, ge=0.0, le=R_MAX, description="[m]")
+    r_crest: float = Field(15.0, ge=0.0, le=R_MAX, description="[m], at most r_max")
+    p_crest: float = Field(50.0, ge=-P_MODEL, le=P_MODEL, description="[m]")
 
 
 class RangeIn(Strict):
     """A constant sensor range `r` [m]."""
 
     kind: Literal["range"]
-    r: float = 50.0
+    r: float = Field(50.0, ge=0.0, le=R_MAX, description="[m]")
 
 
-Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+ModelPosition = Annotated[float, Field(ge=-P_MODEL, le=P_MODEL)]
+Point = Annotated[list[ModelPosition], Field(min_length=2, max_length=2)]
 
 
 class TableIn(Strict):
-    """Piecewise linear `fov_end(p_ego)` through `[p_ego, fov_end]` points."""
+    """Piecewise linear `fov_end(p_ego)` through `[p_ego, fov_end]` points [m], held constant
+    beyond its ends: p_ego increases strictly from point to point, and no fov_end lies behind
+    its p_ego."""
 
     kind: Literal["table"]
     points: Annotated[list[Point], Field(min_length=1, max_length=MAX_TABLE_POINTS)]
