@@ -39,6 +39,9 @@ class PlanningService:
         self.deadline_s = settings.deadline_ms / 1e3
         self.pool = PlanPool(settings.workers, settings.worker_niceness)
         self._spec = _SpecCache()
+        # Admission counts the sessions held, then adds one: one create at a time, or two at
+        # once (REST and Zenoh, or two REST requests) could both pass a limit that fits one.
+        self._admission = threading.Lock()
         self.sessions = SessionStore(
             settings.max_sessions,
             settings.session_ttl_s,
@@ -75,9 +78,10 @@ class PlanningService:
         """A session; the future resolves once its planner is built on its worker (or raises
         InvalidInput if the planner refuses the configuration, and the session is gone)."""
         spec, deadline = self._spec(req), self._deadline(req)
-        if deadline is not None:
-            self._admit(spec)
-        session = self.sessions.create(spec, self.pool.pin, sid, deadline, tuple(req.entries))
+        with self._admission:
+            if deadline is not None:
+                self._admit(spec)
+            session = self.sessions.create(spec, self.pool.pin, sid, deadline, tuple(req.entries))
         out: Future[dict[str, Any]] = Future()
 
         def built(f: Future[None]) -> None:

@@ -741,3 +741,39 @@ def test_a_session_s_newer_observation_supersedes_its_queued_older_one():
         assert pool.outcomes["superseded"] == 1 and pool.outcomes["nominal"] >= 2
     finally:
         pool.close()
+
+
+def test_concurrent_creates_are_admitted_no_further_than_the_capacity():
+    """Sixteen real-time creates at once, each session taking 0.3 of a worker (a plan
+    measured at 60 ms, one per 0.2 s cycle), against 0.7 of one worker: two are admitted."""
+    from service.core import PlanningService
+    from service.errors import Unavailable
+    from service.schemas import SessionCreate
+
+    svc = PlanningService(Settings(workers=1, admit_utilisation=0.7, deadline_ms=200.0))
+    svc.pool.start()
+    try:
+        req = SessionCreate(smoothing=False)
+        for _ in range(svc.pool.costs.KEEP):
+            svc.pool.costs.add(svc._spec(req).key, 0.06)
+        start = threading.Barrier(16)
+        admitted: list[str] = []
+        refused: list[str] = []
+
+        def create() -> None:
+            start.wait()
+            try:
+                admitted.append(svc.create_session(req).result(30.0)["id"])
+            except Unavailable as exc:
+                refused.append(exc.message)
+
+        threads = [threading.Thread(target=create) for _ in range(16)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60.0)
+        assert len(admitted) == 2 and len(refused) == 14, (admitted, refused)
+        assert all("at capacity" in r for r in refused)
+        assert svc.status()["admitted_load"] == pytest.approx(0.6)
+    finally:
+        svc.close()
