@@ -192,6 +192,16 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _planning_workers(pid: int) -> list[int]:
+    """The service's planning workers: its children but multiprocessing's resource tracker."""
+    workers = []
+    for kid in _children(pid):
+        with contextlib.suppress(OSError), open(f"/proc/{kid}/cmdline", "rb") as f:
+            if b"spawn_main" in f.read():
+                workers.append(kid)
+    return workers
+
+
 def test_sigterm_with_a_stopped_worker_ends_in_bounded_time_and_answers_in_json():
     """A worker stopped (SIGSTOP) mid-plan: the lock-step request waiting on it is answered
     with the JSON 503 once SIGTERM arrives, and the process exits within 10 s."""
@@ -359,3 +369,40 @@ def test_a_worker_gives_back_the_memory_of_sessions_that_ended():
                 assert time.monotonic() < end, (start, peak, _rss_mib(worker))
                 time.sleep(0.05)
         assert peak - start > 40.0  # 320 sessions held cost memory (~0.28 MiB each)
+
+
+def test_a_session_outlives_its_killed_worker_and_keeps_what_it_tracked():
+    """The tracker lives in the service; a worker only plans. A session whose worker is killed
+    (SIGKILL) plans on the replacement as if nothing happened: the same plan as a session that
+    never lost its worker, the vehicle it lost from view still tracked."""
+    view = [
+        {
+            "t": 0.0,
+            "ego": {"p": 0.0, "v": 12.0},
+            "vehicles": [{"id": "lead", "p": 30.0, "v": 8.0}],
+            "fov_end": 50.0,
+        },
+        {"t": 0.2, "ego": {"p": 2.4, "v": 12.0}, "fov_end": 20.0},  # the view shrank: lead hidden
+        {"t": 0.4, "ego": {"p": 4.8, "v": 11.8}, "fov_end": 21.0},
+    ]
+    with start_service(["--workers", "1"], zenoh=False) as svc, RestClient(svc.url) as client:
+        sid = client.create_session(deadline_ms=None, smoothing=False)["id"]
+        for obs in view[:2]:
+            client.session_plan(sid, obs)
+        (worker,) = _planning_workers(svc.process.pid)
+        os.kill(worker, signal.SIGKILL)
+        end = time.monotonic() + 30.0
+        while _planning_workers(svc.process.pid) in ([], [worker]) and time.monotonic() < end:
+            time.sleep(0.02)
+        assert _planning_workers(svc.process.pid) not in ([], [worker]), "the worker was replaced"
+        after = client.session_plan(sid, view[2])
+        fresh = client.create_session(deadline_ms=None, smoothing=False)["id"]
+        for obs in view[:2]:
+            client.session_plan(fresh, obs)
+        reference = client.session_plan(fresh, view[2])
+        log = svc.log()
+    assert after["status"] == "nominal", after["reason"]
+    assert [v["id"] for v in after["hidden"]["tracked"]] == ["lead"]
+    assert after["hidden"] == reference["hidden"]
+    assert after["trajectory"] == reference["trajectory"]
+    assert f"planning worker {worker} exited with -9" in log, log
