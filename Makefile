@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install demo test lint typecheck bench sweep serve clean
+.PHONY: install demo test docker-test lint typecheck bench sweep serve clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,11 @@ test: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 	$(PY) -m pytest -q -n auto --maxprocesses 4
+
+## The service tests against the service's container (needs a running Docker engine; builds the
+## images, on a base made from Debian's packages where the public one cannot be pulled).
+docker-test:
+	docker/test.sh
 
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy

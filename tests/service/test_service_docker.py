@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -13,6 +14,7 @@ import pytest
 from clients.testing import DEFAULT_COMMAND, DOCKERFILE, dockerfile_command, service_command
 
 COMPOSE = DOCKERFILE.parent / "compose.yaml"
+ROOT = DOCKERFILE.parents[1]
 
 
 def hadolint() -> str:
@@ -60,10 +62,50 @@ def test_local_command_is_the_image_command_with_loopback_ports():
     assert tail == ["--host", "127.0.0.1", "--port", "8123", "--zenoh-listen", "tcp/127.0.0.1:7999"]
 
 
-def test_compose_runs_the_service_tests_against_the_service():
+def test_compose_runs_the_service_tests_and_sumo_against_the_service():
     text = COMPOSE.read_text()
-    assert "target: runtime" in text and "target: test" in text
+    assert "target: runtime" in text and "target: test" in text and "target: sumo" in text
     assert "HOPEPLAN_URL: http://hopeplan:8000" in text
     assert "HOPEPLAN_ZENOH: tcp/hopeplan:7447" in text
-    assert "condition: service_healthy" in text
+    assert text.count("condition: service_healthy") == 2
     assert "tests/service" in text
+    assert '"sumo", "crest", "--transport", "zenoh"' in text
+    assert "BASE_IMAGE: ${BASE_IMAGE:-python:3.11-slim}" in text
+
+
+def test_every_stage_builds_on_the_base_image_argument():
+    text = DOCKERFILE.read_text()
+    assert re.search(r"^ARG BASE_IMAGE=python:3.11-slim$", text, re.M)
+    bases = re.findall(r"^FROM\s+(\S+)\s+AS\s+(\S+)", text, re.M)
+    assert {name for base, name in bases if base == "${BASE_IMAGE}"} == {"build", "runtime"}
+    assert {base for base, name in bases if name in ("test", "sumo")} == {"build"}
+    assert "--no-compile" not in text  # the image carries its bytecode: it starts faster
+
+
+def test_the_build_context_leaves_out_the_environment_and_history():
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    for name in (".venv", ".git", "**/__pycache__", ".hypothesis", "results"):
+        assert name in ignored
+    for needed in ("planner", "service", "clients", "tests", "docker", "pyproject.toml"):
+        assert needed not in ignored
+
+
+@pytest.mark.parametrize("script", ["docker/offline-base.sh", "docker/test.sh", ".ci/run"])
+def test_the_docker_scripts_are_valid_bash_and_executable(script):
+    path = ROOT / script
+    assert os.access(path, os.X_OK)
+    r = subprocess.run(["bash", "-n", str(path)], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+
+
+def test_offline_base_explains_itself_and_refuses_what_it_does_not_know():
+    script = str(ROOT / "docker" / "offline-base.sh")
+    usage = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=30)
+    assert usage.returncode == 0 and "--ca-bundle FILE" in usage.stdout
+    bad = subprocess.run([script, "--bogus"], capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2 and "unknown argument --bogus" in bad.stderr
+    missing = subprocess.run(
+        [script, "--ca-bundle", "/nonexistent"], capture_output=True, text=True, timeout=30
+    )
+    assert missing.returncode == 1
+    assert "--ca-bundle /nonexistent is not a readable, non-empty file" in missing.stderr

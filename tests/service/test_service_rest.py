@@ -36,6 +36,10 @@ def http(service) -> Iterator[httpx.Client]:
 
 
 def post(http: httpx.Client, path: str, body: Any) -> httpx.Response:
+    """POST `body`; plans and sessions lock-step (`deadline_ms` null) unless it says
+    otherwise, so that no test here depends on the machine's load."""
+    if isinstance(body, dict) and path in ("/v1/plan", "/v1/sessions"):
+        body = {"deadline_ms": None, **body}
     raw = body if isinstance(body, bytes) else json.dumps(body).encode()
     return http.post(path, content=raw, headers=JSON_HEADERS)
 
@@ -382,7 +386,9 @@ def test_what_a_simulator_sends_is_taken_and_what_is_not_ahead_in_lane_is_listed
 
 @pytest.fixture
 def session_id(rest: RestClient) -> Iterator[str]:
-    doc = rest.create_session(config={"levels": 4}, visibility=CREST, smoothing=False)
+    doc = rest.create_session(
+        config={"levels": 4}, visibility=CREST, smoothing=False, deadline_ms=None
+    )
     yield doc["id"]
     with contextlib.suppress(ServiceError):
         rest.delete_session(doc["id"])
@@ -431,7 +437,9 @@ def test_session_state_before_and_after_an_observation(http, session_id):
 
 def test_session_plans_equal_an_in_process_session(rest):
     config = {"levels": 4, "qp_time_limit": 5.0}
-    sid = rest.create_session(config=config, visibility=CREST, smoothing=True)["id"]
+    sid = rest.create_session(config=config, visibility=CREST, smoothing=True, deadline_ms=None)[
+        "id"
+    ]
     local = PlanningSession(Planner(PlannerConfig.from_dict(config), PAPER_CREST, smoothing=True))
     try:
         for k in range(6):
@@ -453,7 +461,7 @@ def test_session_keeps_a_vehicle_that_left_the_view_and_says_what_did_not_fit(re
     """A lead seen at 40 m, then hidden by a view that shrank to 35 m: the PLAN lists it as
     tracked (no lower than it can be), the session shows it, and an in-process session plans
     the same. A speeder is served with a warning naming the field."""
-    sid = rest.create_session(smoothing=False)["id"]
+    sid = rest.create_session(smoothing=False, deadline_ms=None)["id"]
     local = PlanningSession(Planner(smoothing=False))
     try:
         docs = [
@@ -537,7 +545,7 @@ def test_unknown_session_is_404(http, method):
 
 
 def test_deleted_session_is_gone(http, rest):
-    sid = rest.create_session(visibility=CREST, smoothing=False)["id"]
+    sid = rest.create_session(visibility=CREST, smoothing=False, deadline_ms=None)["id"]
     r = http.delete(f"/v1/sessions/{sid}")
     assert r.status_code == 204 and r.content == b""
     assert_error(http.get(f"/v1/sessions/{sid}"), 404, "id")
@@ -599,7 +607,7 @@ def test_concurrent_plans_are_all_answered(service):
 def test_concurrent_observations_of_one_session_keep_it_consistent(service, rest):
     from concurrent.futures import ThreadPoolExecutor
 
-    sid = rest.create_session(visibility=CREST, smoothing=False)["id"]
+    sid = rest.create_session(visibility=CREST, smoothing=False, deadline_ms=None)["id"]
 
     def one(k: int) -> int:
         with httpx.Client(base_url=service.url, timeout=30.0) as client:

@@ -52,8 +52,8 @@ def test_liveliness_token_is_declared(zclient):
 
 
 def test_stateless_plan_query_equals_rest(zclient, rest: RestClient):
-    z = zclient.plan(OBS, smoothing=False)
-    r = rest.plan(OBS, smoothing=False)
+    z = zclient.plan(OBS, smoothing=False, deadline_ms=None)
+    r = rest.plan(OBS, smoothing=False, deadline_ms=None)
     assert z["status"] == r["status"] == "nominal"
     assert z["hidden"] == r["hidden"] == {"lower": 50.0, "tracked": []}
     for k in ("t", "p", "v", "a", "j"):
@@ -112,11 +112,11 @@ def test_oversized_payload_gets_a_413_error_reply(zclient):
 
 def test_session_with_a_client_chosen_id(zclient, rest):
     sid = f"sim-{uuid.uuid4().hex[:8]}"
-    doc = zclient.create_session(sid, config={"v_des": 12.0}, smoothing=False)
+    doc = zclient.create_session(sid, config={"v_des": 12.0}, smoothing=False, deadline_ms=None)
     assert doc["id"] == sid
     assert doc["config"]["v_des"] == 12.0
     with pytest.raises(ServiceError) as info:
-        zclient.create_session(sid, smoothing=False)
+        zclient.create_session(sid, smoothing=False, deadline_ms=None)
     assert info.value.status == 409 and info.value.field == "id"
     plan = zclient.session_plan(sid, obs_at(0.0))
     assert plan["status"] == "nominal" and plan["hidden"]["lower"] == pytest.approx(50.0, abs=2e-3)
@@ -204,7 +204,7 @@ def test_published_observation_gets_a_published_plan(zclient):
     the error key with its `t`. (The subscriptions are declared on the link the observations
     then travel: the service knows them before it publishes.)"""
     sid = f"pub-{uuid.uuid4().hex[:8]}"
-    zclient.create_session(sid, smoothing=False)
+    zclient.create_session(sid, smoothing=False, deadline_ms=None)
     plans: queue.Queue[dict[str, Any]] = queue.Queue()
     errors: queue.Queue[dict[str, Any]] = queue.Queue()
     sub = zclient.subscribe_plans(sid, plans.put)
