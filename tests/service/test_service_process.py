@@ -294,6 +294,9 @@ def test_slow_and_vanishing_clients_are_bounded_and_logged_in_a_line():
                         break
                 except TimeoutError:
                     pass
+                except OSError:  # closed with a reset rather than a FIN: closed all the same
+                    closed = True
+                    break
             assert closed and time.monotonic() - start < 5.0
 
         # A body that stops arriving: 408, the JSON error document, after ~1 s.
