@@ -1,13 +1,15 @@
-"""The `hopeplan` command line: simulate, sumo, compare, serve, bench."""
+"""The `hopeplan` command line: simulate, sumo, compare, sweep, serve, bench."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -187,6 +189,51 @@ def _finish(trace: dict[str, Any], args: argparse.Namespace, figure: str) -> Non
         print(f"figure written to {args.plot}")
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from clients.sim import campaign as cmp
+    from clients.sim import report as rep
+
+    if args.report:
+        out = Path(args.report)
+        text, bad = rep.report(out)
+        print(text)
+        _sweep_plot(out, args.plot)
+        return 1 if bad else 0
+    families = args.family_list
+    planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
+    campaign = cmp.Campaign(args.runs, args.seed, tuple(families), planners, not args.no_smoothing)
+    out = Path(args.out)
+    backend: Callable[..., Iterator[dict[str, Any]]] = cmp.run_local
+    if args.backend == "ray":
+        backend = functools.partial(cmp.run_ray, address=args.ray_address, num_cpus=args.ray_cpus)
+    start = time.monotonic()
+    rows = cmp.run_campaign(campaign, out, backend, timeout_s=args.timeout_s)
+    bad = sum(r["result"] != "passed" for r in rows)
+    print(
+        f"{len(rows) - bad} passed, {bad} not passed ({args.runs} scenarios of "
+        f"{', '.join(families)} × {', '.join(planners)}, {args.backend}, "
+        f"{time.monotonic() - start:.0f} s); runs in {out / cmp.RUNS_FILE}"
+    )
+    text, _ = rep.report(out)
+    (out / "report.txt").write_text(text + "\n", encoding="utf-8")
+    print(text)
+    _sweep_plot(out, args.plot)
+    return 1 if bad else 0
+
+
+def _sweep_plot(out: Path, plot: str | None) -> None:
+    from clients.sim import report as rep
+
+    path = Path(plot) if plot else out / "report.png"
+    try:
+        rep.plot(out, path)
+    except ModuleNotFoundError as exc:
+        if plot or exc.name != "matplotlib":
+            raise
+        return  # no figure without the plot extra, unless asked for
+    print(f"figure written to {path}")
+
+
 def cmd_serve(args: argparse.Namespace, rest: list[str]) -> int:
     from service.main import main as serve_main
 
@@ -280,6 +327,33 @@ def parser() -> argparse.ArgumentParser:
     cmp_ = sub.add_parser("compare", help="both paper scenarios × three planners")
     cmp_.add_argument("--out", default="results", help="directory for traces and the figure")
     cmp_.add_argument("--no-smoothing", action="store_true")
+    sw = sub.add_parser(
+        "sweep",
+        help="a safety campaign: randomized closed loops, kept run by run, resumable",
+        description="Randomized closed loops of the sweep's families (clients.sim.sweep), "
+        "each run seeded on its own; rows in OUT/runs.jsonl as they finish, a failing run's "
+        "scenario in OUT/scenarios/; the same command resumes an interrupted campaign.",
+    )
+    from clients.sim.sweep import add_campaign_args
+
+    add_campaign_args(sw, runs=500, seed=1)
+    sw.add_argument("--planner", choices=("safety_filter", "contingency", "both"), default="both")
+    sw.add_argument("--no-smoothing", action="store_true")
+    sw.add_argument("--out", default="results/campaign", help="the campaign's directory")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local")
+    sw.add_argument(
+        "--ray-address",
+        help="a running Ray cluster (e.g. HEAD:6379; its nodes need hopeplan installed); "
+        "default: start Ray on this machine",
+    )
+    sw.add_argument(
+        "--ray-cpus", type=int, help="CPUs of the Ray started here (default: the machine's)"
+    )
+    sw.add_argument(
+        "--timeout-s", type=float, default=120.0, help="a run taking longer is recorded so"
+    )
+    sw.add_argument("--report", metavar="DIR", help="only report on the campaign in DIR")
+    sw.add_argument("--plot", help="the report's figure (PNG; default OUT/report.png)")
     sub.add_parser(
         "serve", help="REST and Zenoh planning service (see `hopeplan serve -h`)", add_help=False
     )
@@ -303,6 +377,7 @@ EXTRAS = {
     "traci": "sumo",
     "libsumo": "sumo",
     "sumolib": "sumo",
+    "ray": "campaign",
 }
 
 
@@ -333,12 +408,18 @@ def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
         return cmd_serve(argparse.Namespace(), argv[1:])
-    args = parser().parse_args(argv)
+    ap = parser()
+    args = ap.parse_args(argv)
+    if args.command == "sweep" and not args.report:
+        from clients.sim.sweep import campaign_families
+
+        args.family_list = campaign_families(ap, args)
     try:
         handler = {
             "simulate": cmd_simulate,
             "sumo": cmd_sumo,
             "compare": cmd_compare,
+            "sweep": cmd_sweep,
             "bench": cmd_bench,
         }
         return handler[args.command](args)

@@ -14,15 +14,13 @@ of.
 Properties checked on every run (`check_trace`): no collision, braking now is safe at every
 cycle start (`clients.sim.audit`), the trace is kinematically consistent (the ego follows its
 plans), and no fallback happens unless an observation broke the planner's assumptions.
-`python -m clients.sim.sweep --runs 2000` is the large sweep (`make sweep`).
+`hopeplan sweep --runs 2000` is the large sweep (`make sweep`; `clients.sim.campaign`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -290,12 +288,13 @@ FAMILIES = {
 }
 
 
-def check_trace(trace: dict) -> list[str]:
+def check_trace(trace: dict, audit: list[str] | None = None) -> list[str]:
     """Problems of one closed loop's trace (empty when every property holds): a collision,
-    braking now unsafe at a cycle start (`clients.sim.audit`), a trace that is not kinematically
-    consistent, or a fallback that nothing explains — the previous cycle's plan promised this
-    one a safe plan, unless an observation broke the planner's assumptions (a warning)."""
-    problems = audit_trace(trace)
+    braking now unsafe at a cycle start (`clients.sim.audit`; `audit`: its result, if already
+    computed), a trace that is not kinematically consistent, or a fallback that nothing
+    explains — the previous cycle's plan promised this one a safe plan, unless an observation
+    broke the planner's assumptions (a warning)."""
+    problems = list(audit_trace(trace) if audit is None else audit)
     s = trace["summary"]
     if s["collision"]:
         problems.append(f"collision at t={s['collision_t']:.2f}")
@@ -346,47 +345,12 @@ def campaign_families(ap: argparse.ArgumentParser, args: argparse.Namespace) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m clients.sim.sweep",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_campaign_args(ap, runs=500, seed=1)
-    ap.add_argument("--planner", choices=("safety_filter", "contingency", "both"), default="both")
-    ap.add_argument("--no-smoothing", action="store_true")
-    args = ap.parse_args(argv)
-    families = campaign_families(ap, args)
-    planners = ("safety_filter", "contingency") if args.planner == "both" else (args.planner,)
-    rng = np.random.default_rng(args.seed)
-    failures = 0
-    t0 = time.time()
-    for i in range(args.runs):
-        family = families[i % len(families)]
-        sc = FAMILIES[family](rng)
-        for planner in planners:
-            problems = check_run(sc, planner, smoothing=not args.no_smoothing)
-            if problems:
-                failures += 1
-                print(
-                    f"run {i} ({family}, {planner}): {problems[0]}\n"
-                    f"  scenario: {json.dumps(sc.to_dict())}",
-                    flush=True,
-                )
-        if (i + 1) % 10 == 0 or i + 1 == args.runs:
-            print(
-                f"\r{i + 1}/{args.runs} scenarios, {failures} failing runs, "
-                f"{time.time() - t0:.0f} s",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
-    print(file=sys.stderr)
-    total = args.runs * len(planners)
     print(
-        f"{total - failures} passed, {failures} failed "
-        f"({args.runs} scenarios of {', '.join(families)} × {', '.join(planners)})"
+        "the sweep is a command of its own now: hopeplan sweep --runs N --seed S "
+        "[--families ...] [--backend local|ray] --out DIR (hopeplan sweep -h)",
+        file=sys.stderr,
     )
-    return 1 if failures else 0
+    return 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,370 @@
+"""Safety campaigns: the sweep's closed loops by the thousand, on this machine or on a Ray
+cluster, kept run by run, resumable, with a report.
+
+    hopeplan sweep --runs 2000 --seed 7 --out results/campaign
+    hopeplan sweep --runs 100000 --backend ray --ray-address HEAD:6379 --out results/big
+    hopeplan sweep --report results/campaign
+
+Every run has a seed of its own, derived from the campaign's seed and the run's index: its
+scenario is the family's (`clients.sim.sweep.FAMILIES`) drawn from that seed, and the loop is
+lock-step, so a run's result depends on nothing but its seed (the columns of
+`DETERMINISTIC`), on either backend. Runs go to `OUT/runs.jsonl`, one JSON object a line, as
+they finish (pandas, polars and duckdb read it); `OUT/campaign.json` holds what the campaign is,
+so that running the same command again resumes it, redoing no finished run. A failing run's
+scenario is written to `OUT/scenarios/`, to replay with `hopeplan simulate`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clients.sim.errors import ScenarioError
+from clients.sim.scenario import Scenario
+from clients.sim.simulator import finite_json, simulate
+from clients.sim.sweep import FAMILIES, check_trace
+
+RUNS_FILE = "runs.jsonl"
+CAMPAIGN_FILE = "campaign.json"
+SCENARIO_DIR = "scenarios"
+# The columns a run's seed fixes (the rest are timings of the machine that ran it).
+DETERMINISTIC = (
+    "index",
+    "seed",
+    "family",
+    "planner",
+    "smoothing",
+    "result",
+    "problems",
+    "collision",
+    "audit_violations",
+    "min_gap",
+    "min_a",
+    "jerk_cost",
+    "mean_v",
+    "fallbacks",
+    "interventions",
+    "cycles",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class RunSpec:
+    """One closed loop of a campaign: the `index`-th scenario (of `family`, drawn from `seed`)
+    driven by `planner`."""
+
+    index: int
+    seed: int
+    family: str
+    planner: str
+    smoothing: bool = True
+
+    @property
+    def key(self) -> tuple[int, str]:
+        return (self.index, self.planner)
+
+    def scenario(self) -> Scenario:
+        return FAMILIES[self.family](np.random.default_rng(self.seed))
+
+
+def run_seed(campaign_seed: int, index: int) -> int:
+    """The seed of run `index`: independent streams for every (campaign seed, index)."""
+    return int(np.random.SeedSequence([campaign_seed, index]).generate_state(1)[0])
+
+
+def plan_runs(
+    runs: int, seed: int, families: Sequence[str], planners: Sequence[str], smoothing: bool
+) -> list[RunSpec]:
+    """The campaign's runs: scenario `i` is of family `families[i % len(families)]`, driven by
+    every planner."""
+    return [
+        RunSpec(i, run_seed(seed, i), families[i % len(families)], planner, smoothing)
+        for i in range(runs)
+        for planner in planners
+    ]
+
+
+class RunTimeout(BaseException):
+    """A run's time is up. Not an Exception: the planner's own handlers (a failed smoothing
+    solve serves the branch) must not swallow it and carry on without a limit."""
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise RunTimeout after `seconds` of wall time (in the main thread, where signals are
+    delivered — Ray runs tasks there; elsewhere no limit)."""
+    if not seconds or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expired(signum: int, frame: Any) -> None:
+        raise RunTimeout(f"did not finish within {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def execute(spec: RunSpec, timeout_s: float | None = None) -> dict[str, Any]:
+    """One run's row: its spec, `result` (passed, failed, error, timeout), the problems found
+    (`clients.sim.sweep.check_trace`) and the trace's figures. Never raises for the run's own
+    failures: a run is never lost."""
+    from clients.sim.audit import audit_trace
+
+    row: dict[str, Any] = asdict(spec)
+    start = time.perf_counter()
+    try:
+        with _time_limit(timeout_s):
+            trace = simulate(spec.scenario(), spec.planner, smoothing=spec.smoothing)
+            audit = audit_trace(trace)
+            problems = check_trace(trace, audit)
+    except RunTimeout as exc:
+        row.update(result="timeout", problems=[str(exc)])
+    except Exception as exc:  # the run's failure, recorded with its seed
+        row.update(result="error", problems=[f"{type(exc).__name__}: {exc}"])
+    else:
+        s = trace["summary"]
+        plan_ms = [c["plan_ms"] for c in trace["cycles"]]
+        row.update(
+            result="failed" if problems else "passed",
+            problems=problems,
+            collision=s["collision"],
+            audit_violations=len(audit),
+            min_gap=s["min_gap"],
+            min_a=s["min_a"],
+            jerk_cost=s["jerk_cost"],
+            mean_v=s["mean_v"],
+            fallbacks=s["fallbacks"],
+            interventions=s["interventions"],
+            cycles=len(plan_ms),
+            plan_ms_p50=float(np.percentile(plan_ms, 50)) if plan_ms else None,
+            plan_ms_p99=float(np.percentile(plan_ms, 99)) if plan_ms else None,
+        )
+    row["seconds"] = time.perf_counter() - start
+    row["host"] = os.uname().nodename
+    row["pid"] = os.getpid()
+    return finite_json(row)
+
+
+# Backends: each yields rows as runs finish, in any order. ----------------------------------
+
+
+def run_local(specs: Iterable[RunSpec], timeout_s: float | None) -> Iterator[dict[str, Any]]:
+    """In this process, one run after another."""
+    for spec in specs:
+        yield execute(spec, timeout_s)
+
+
+def start_ray(address: str | None = None, num_cpus: int | None = None) -> None:
+    """Connect to the Ray cluster at `address`, or start one on this machine with `num_cpus`
+    (default: its cores), on loopback, without the dashboard or usage reports."""
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reporting home
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(
+            num_cpus=num_cpus or os.cpu_count() or 1,
+            include_dashboard=False,
+            log_to_driver=False,
+            _node_ip_address="127.0.0.1",
+        )
+
+
+def run_ray(
+    specs: Sequence[RunSpec],
+    timeout_s: float | None,
+    address: str | None = None,
+    num_cpus: int | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Each run a Ray task (one CPU), a bounded number in flight; a task Ray loses (its worker
+    died, retries spent) is a row with result `error`. Uses the Ray this process is connected
+    to, else `start_ray(address, num_cpus)` for the campaign's time. Ray's workers stay up
+    between tasks, so each builds the planner's QP model once."""
+    import ray
+
+    owned = not ray.is_initialized()
+    if owned:
+        start_ray(address, num_cpus)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(execute)
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        pending: dict[Any, RunSpec] = {}
+        todo = iter(specs)
+        while True:
+            while len(pending) < 4 * cpus and (spec := next(todo, None)) is not None:
+                pending[task.remote(spec, timeout_s)] = spec
+            if not pending:
+                return
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                spec = pending.pop(ref)
+                try:
+                    yield ray.get(ref)
+                except Exception as exc:  # the task itself was lost
+                    row = asdict(spec)
+                    row.update(result="error", problems=[f"{type(exc).__name__}: {exc}"])
+                    yield row
+    finally:
+        if owned:
+            ray.shutdown()
+
+
+# The campaign: what it is, what is done, progress. ----------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Campaign:
+    runs: int
+    seed: int
+    families: tuple[str, ...]
+    planners: tuple[str, ...]
+    smoothing: bool = True
+
+    def specs(self) -> list[RunSpec]:
+        return plan_runs(self.runs, self.seed, self.families, self.planners, self.smoothing)
+
+    def identity(self) -> dict[str, Any]:
+        """What a resumed campaign must share with the one it continues (`runs` may grow)."""
+        return {
+            "seed": self.seed,
+            "families": list(self.families),
+            "planners": list(self.planners),
+            "smoothing": self.smoothing,
+        }
+
+
+def read_rows(out: Path) -> list[dict[str, Any]]:
+    """The runs recorded in `out` (a last line cut short by a crash is left out)."""
+    path = out / RUNS_FILE
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            rows.append(json.loads(line))
+    return rows
+
+
+def _prepare(out: Path, campaign: Campaign) -> set[tuple[int, str]]:
+    """Make `out` this campaign's (or check that it already is); the keys of finished runs."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = out / CAMPAIGN_FILE
+    if meta.exists():
+        had = json.loads(meta.read_text(encoding="utf-8"))
+        if {k: had.get(k) for k in campaign.identity()} != campaign.identity():
+            raise ScenarioError(
+                f"{out} holds another campaign ({json.dumps(had)}); resume it with the same "
+                "--seed, --families, --planner and smoothing, or choose another --out"
+            )
+    from planner import __version__
+
+    meta.write_text(
+        json.dumps({**campaign.identity(), "runs": campaign.runs, "version": __version__}, indent=1)
+        + "\n",
+        encoding="utf-8",
+    )
+    runs = out / RUNS_FILE
+    if runs.exists() and runs.stat().st_size:
+        with open(runs, "rb+") as f:  # a line cut short by a crash stays a line of its own
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
+    return {(r["index"], r["planner"]) for r in read_rows(out)}
+
+
+def _record(out: Path, row: dict[str, Any], spec: RunSpec | None) -> None:
+    with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
+        f.write(json.dumps(row, sort_keys=True) + "\n")
+    if row["result"] != "passed" and spec is not None:
+        with contextlib.suppress(Exception):  # a scenario that cannot be drawn is in the row
+            doc = spec.scenario().to_dict()
+            path = out / SCENARIO_DIR / scenario_file(row)
+            path.parent.mkdir(exist_ok=True)
+            path.write_text(json.dumps(finite_json(doc)) + "\n", encoding="utf-8")
+
+
+def scenario_file(row: dict[str, Any]) -> str:
+    return f"run-{row['index']:06d}-{row['family']}.json"
+
+
+class Progress:
+    """One line on stderr: runs done of all, failures, rate, time left."""
+
+    def __init__(self, total: int, done: int, stream: Any = sys.stderr) -> None:
+        self.total, self.done, self.failed, self.stream = total, done, 0, stream
+        self.start, self.counted, self.last = time.monotonic(), 0, 0.0
+        self.live = getattr(stream, "isatty", lambda: False)()
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.done += 1
+        self.counted += 1
+        self.failed += row["result"] != "passed"
+        now = time.monotonic()
+        if now - self.last >= (0.5 if self.live else 10.0) or self.done == self.total:
+            self.last = now
+            rate = self.counted / max(now - self.start, 1e-9)
+            left = (self.total - self.done) / rate if rate > 0 else math.inf
+            line = (
+                f"{self.done}/{self.total} runs, {self.failed} not passed, "
+                f"{rate:.2f} runs/s, {_duration(left)} left"
+            )
+            print(
+                ("\r" + line) if self.live else line,
+                end="" if self.live else "\n",
+                file=self.stream,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.live:
+            print(file=self.stream)
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
+
+
+def run_campaign(
+    campaign: Campaign,
+    out: Path,
+    backend: Callable[[Sequence[RunSpec], float | None], Iterator[dict[str, Any]]] = run_local,
+    timeout_s: float | None = 120.0,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run what `out` does not hold yet of `campaign`, recording each row as it arrives;
+    returns every row of the campaign."""
+    done = _prepare(out, campaign)
+    specs = campaign.specs()
+    todo = [s for s in specs if s.key not in done]
+    by_key = {s.key: s for s in todo}
+    bar = Progress(len(specs), len(specs) - len(todo)) if progress else None
+    try:
+        for row in backend(todo, timeout_s):
+            _record(out, row, by_key.get((row["index"], row["planner"])))
+            if bar:
+                bar.add(row)
+    finally:
+        if bar:
+            bar.close()
+    wanted = {s.key for s in specs}
+    return [r for r in read_rows(out) if (r["index"], r["planner"]) in wanted]
