@@ -44,7 +44,7 @@ bench: $(STAMP)
 
 ## The larger randomized closed-loop sweep (safety properties over many scenarios).
 sweep: $(STAMP)
-	$(PY) -m clients.sim.sweep --runs 2000
+	$(VENV)/bin/hopeplan sweep --runs 2000 --out results/sweep
 
 serve: $(STAMP)
 	$(VENV)/bin/hopeplan serve
