@@ -170,7 +170,7 @@ def plot(out: Path, path: Path) -> None:
         ax.set_title(family)
         ax.set_xlabel("mean speed [m/s]")
         ax.set_yscale("symlog", linthresh=1.0)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="best", framealpha=0.8)
     axes[0][0].set_ylabel("smallest gap to any vehicle [m]")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
