@@ -7,8 +7,10 @@ cluster, kept run by run, resumable, with a report.
 
 Every run has a seed of its own, derived from the campaign's seed and the run's index: its
 scenario is the family's (`clients.sim.sweep.FAMILIES`) drawn from that seed, and the loop is
-lock-step, so a run's result depends on nothing but its seed (the columns of
-`DETERMINISTIC`), on either backend. Runs go to `OUT/runs.jsonl`, one JSON object a line, as
+lock-step with no wall clock in it (the smoothing's time limit is set to its largest,
+`QP_TIME_LIMIT`, so that a busy machine cannot change a plan), so a finished run's figures
+(the columns of `DETERMINISTIC`) depend on nothing but its seed, on either backend — as far as
+the machines compute floating point alike. Runs go to `OUT/runs.jsonl`, one JSON object a line, as
 they finish (pandas, polars and duckdb read it); `OUT/campaign.json` holds what the campaign is,
 so that running the same command again resumes it, redoing no finished run. A failing run's
 scenario is written to `OUT/scenarios/`, to replay with `hopeplan simulate`.
@@ -32,11 +34,13 @@ from typing import Any
 import numpy as np
 
 from clients.sim.errors import ScenarioError
-from clients.sim.scenario import Scenario
+from clients.sim.scenario import Scenario, scenario_from_dict
 from clients.sim.simulator import finite_json, simulate
 from clients.sim.sweep import FAMILIES, check_trace
 
+QP_TIME_LIMIT = 10.0  # [s] the planner's largest: no smoothing solve of a campaign is cut short
 RUNS_FILE = "runs.jsonl"
+LOCK_FILE = ".lock"
 CAMPAIGN_FILE = "campaign.json"
 SCENARIO_DIR = "scenarios"
 # The columns a run's seed fixes (the rest are timings of the machine that ran it).
@@ -76,12 +80,16 @@ class RunSpec:
         return (self.index, self.planner)
 
     def scenario(self) -> Scenario:
-        return FAMILIES[self.family](np.random.default_rng(self.seed))
+        """The run's scenario, its planner's smoothing given all the time it needs."""
+        drawn = FAMILIES[self.family](np.random.default_rng(self.seed)).to_dict()
+        drawn["planner"] = {**drawn["planner"], "qp_time_limit": QP_TIME_LIMIT}
+        return scenario_from_dict(drawn)
 
 
 def run_seed(campaign_seed: int, index: int) -> int:
-    """The seed of run `index`: independent streams for every (campaign seed, index)."""
-    return int(np.random.SeedSequence([campaign_seed, index]).generate_state(1)[0])
+    """The seed of run `index` (64 bits: no two runs of a campaign of 10⁶ share one but by a
+    chance of ~3e-8), from the entropy of (campaign seed, index)."""
+    return int(np.random.SeedSequence([campaign_seed, index]).generate_state(1, np.uint64)[0])
 
 
 def plan_runs(
@@ -252,20 +260,26 @@ class Campaign:
 
 
 def read_rows(out: Path) -> list[dict[str, Any]]:
-    """The runs recorded in `out` (a last line cut short by a crash is left out)."""
+    """The runs recorded in `out`, one row per (index, planner): the last recorded (a run that
+    raised or timed out is run again when the campaign resumes)."""
     path = out / RUNS_FILE
     if not path.exists():
         return []
-    rows = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
-            rows.append(json.loads(line))
-    return rows
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            raise ScenarioError(f"{path}:{n}: not a JSON row") from None
+        rows[(row["index"], row["planner"])] = row
+    return list(rows.values())
+
+
+RETRIED = ("error", "timeout")  # results of the machine, not of the run: resuming retries them
 
 
 def _prepare(out: Path, campaign: Campaign) -> set[tuple[int, str]]:
     """Make `out` this campaign's (or check that it already is); the keys of finished runs."""
-    out.mkdir(parents=True, exist_ok=True)
     meta = out / CAMPAIGN_FILE
     if meta.exists():
         had = json.loads(meta.read_text(encoding="utf-8"))
@@ -274,31 +288,53 @@ def _prepare(out: Path, campaign: Campaign) -> set[tuple[int, str]]:
                 f"{out} holds another campaign ({json.dumps(had)}); resume it with the same "
                 "--seed, --families, --planner and smoothing, or choose another --out"
             )
+        runs = max(campaign.runs, int(had.get("runs", 0)))
+    else:
+        runs = campaign.runs
     from planner import __version__
 
-    meta.write_text(
-        json.dumps({**campaign.identity(), "runs": campaign.runs, "version": __version__}, indent=1)
-        + "\n",
-        encoding="utf-8",
-    )
-    runs = out / RUNS_FILE
-    if runs.exists() and runs.stat().st_size:
-        with open(runs, "rb+") as f:  # a line cut short by a crash stays a line of its own
-            f.seek(-1, os.SEEK_END)
-            if f.read(1) != b"\n":
-                f.write(b"\n")
-    return {(r["index"], r["planner"]) for r in read_rows(out)}
+    doc = {**campaign.identity(), "runs": runs, "version": __version__}
+    _write_atomic(meta, json.dumps(doc, indent=1) + "\n")
+    path = out / RUNS_FILE
+    if path.exists():  # a line cut short by a crash goes: the file stays JSON lines
+        data = path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with open(path, "rb+") as f:
+                f.truncate(data.rfind(b"\n") + 1)
+    return {(r["index"], r["planner"]) for r in read_rows(out) if r["result"] not in RETRIED}
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """One campaign process per directory: a second one is refused, not interleaved."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / LOCK_FILE, "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ScenarioError(f"{out}: another hopeplan sweep is running there") from None
+        yield
 
 
 def _record(out: Path, row: dict[str, Any], spec: RunSpec | None) -> None:
-    with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
-        f.write(json.dumps(row, sort_keys=True) + "\n")
+    """The row, after the scenario of a run that did not pass (a crash between the two leaves
+    a scenario without its row, which the resumed campaign runs again)."""
     if row["result"] != "passed" and spec is not None:
         with contextlib.suppress(Exception):  # a scenario that cannot be drawn is in the row
             doc = spec.scenario().to_dict()
             path = out / SCENARIO_DIR / scenario_file(row)
             path.parent.mkdir(exist_ok=True)
-            path.write_text(json.dumps(finite_json(doc)) + "\n", encoding="utf-8")
+            _write_atomic(path, json.dumps(finite_json(doc)) + "\n")
+    with open(out / RUNS_FILE, "a", encoding="utf-8") as f:
+        f.write(json.dumps(row, sort_keys=True) + "\n")
 
 
 def scenario_file(row: dict[str, Any]) -> str:
@@ -353,18 +389,21 @@ def run_campaign(
 ) -> list[dict[str, Any]]:
     """Run what `out` does not hold yet of `campaign`, recording each row as it arrives;
     returns every row of the campaign."""
-    done = _prepare(out, campaign)
-    specs = campaign.specs()
-    todo = [s for s in specs if s.key not in done]
-    by_key = {s.key: s for s in todo}
-    bar = Progress(len(specs), len(specs) - len(todo)) if progress else None
-    try:
-        for row in backend(todo, timeout_s):
-            _record(out, row, by_key.get((row["index"], row["planner"])))
+    if timeout_s is not None and not timeout_s > 0:
+        raise ScenarioError(f"--timeout-s must be positive, got {timeout_s}")
+    with _locked(out):
+        done = _prepare(out, campaign)
+        specs = campaign.specs()
+        todo = [s for s in specs if s.key not in done]
+        by_key = {s.key: s for s in todo}
+        bar = Progress(len(specs), len(specs) - len(todo)) if progress else None
+        try:
+            for row in backend(todo, timeout_s):
+                _record(out, row, by_key.get((row["index"], row["planner"])))
+                if bar:
+                    bar.add(row)
+        finally:
             if bar:
-                bar.add(row)
-    finally:
-        if bar:
-            bar.close()
+                bar.close()
     wanted = {s.key for s in specs}
     return [r for r in read_rows(out) if (r["index"], r["planner"]) in wanted]

@@ -39,9 +39,12 @@ def test_every_run_has_its_own_seed_and_the_families_take_turns():
     seeds = [s.seed for s in specs[::2]]
     assert len(set(seeds)) == 6 and specs[0].seed == specs[1].seed  # one scenario, two planners
     assert seeds == [cmp.run_seed(3, i) for i in range(6)]
+    assert max(cmp.run_seed(0, i) for i in range(64)) >= 2**32  # 64-bit seeds
     assert cmp.run_seed(3, 0) != cmp.run_seed(4, 0)
-    # A run's scenario depends on its seed only, not on the runs before it.
+    # A run's scenario depends on its seed only, not on the runs before it, and its
+    # smoothing has all the time it needs (no wall clock in a campaign's runs).
     assert specs[4].scenario().to_dict() == specs[4].scenario().to_dict()
+    assert specs[4].scenario().planner["qp_time_limit"] == cmp.QP_TIME_LIMIT
 
 
 def test_a_campaign_records_each_run_and_resumes_without_redoing_any(tmp_path):
@@ -54,13 +57,52 @@ def test_a_campaign_records_each_run_and_resumes_without_redoing_any(tmp_path):
     again: list[cmp.RunSpec] = []
     assert len(cmp.run_campaign(SHORT, tmp_path, counting(again), progress=False)) == 4
     assert again == []  # nothing redone
-    # A crash mid-write leaves a cut line: it is ignored, and the campaign can grow.
+    # A crash mid-write leaves a cut line: resuming removes it (the file stays JSON lines
+    # for every tool), and the campaign can grow.
     with open(tmp_path / cmp.RUNS_FILE, "a") as f:
         f.write('{"index": 9, "plan')
     more = cmp.Campaign(6, 11, ("crest", "plateau"), ("contingency",), smoothing=False)
     grown: list[cmp.RunSpec] = []
     rows = cmp.run_campaign(more, tmp_path, counting(grown), progress=False)
     assert [s.index for s in grown] == [4, 5] and len(rows) == 6
+    lines = (tmp_path / cmp.RUNS_FILE).read_text().splitlines()
+    assert len(lines) == 6 and all(json.loads(x)["result"] == "passed" for x in lines)
+    # A smaller --runs later reports on what it asked for; the directory keeps the largest.
+    assert len(cmp.run_campaign(SHORT, tmp_path, counting([]), progress=False)) == 4
+    assert json.loads((tmp_path / cmp.CAMPAIGN_FILE).read_text())["runs"] == 6
+
+
+def test_runs_that_raised_or_timed_out_are_run_again_on_resume(tmp_path):
+    campaign = cmp.Campaign(2, 11, ("corner",), ("contingency",), smoothing=False)
+    flaky: list[cmp.RunSpec] = []
+
+    def first_times_out(specs, timeout_s):
+        for spec in specs:
+            flaky.append(spec)
+            row = cmp.execute(spec, timeout_s)
+            if spec.index == 1:
+                row.update(result="timeout", problems=["did not finish within 1 s"])
+            yield row
+
+    cmp.run_campaign(campaign, tmp_path, first_times_out, progress=False)
+    again: list[cmp.RunSpec] = []
+    rows = cmp.run_campaign(campaign, tmp_path, counting(again), progress=False)
+    assert [s.index for s in again] == [1]
+    assert sorted(r["result"] for r in rows) == ["passed", "passed"]  # the last row counts
+
+
+def test_one_campaign_process_a_directory_and_a_positive_time_limit(tmp_path):
+    seen: list[cmp.RunSpec] = []
+
+    def meanwhile(specs, timeout_s):
+        with pytest.raises(ScenarioError, match="another hopeplan sweep is running"):
+            cmp.run_campaign(SHORT, tmp_path, counting(seen), progress=False)
+        yield from counting(seen)(specs, timeout_s)
+
+    cmp.run_campaign(SHORT, tmp_path, meanwhile, progress=False)
+    assert len(seen) == 4
+    with pytest.raises(ScenarioError, match="--timeout-s must be positive"):
+        cmp.run_campaign(SHORT, tmp_path, timeout_s=-1.0, progress=False)
 
 
 def test_another_campaign_in_the_same_directory_is_refused(tmp_path):
@@ -102,8 +144,10 @@ def test_a_failing_run_is_kept_with_a_scenario_that_replays_it(tmp_path, capsys)
 
 
 def test_ray_gives_the_same_rows_as_the_local_backend(tmp_path):
+    """Smoothing included: its time limit is the largest in a campaign, so no solve is cut
+    short by a busy machine."""
     pytest.importorskip("ray")
-    campaign = cmp.Campaign(3, 5, ("corner", "plateau", "gentle"), ("contingency",), False)
+    campaign = cmp.Campaign(3, 5, ("corner", "plateau", "gentle"), ("contingency",), True)
     local = cmp.run_campaign(campaign, tmp_path / "local", progress=False)
 
     def on_ray(specs, timeout_s):

@@ -1,7 +1,7 @@
 """Safety over randomized closed loops within the model's assumptions (hypothesis).
 
 Every run: no collision, and braking now is safe at every cycle start (clients.sim.audit). The
-larger sweep is `python -m clients.sim.sweep --runs 2000` (`make sweep`).
+larger sweep is `hopeplan sweep --runs 2000` (`make sweep`).
 """
 
 from __future__ import annotations
