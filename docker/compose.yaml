@@ -18,9 +18,9 @@ services:
       target: runtime
     environment:
       HOPEPLAN_DEADLINE_MS: "200"
-    ports:
-      - "127.0.0.1:8000:8000"
-      - "127.0.0.1:7447:7447"
+    ports:  # docker/test.sh sets these to any free port
+      - "${HOPEPLAN_HOST_HTTP:-127.0.0.1:8000}:8000"
+      - "${HOPEPLAN_HOST_ZENOH:-127.0.0.1:7447}:7447"
     stop_signal: SIGTERM
     stop_grace_period: 10s
 

@@ -9,7 +9,7 @@
 # bundle, e.g. the host's /etc/ssl/certs/ca-certificates.crt) in the image as its trusted
 # roots, and pip and Python use it: the way behind a TLS-inspecting proxy. The image is built
 # once and kept: an existing TAG is reused unless --force. Needs root, debootstrap and docker
-# (Debian: apt-get install debootstrap docker.io); takes about 5 minutes.
+# (Debian: apt-get install debootstrap docker.io); takes a minute or a few.
 set -euo pipefail
 
 tag="hopeplan-base:bookworm"
@@ -18,7 +18,7 @@ mirror=""
 ca_bundle=""
 force=0
 
-usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 while [ $# -gt 0 ]; do
     case "$1" in
         --ca-bundle) ca_bundle="${2:?--ca-bundle needs a file}"; shift 2 ;;
@@ -43,14 +43,14 @@ command -v debootstrap > /dev/null || {
     echo "offline-base.sh: debootstrap is missing (apt-get install debootstrap)" >&2
     exit 1
 }
-if [ -z "$mirror" ]; then  # the machine's own Debian mirror, else Debian's
-    mirror=$(grep -hoE '^(URIs:|deb) +https?://[^ ]+' /etc/apt/sources.list.d/*.sources \
-        /etc/apt/sources.list 2>/dev/null | grep -v security | head -n1 | awk '{print $2}') || true
+if [ -z "$mirror" ]; then  # the machine's own Debian mirror (where it is Debian), else Debian's
+    mirror=$(grep -hoE 'https?://[^ ]*/debian/?( |$)' /etc/apt/sources.list.d/*.sources \
+        /etc/apt/sources.list 2> /dev/null | head -n1 | tr -d ' ') || true
     mirror="${mirror:-http://deb.debian.org/debian}"
 fi
 
 rootfs=$(mktemp -d /tmp/hopeplan-base.XXXXXX)
-trap 'rm -rf "$rootfs"' EXIT
+trap 'rm -rf --one-file-system "$rootfs"' EXIT
 echo "offline-base.sh: debootstrap $suite from $mirror"
 debootstrap --variant=minbase --include=python3,python3-venv,ca-certificates,netbase \
     "$suite" "$rootfs" "$mirror" > "$rootfs.log" 2>&1 || {
