@@ -16,6 +16,9 @@ The rules:
   fov_end is required (a session's plan does not know its session's model here, so it always
   brings one).
 - hidden_lower ≥ observation.ego.p.
+
+Beyond these, a session's plans always bring a fov_end, so that a session with a model is
+not fuzzed with observations that leave it out (the REST tests cover that case).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import math
 from typing import Any
 
 from planner import PlannerConfig
+from planner.config import MAX_HORIZON
 from service.schemas import MAX_TRAJECTORY_SAMPLES, MAX_TREE_WORK, POSITION
 
 MAX_QP_KNOTS = 500
@@ -57,10 +61,11 @@ def _config(cfg: dict[str, Any]) -> None:
     v_max = (cfg.get("ego_limits") or {}).get("v_max", _D["ego_limits"]["v_max"])
     if get("v_des") > v_max:
         cfg["v_des"] = v_max
-    t_p = get("t_p")
-    horizon = min(max(get("horizon"), 2.0 * t_p), MAX_QP_KNOTS * t_p)
-    if horizon != get("horizon"):
-        cfg["horizon"] = horizon
+    t_p, horizon = get("t_p"), get("horizon")
+    if horizon <= t_p:  # the rule t_p < horizon, made to hold by as little as it takes
+        horizon = cfg["horizon"] = min(2.0 * t_p, MAX_HORIZON)
+    if horizon > MAX_QP_KNOTS * t_p:  # no qp_dt dividing t_p keeps 500 knots: the longest that does
+        horizon = cfg["horizon"] = MAX_QP_KNOTS * t_p
     # The finest steps that divide t_p, are no finer than asked and keep the sample counts.
     for name, finest, limit in (
         ("dt_out", 0.001, MAX_TRAJECTORY_SAMPLES),
@@ -100,6 +105,7 @@ def _observation(obs: dict[str, Any], needs_fov_end: bool) -> None:
         obs["fov_end"] = min(p + 50.0, POSITION)
     seen: set[str] = set()
     for i, vehicle in enumerate(obs.get("vehicles", [])):
+        base, n = vehicle["id"][:100], 0  # ids are at most 128 characters
         while vehicle["id"] in seen:
-            vehicle["id"] = f"{vehicle['id'][:100]}~{i}"
+            vehicle["id"], n = f"{base}~{i}.{n}", n + 1
         seen.add(vehicle["id"])

@@ -40,7 +40,7 @@ def schemathesis_command() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "schemathesis.cli"]
 
 
-def test_schemathesis_with_every_check_finds_nothing() -> None:
+def test_schemathesis_with_every_check_finds_nothing(tmp_path: Path) -> None:
     args = ["--admit-utilisation", "0", "--max-sessions", "100000", "--workers", "2"]
     with start_service(args, zenoh=False) as svc:
         env = {
@@ -68,7 +68,7 @@ def test_schemathesis_with_every_check_finds_nothing() -> None:
             capture_output=True,
             text=True,
             env=env,
-            cwd=ROOT,
+            cwd=tmp_path,  # its own cache of findings (.schemathesis/) stays out of the tree
             timeout=900,
         )
         log = svc.log()
@@ -138,11 +138,24 @@ def http(service) -> Iterator[httpx.Client]:
 
 
 def send(http: httpx.Client, path: str, body: Any) -> httpx.Response:
-    if "{id}" in path:  # a session without a visibility model: fov_end comes with each plan
-        created = http.post("/v1/sessions", json={"config": {"levels": 3}, "smoothing": False})
+    """POST `body` lock-step; a session's plan goes to a session of its own (no visibility
+    model: fov_end comes with each plan), deleted after."""
+    if isinstance(body, dict) and path in ("/v1/plan", "/v1/sessions"):
+        body = {"deadline_ms": None, **body}
+    sid = None
+    if "{id}" in path:
+        created = http.post(
+            "/v1/sessions", json={"config": {"levels": 3}, "smoothing": False, "deadline_ms": None}
+        )
         assert created.status_code == 201, created.text
-        path = path.replace("{id}", created.json()["id"])
-    return http.post(path, content=json.dumps(body), headers={"content-type": "application/json"})
+        sid = created.json()["id"]
+        path = path.replace("{id}", sid)
+    r = http.post(path, content=json.dumps(body), headers={"content-type": "application/json"})
+    if path == "/v1/sessions" and r.status_code == 201:
+        sid = r.json()["id"]
+    if sid is not None:
+        assert http.delete(f"/v1/sessions/{sid}").status_code == 204
+    return r
 
 
 @pytest.mark.parametrize(("path", "body", "field"), BROKEN_RULES)
@@ -160,7 +173,7 @@ def test_each_rule_the_schema_cannot_state_is_refused_by_name_and_repaired(
 
 def test_the_rules_leave_a_body_that_obeys_them_alone() -> None:
     body = plan(
-        config={"t_p": 0.2, "horizon": 5.0, "dt_out": 0.05, "qp_dt": 0.1, "v_des": 10.0},
+        config={"t_p": 0.2, "horizon": 0.3, "dt_out": 0.05, "qp_dt": 0.1, "v_des": 10.0},
         visibility={"kind": "table", "points": [[0, 50], [40, 70]]},
     )
     assert follow_rules("/v1/plan", copy.deepcopy(body)) == body

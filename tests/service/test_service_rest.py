@@ -587,13 +587,15 @@ def test_streamed_body_over_the_size_limit_is_413(http):
 
 
 def test_concurrent_plans_are_all_answered(service):
-    """More plans at once than there are workers: each gets a plan (or, if the queue made it
-    late, the braking fallback that says so), never an error."""
+    """More real-time plans at once than there are workers (a 200 ms deadline, as the
+    service's default): each gets a plan (or, if the queue made it late, the braking fallback
+    that says so), never an error."""
     from concurrent.futures import ThreadPoolExecutor
 
     def one(k: int) -> tuple[int, dict[str, Any]]:
         with httpx.Client(base_url=service.url, timeout=30.0) as client:
-            r = post(client, "/v1/plan", {"observation": {**OBS, "t": float(k)}})
+            body = {"observation": {**OBS, "t": float(k)}, "deadline_ms": 200.0}
+            r = post(client, "/v1/plan", body)
             return r.status_code, r.json()
 
     with ThreadPoolExecutor(12) as pool:
