@@ -26,6 +26,8 @@ services:
 
   # The service tests, pointed at the container above (tests that need a service process of
   # their own start it in this container). Their plans are lock-step: none depends on load.
+  # One test process: on the host each test process has a service of its own, here they would
+  # share one, and a test that counts the service's plans would count another's too.
   tests:
     image: hopeplan-tests:latest
     build:
@@ -38,7 +40,7 @@ services:
     environment:
       HOPEPLAN_URL: http://hopeplan:8000
       HOPEPLAN_ZENOH: tcp/hopeplan:7447
-    command: ["python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "2", "tests/service"]
+    command: ["python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests/service"]
 
   # The shipped SUMO scenario (crest) driving the service above over Zenoh, lock-step.
   sumo:
