@@ -291,7 +291,7 @@ class _Job:
     fallback: Callable[[str], bytes] | None  # None: an `open`, which fails instead
     future: Future[Any] = field(default_factory=Future)
     done: bool = False
-    early: str = ""  # why it is answered before its deadline without being planned
+    early: tuple[str, str] | None = None  # (why, outcome): answered now, without a plan
     started: float = 0.0  # monotonic time it went to a worker
     waited: bool = False  # it found its worker (or every worker) busy
     cold: bool = False  # its worker had to build the planner first: no measure of a plan
@@ -413,7 +413,7 @@ class PlanPool:
                 w.queue.clear()
             self._cond.notify_all()
         for job in jobs:
-            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), fallback=False)
+            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), False, "stopping")
         self._unwatch_all()  # before the workers exit: their ends are no failures to read
         for w in self._workers:
             w.send(None)
@@ -543,7 +543,7 @@ class PlanPool:
                     if idle is not None:
                         self._pump(idle)
         if closed:
-            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), fallback=False)
+            self._finish(job, None, STOPPING, Unavailable("service", STOPPING), False, "stopping")
         return job.future
 
     def _pump(self, w: _Worker) -> None:
@@ -562,11 +562,11 @@ class PlanPool:
                     # measure of a plan's cost true); if it could only be late, it is not run.
                     cost = self.costs.expected(key)
                     if now + cost > job.deadline:
-                        self._answer_now(
-                            job,
+                        why = (
                             "no time left to plan before the deadline (a plan takes "
-                            f"~{cost * 1e3:.0f} ms here now)",
+                            f"~{cost * 1e3:.0f} ms here now)"
                         )
+                        self._answer_now(job, why, "skipped_late")
                         continue
                 w.busy = job
                 job.started = now
@@ -576,9 +576,9 @@ class PlanPool:
                     delivered(body, w.specs)
                 return
 
-    def _answer_now(self, job: _Job, why: str) -> None:
+    def _answer_now(self, job: _Job, why: str, outcome: str) -> None:
         """Have the deadline thread answer `job` with its fallback now (lock held)."""
-        job.early = why
+        job.early = (why, outcome)
         heapq.heappush(self._deadlines, (-math.inf, job.job_id, job))
         self._cond.notify()
 
@@ -587,7 +587,9 @@ class PlanPool:
         answered now, not planned (lock held)."""
         for job in queue:
             if not job.done and not job.early and job.body[0] == "plan" and job.body[1] == sid:
-                self._answer_now(job, "superseded by a newer observation of the session")
+                self._answer_now(
+                    job, "superseded by a newer observation of the session", "superseded"
+                )
 
     def _run_inline(self, job: _Job) -> None:
         if job.done:
@@ -614,6 +616,7 @@ class PlanPool:
                     else field or "config",
                     reason,
                 ),
+                outcome="refused",
             )
 
     def _finish(
@@ -623,15 +626,18 @@ class PlanPool:
         reason: str,
         error: ServiceError | None = None,
         fallback: bool = True,
+        outcome: str = "other",
     ) -> None:
         """Resolve a job once: with its result, else with its fallback (or, without one or
-        with `fallback` False, the error)."""
+        with `fallback` False, the error). A plan is counted under `outcome`, why it was not
+        planned (`StatusOut.plans_per_s`), or with a result the planner's own status."""
         with self._lock:
             if job.done:
                 return
             job.done = True
             if job.body[0] == "plan":
-                outcome = _outcome(result, reason)
+                if result is not None:
+                    outcome = _status(result)
                 self.outcomes[outcome] += 1
                 self._recent.append((time.monotonic(), outcome))
         if result is not None:
@@ -663,7 +669,7 @@ class PlanPool:
                     return
                 _, _, job = heapq.heappop(self._deadlines)
             if job.early:
-                self._finish(job, None, job.early)
+                self._finish(job, None, job.early[0], outcome=job.early[1])
                 continue
             if not job.done and job.timeout is not None:
                 if job.body[0] == "open":
@@ -671,7 +677,8 @@ class PlanPool:
                     busy = Unavailable("session", why, retry_after=max(1.0, job.timeout))
                     self._finish(job, None, why, busy)
                     continue
-                self._finish(job, None, f"planning missed its deadline of {job.timeout * 1e3:g} ms")
+                why = f"planning missed its deadline of {job.timeout * 1e3:g} ms"
+                self._finish(job, None, why, outcome="deadline")
 
     def _read_loop(self) -> None:
         wake = self._wake_r
@@ -856,7 +863,7 @@ class PlanPool:
             self._watch(fresh)  # in the loop's thread: only the loop replaces workers then
         dead.conn.close()
         if job is not None:
-            self._finish(job, None, "the planning worker failed")
+            self._finish(job, None, "the planning worker failed", outcome="worker_failed")
 
 
 class PlanCosts:
@@ -889,25 +896,13 @@ class PlanCosts:
         return float(np.median(self._all)) if self._all else 0.0
 
 
-def _outcome(result: Any, reason: str) -> str:
-    """How a plan was answered, for the counters: the planner's own status, or why not."""
-    if result is not None:
-        head = bytes(result[:40]) if isinstance(result, bytes | bytearray) else b""
-        for status in (b"nominal", b"fallback", b"intervention"):
-            if head.startswith(b'{"status":"' + status):
-                return status.decode()
-        return "served"
-    for key, label in (
-        ("no time left", "skipped_late"),
-        ("superseded", "superseded"),
-        ("missed its deadline", "deadline"),
-        (STOPPING, "stopping"),
-        ("worker failed", "worker_failed"),
-        ("planning failed", "refused"),
-    ):
-        if key in reason:
-            return label
-    return "other"
+def _status(result: Any) -> str:
+    """The planner's status of a PLAN document (the first field `_plan_json` writes)."""
+    head = bytes(result[:40]) if isinstance(result, bytes | bytearray) else b""
+    for status in (b"nominal", b"fallback", b"intervention"):
+        if head.startswith(b'{"status":"' + status):
+            return status.decode()
+    return "served"
 
 
 def _no_fallback(reason: str) -> bytes:
