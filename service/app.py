@@ -230,9 +230,8 @@ async def _read_body(receive: Receive) -> bytes:
 def error_response(exc: ServiceError) -> JSONResponse:
     """The error document, with `Retry-After` where the service says when to try again."""
     response = JSONResponse(exc.to_dict(), status_code=exc.status)
-    retry = getattr(exc, "retry_after", None)
-    if retry is not None:
-        response.headers["retry-after"] = str(math.ceil(retry))
+    if exc.retry_after is not None:
+        response.headers["retry-after"] = str(math.ceil(exc.retry_after))
     return response
 
 

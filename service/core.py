@@ -19,7 +19,7 @@ from service.convert import PlannerSpec, observation, planner_spec
 from service.errors import InvalidInput, ServiceError, Unavailable
 from service.fallback import braking_plan
 from service.schemas import ObservationIn, PlanRequest, SessionCreate
-from service.sessions import SessionStore
+from service.sessions import ServiceSession, SessionStore
 from service.settings import Settings
 from service.workers import PlanPool, encode
 
@@ -123,8 +123,7 @@ class PlanningService:
         new = cost(spec.key) / spec.config.t_p
         if limit <= 0.0 or new <= 0.0:
             return
-        held = self.sessions.real_time()
-        load = sum(cost(s.spec.key) / s.spec.config.t_p for s in held)
+        held, load = self._real_time_load()
         capacity = limit * max(self.pool.n_workers, 1)
         if load + new > capacity:
             raise Unavailable(
@@ -136,12 +135,17 @@ class PlanningService:
                 retry_after=ADMIT_RETRY_S,
             )
 
+    def _real_time_load(self) -> tuple[list[ServiceSession], float]:
+        """The real-time sessions held, and the workers' time their plans take (one per
+        cycle at the measured cost; 1.0 is one worker's whole time)."""
+        cost = self.pool.costs.expected
+        held = self.sessions.real_time()
+        return held, sum(cost(s.spec.key) / s.spec.config.t_p for s in held)
+
     def status(self) -> dict[str, Any]:
         """The service's load: sessions held, the share of the workers' time its real-time
         sessions take (what admission counts) and the planning pool's `status`."""
-        cost = self.pool.costs.expected
-        held = self.sessions.real_time()
-        load = sum(cost(s.spec.key) / s.spec.config.t_p for s in held)
+        held, load = self._real_time_load()
         return {
             "sessions": len(self.sessions),
             "real_time_sessions": len(held),

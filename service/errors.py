@@ -20,6 +20,7 @@ from planner import ConfigError, HopeplanError
 
 class ServiceError(Exception):
     status = 500
+    retry_after: float | None = None  # [s] when to try again, for errors that know (503)
 
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}")
