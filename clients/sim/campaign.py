@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from clients.sim.audit import audit_trace
 from clients.sim.errors import ScenarioError
 from clients.sim.scenario import Scenario, scenario_from_dict
 from clients.sim.simulator import finite_json, simulate
@@ -133,8 +134,6 @@ def execute(spec: RunSpec, timeout_s: float | None = None) -> dict[str, Any]:
     """One run's row: its spec, `result` (passed, failed, error, timeout), the problems found
     (`clients.sim.sweep.check_trace`) and the trace's figures. Never raises for the run's own
     failures: a run is never lost."""
-    from clients.sim.audit import audit_trace
-
     row: dict[str, Any] = asdict(spec)
     start = time.perf_counter()
     try:
@@ -360,7 +359,7 @@ class Progress:
             left = (self.total - self.done) / rate if rate > 0 else math.inf
             line = (
                 f"{self.done}/{self.total} runs, {self.failed} not passed, "
-                f"{rate:.2f} runs/s, {_duration(left)} left"
+                f"{rate:.2f} runs/s, {duration_text(left)} left"
             )
             print(
                 ("\r" + line) if self.live else line,
@@ -374,10 +373,13 @@ class Progress:
             print(file=self.stream)
 
 
-def _duration(seconds: float) -> str:
+def duration_text(seconds: float) -> str:
+    """`42 s`, `3.5 min`, `2.1 h` (`?` for a time not known yet)."""
     if not math.isfinite(seconds):
         return "?"
-    return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
+    if seconds >= 5400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
 
 def run_campaign(

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from clients.sim.campaign import CAMPAIGN_FILE, SCENARIO_DIR, read_rows, scenario_file
+from clients.sim.campaign import (
+    CAMPAIGN_FILE,
+    SCENARIO_DIR,
+    duration_text,
+    read_rows,
+    scenario_file,
+)
 from clients.sim.errors import ScenarioError
 
 SHOWN_FAILURES = 20
@@ -38,12 +44,6 @@ def load(out: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     if not meta_path.exists():
         raise ScenarioError(f"{out}: no campaign here ({CAMPAIGN_FILE} is missing)")
     return json.loads(meta_path.read_text(encoding="utf-8")), read_rows(out)
-
-
-def _duration(seconds: float) -> str:
-    if seconds >= 5400:
-        return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 60:.1f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
 
 def _fmt(value: float | None, spec: str = "{:.2f}") -> str:
@@ -114,7 +114,7 @@ def report(out: Path) -> tuple[str, int]:
         f"{', '.join(meta['families'])} × {', '.join(meta['planners'])}"
         f"{'' if meta.get('smoothing', True) else ', no smoothing'}",
         f"{len(rows)} runs recorded, {len(rows) - bad} passed, {bad} did not "
-        f"({_duration(seconds)} of closed loops, summed over the workers)",
+        f"({duration_text(seconds)} of closed loops, summed over the workers)",
     ]
     if bad:
         lines += ["", "Not passed:", *failures(out, rows)]
