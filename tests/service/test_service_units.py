@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import multiprocessing
 import os
@@ -12,6 +13,7 @@ import struct
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import Future
 from types import SimpleNamespace
 
@@ -22,7 +24,7 @@ from starlette.requests import ClientDisconnect
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from service.app import PlanRoutes
-from service.convert import planner_spec
+from service.convert import PlannerSpec, planner_spec
 from service.errors import from_validation
 from service.fallback import braking_plan
 from service.main import settings_from_args
@@ -196,7 +198,9 @@ def _pool(workers: int, loop) -> PlanPool:
     return pool
 
 
-def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_loop):
+@contextlib.contextmanager
+def _small_pool(reader_loop) -> Iterator[tuple[PlanPool, PlannerSpec, Observation]]:
+    """One started worker, warmed up with a small contingency tree; closed after."""
     spec = planner_spec(
         "contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"}, False
     )
@@ -204,6 +208,13 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_lo
     pool = _pool(1, reader_loop)
     pool.start(warm_up=(spec, obs))
     try:
+        yield pool, spec, obs
+    finally:
+        pool.close()
+
+
+def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_loop):
+    with _small_pool(reader_loop) as (pool, spec, obs):
         ok = orjson.loads(pool.plan(spec, obs, None, 30.0, lambda r: b"{}").result())
         assert ok["status"] == "nominal"
         pool._workers[0].process.kill()
@@ -221,18 +232,10 @@ def test_pool_replaces_a_dead_worker_and_serves_the_fallback_meanwhile(reader_lo
             if doc.get("status") == "nominal":
                 break
         assert doc.get("status") == "nominal"
-    finally:
-        pool.close()
 
 
 def test_a_killed_worker_is_reaped_and_logged_with_its_signal(reader_loop, caplog):
-    spec = planner_spec(
-        "contingency", {"levels": 2, "bins": 4, "samples": 8}, {"kind": "crest"}, False
-    )
-    obs = Observation(0.0, EgoState(0.0, 10.0))
-    pool = _pool(1, reader_loop)
-    pool.start(warm_up=(spec, obs))
-    try:
+    with _small_pool(reader_loop) as (pool, _, _):
         pid = pool._workers[0].process.pid
         os.kill(pid, 9)  # not joined here: the pool must reap it itself
         end = time.monotonic() + 30.0
@@ -241,8 +244,6 @@ def test_a_killed_worker_is_reaped_and_logged_with_its_signal(reader_loop, caplo
         assert pool._workers[0].process.pid != pid  # replaced
         assert f"planning worker {pid} exited with -9" in caplog.text
         assert not os.path.exists(f"/proc/{pid}")  # reaped: no zombie left
-    finally:
-        pool.close()
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux scheduling policy")
