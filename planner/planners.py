@@ -11,12 +11,22 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from planner.config import Limits, PlannerConfig
+from planner.conflict import motions
+from planner.crossing import (
+    EGO_LENGTH,
+    POSITION_SLACK,
+    Crossing,
+    CrossingBelief,
+    CrossingTracker,
+    CrossingWorld,
+    Motion,
+)
 from planner.errors import ConfigError
 from planner.segments import brake_actions
 from planner.smoothing import Smoother, SmoothingStatus, not_applied
@@ -28,8 +38,8 @@ from planner.tree import (
     Branch,
     TreeResult,
     World,
-    braking_clear,
     build_tree,
+    fallback_now,
 )
 from planner.tree import check_first_level as _first_level
 from planner.visibility import DEFAULT_VISIBILITY, ObservedVisibility, Visibility
@@ -101,6 +111,7 @@ class Plan:
     warnings: tuple[BeliefWarning, ...] = ()
     visibility: dict[str, Any] = field(default_factory=dict)
     ignored: tuple[Ignored, ...] = ()
+    crossings: tuple[CrossingBelief, ...] = ()
 
     def to_dict(self, arrays: bool = False) -> dict[str, Any]:
         """The PLAN document of the public contract (JSON-ready, finite numbers only; with
@@ -114,7 +125,11 @@ class Plan:
             "reason": self.reason,
             "trajectory": self.trajectory.to_dict(arrays),
             "smoothing": self.smoothing,
-            "hidden": {"lower": lower, "tracked": [b.to_dict() for b in self.tracked]},
+            "hidden": {
+                "lower": lower,
+                "tracked": [b.to_dict() for b in self.tracked],
+                "crossings": [c.to_dict() for c in self.crossings],
+            },
             "warnings": [w.to_dict() for w in self.warnings],
             "ignored": [i.to_dict() for i in self.ignored],
             "visibility": self.visibility,
@@ -163,6 +178,23 @@ def braking_plan(
     return Plan(status, obs.t, traj, float(hidden_lower), plan_ms, [], reason)
 
 
+def motion_plan(
+    config: PlannerConfig,
+    obs: Observation,
+    motion: Motion,
+    hidden_lower: float,
+    status: Status,
+    reason: str,
+    t_start: float,
+) -> Plan:
+    """A fallback motion from the observed state over the horizon (clearing a crossing)."""
+    times = output_times(config)
+    p, v, a = (np.asarray(x, dtype=float).reshape(-1) for x in motion.state_at(times))
+    traj = Trajectory.from_samples(config.dt_out, obs.t + times, p, v, a)
+    plan_ms = (time.perf_counter() - t_start) * 1e3
+    return Plan(status, obs.t, traj, float(hidden_lower), plan_ms, [], reason)
+
+
 class Planner:
     """One planner variant with its configuration and visibility model (stateless per plan)."""
 
@@ -172,9 +204,12 @@ class Planner:
         visibility: Visibility | None = None,
         variant: Variant | str = Variant.CONTINGENCY,
         smoothing: bool = True,
+        crossings: tuple[Crossing, ...] = (),
     ) -> None:
         self.config = config or PlannerConfig()
         self.visibility = visibility or DEFAULT_VISIBILITY
+        # in the order of their zones along the path (the clearing fallbacks' order)
+        self.crossings = tuple(sorted(crossings, key=lambda c: (c.z_out, c.z_in)))
         try:
             self.variant = Variant(variant)
         except ValueError:
@@ -203,17 +238,44 @@ class Planner:
         return plan_view(self.visibility, obs)
 
     def world(
-        self, obs: Observation, hidden_lower: float, tracked: tuple[TrackedBound, ...] = ()
+        self,
+        obs: Observation,
+        hidden_lower: float,
+        tracked: tuple[TrackedBound, ...] = (),
+        crossings: tuple[CrossingBelief, ...] = (),
     ) -> World:
         x = np.array([v.p for v in obs.ahead], dtype=float)
         u = np.array([v.v for v in obs.ahead], dtype=float)
+        held = {b.id: b for b in crossings}
+        a_max = self.config.env_limits.a_max
         return World(
             x,
             u,
             float(hidden_lower),
             np.array([b.p_min for b in tracked], dtype=float),
             np.array([b.v_min for b in tracked], dtype=float),
+            tuple(CrossingWorld.of(c, held[c.id], a_max) for c in self.crossings),
+            obs.ego.length if obs.ego.length is not None else EGO_LENGTH,
         )
+
+    def crossing_beliefs(self, obs: Observation) -> tuple[CrossingBelief, ...]:
+        """Without a session: each crossing as this observation shows it (nothing hides where
+        the view reaches now; vehicles past the zone have left)."""
+        check_crossing_ids(obs, self.crossings)
+        given = {c.id: c for c in obs.crossings}
+        out = []
+        for c in self.crossings:
+            seen_now = given.get(c.id)
+            seen = (
+                c.view.seen(obs.ego.p)
+                if seen_now is None or seen_now.seen is None
+                else seen_now.seen
+            )
+            vehicles = () if seen_now is None else seen_now.vehicles
+            inside = tuple(v for v in vehicles if v.d >= -(c.width + v.length))
+            v_max = max([c.v_max, *(v.v for v in inside)])
+            out.append(CrossingBelief(c.id, float(seen) - POSITION_SLACK, v_max, inside))
+        return tuple(out)
 
     def plan(
         self, obs: Observation, hidden_lower: float | None = None, belief: Belief | None = None
@@ -224,8 +286,10 @@ class Planner:
         t_start = time.perf_counter()
         tracked: tuple[TrackedBound, ...] = ()
         notes: list[BeliefWarning] = []
+        crossing_beliefs: tuple[CrossingBelief, ...] = ()
         if belief is not None:
             h0, tracked, notes = belief.lower, belief.tracked, list(belief.warnings)
+            crossing_beliefs = belief.crossings
         elif hidden_lower is None:  # a view ending behind the ego leaves nothing seen ahead
             h0 = max(self.fov_end(obs), obs.ego.p)
         else:
@@ -235,7 +299,9 @@ class Planner:
                     "hidden_lower",
                     f"must not lie behind the ego front ({h0} < ego.p = {obs.ego.p})",
                 )
-        world = self.world(obs, h0, tracked)
+        if self.crossings and len(crossing_beliefs) != len(self.crossings):
+            crossing_beliefs = self.crossing_beliefs(obs)
+        world = self.world(obs, h0, tracked, crossing_beliefs)
         nearest = min([h0, *(b.p_min for b in tracked)])
         cfg, ego = self.config, obs.ego
         notes += self._ego_notes(obs)
@@ -258,7 +324,7 @@ class Planner:
                 t_start,
             )
             plan.tracked, plan.warnings, plan.visibility = tracked, tuple(notes), view
-            plan.ignored = obs.ignored
+            plan.ignored, plan.crossings = obs.ignored, crossing_beliefs
             if self._smoother is not None:
                 plan.smoothing = not_applied(SmoothingStatus.SKIPPED, "nothing to smooth: contact")
             return plan
@@ -289,19 +355,38 @@ class Planner:
         elif self._smoother is not None:
             smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
         if branch is None:
-            if not self.braking_is_safe(obs, world):
+            way = self.safe_fallback(obs, world)
+            if way < 0:
                 notes.append(
                     BeliefWarning(
                         "unsafe_state",
                         "braking now at ego_limits.a_min may not stay clear of "
                         "every participant that can be where the ego cannot see or brake hard "
-                        "ahead: the state is unsafe already",
+                        "ahead"
+                        + (" (nor can it clear a crossing in time)" if self.crossings else "")
+                        + ": the state is unsafe already",
                     )
                 )
-            plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
+            if way > 0 and status is Status.FALLBACK and self.variant is Variant.CONTINGENCY:
+                # Braking would stop in a zone: the fallback that is safe clears it.
+                crossing = self.crossings[way - 1]
+                motion = motions(
+                    np.array([ego.p]),
+                    np.array([min(ego.v, cfg.ego_limits.v_max)]),
+                    np.zeros(1),
+                    0.0,
+                    world.crossings,
+                    world.ego_length,
+                    cfg,
+                )[way]
+                reason += f"; clearing crossing {crossing.id}"
+                plan = motion_plan(cfg, obs, motion, nearest, status, reason, t_start)
+            else:
+                plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
             plan.visibility, plan.ignored = view, obs.ignored
+            plan.crossings = crossing_beliefs
             return plan
         if profile is not None:  # checked within 1e-9 of the limits; served within them
             p, v, a = profile.state_at(self._times)
@@ -324,13 +409,15 @@ class Planner:
             warnings=tuple(notes),
             visibility=view,
             ignored=obs.ignored,
+            crossings=crossing_beliefs,
         )
 
-    def braking_is_safe(self, obs: Observation, world: World) -> bool:
-        """Whether braking now at `a_min` stays clear of every evolution of the world (exactly;
-        no other motion can be safer)."""
-        return bool(
-            braking_clear(np.array([obs.ego.p]), np.array([obs.ego.v]), world, self.config)[0]
+    def safe_fallback(self, obs: Observation, world: World) -> int:
+        """Which fallback is safe now against every evolution of the world (`fallback_now`):
+        0 braking (exactly; without crossings no other motion can be safer), `k` clearing the
+        `k`-th crossing, -1 none."""
+        return int(
+            fallback_now(np.array([obs.ego.p]), np.array([obs.ego.v]), world, self.config)[0]
         )
 
     def _ego_notes(self, obs: Observation) -> list[BeliefWarning]:
@@ -367,12 +454,18 @@ class SessionTracker:
     """
 
     def __init__(
-        self, visibility: Visibility, env: Limits, entries: tuple[float, ...] = ()
+        self,
+        visibility: Visibility,
+        env: Limits,
+        entries: tuple[float, ...] = (),
+        crossings: tuple[Crossing, ...] = (),
     ) -> None:
         self.visibility = visibility
         self.env = env
         self.entries = entries
+        self.crossings = crossings
         self.tracker: HiddenTracker | None = None
+        self.crossing_trackers = [CrossingTracker(c, env.a_max) for c in crossings]
         self.last_t: float | None = None
 
     def observe(self, obs: Observation) -> Belief:
@@ -381,18 +474,39 @@ class SessionTracker:
         fov = observed_fov_end(obs, self.visibility)
         if self.tracker is None:
             self.tracker = HiddenTracker(self.env, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
+        check_crossing_ids(obs, self.crossings)
         belief = self.tracker.update(
             obs.t, (obs.ego.p, fov), [(v.id, v.p, v.v) for v in obs.ahead], ahead_of=obs.ego.p
         )
+        if self.crossing_trackers:
+            given = {c.id: c for c in obs.crossings}
+            held = tuple(
+                tr.update(obs.t, obs.ego.p, given.get(tr.crossing.id))
+                for tr in self.crossing_trackers
+            )
+            notes = tuple(BeliefWarning(code, msg) for c in held for code, msg in c.warnings)
+            belief = replace(belief, warnings=belief.warnings + notes, crossings=held)
         self.last_t = obs.t
         return belief
+
+
+def check_crossing_ids(obs: Observation, crossings: tuple[Crossing, ...]) -> None:
+    """Every crossing an observation reports must be one of the session's."""
+    known = {c.id for c in crossings}
+    for i, c in enumerate(obs.crossings):
+        if c.id not in known:
+            raise ConfigError(
+                f"crossings.{i}.id",
+                f"{c.id!r} is not a crossing of this session"
+                + (f" (known: {', '.join(sorted(known))})" if known else " (it has none)"),
+            )
 
 
 class PlanningSession(SessionTracker):
     """A planner plus the hidden-participant tracker it keeps between observations."""
 
     def __init__(self, planner: Planner, entries: tuple[float, ...] = ()) -> None:
-        super().__init__(planner.visibility, planner.config.env_limits, entries)
+        super().__init__(planner.visibility, planner.config.env_limits, entries, planner.crossings)
         self.planner = planner
 
     def step(self, obs: Observation) -> Plan:

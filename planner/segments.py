@@ -5,11 +5,12 @@ A segment starts at `(p0, v0)` with acceleration `a0` and follows, for `tau1` se
     p(t) = p0 + v0 t + a0 t²/2 + c3 t³ + c4 t⁴,
 
 then holds the velocity it reached (zero acceleration) until the segment's end `T`.
-Two kinds of action share this form:
+The kinds of action share this form:
 
 - the Werling quartic to an end state `(v_f, a_f = 0)` at time `t_f` (`tau1 = min(t_f, T)`;
   a quartic longer than the segment is cut at `T`);
-- the fallback, braking at `a_min` (`c3 = c4 = 0`, `a0 = a_min`) until standstill.
+- the fallback, braking at `a_min` (`c3 = c4 = 0`, `a0 = a_min`) until standstill;
+- where the ego has crossings to clear, accelerating at `a_max` until `v_max`.
 
 All functions take numpy arrays that broadcast against each other.
 """
@@ -130,6 +131,14 @@ def quartic_actions(
 def brake_actions(p0: np.ndarray, v0: np.ndarray, a_min: float, T: float) -> Segments:
     zeros = np.zeros_like(p0)
     return Segments(p0, v0, np.full_like(p0, a_min), zeros, zeros, np.minimum(v0 / -a_min, T), T)
+
+
+def accel_actions(p0: np.ndarray, v0: np.ndarray, a_max: float, v_max: float, T: float) -> Segments:
+    """Accelerating at `a_max` up to `v_max`, then holding it: the first part of the fallback
+    that clears a crossing (`planner.crossing.Motion`)."""
+    zeros = np.zeros_like(p0)
+    rise = np.maximum(v_max - v0, 0.0) / a_max
+    return Segments(p0, v0, np.full_like(p0, a_max), zeros, zeros, np.minimum(rise, T), T)
 
 
 def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

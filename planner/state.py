@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from planner.crossing import CrossingObs
 from planner.errors import ConfigError
 from planner.errors import checked_number as _num
 
@@ -111,7 +112,8 @@ class Ignored:
 
 @dataclass(frozen=True, slots=True)
 class Observation:
-    """What the ego knows at time `t` [s]: its state, the seen participants, its view's end.
+    """What the ego knows at time `t` [s]: its state, the seen participants, its view's end,
+    and what it sees of each crossing (`planner.crossing`).
 
     `ahead` are the vehicles the planner plans against, `ignored` the others (see the module
     doc), `contacts` the vehicles that overlap the ego in its lane.
@@ -121,6 +123,7 @@ class Observation:
     ego: EgoState
     vehicles: tuple[VehicleObs, ...] = field(default_factory=tuple)
     fov_end: float | None = None
+    crossings: tuple[CrossingObs, ...] = field(default_factory=tuple)
     ahead: tuple[VehicleObs, ...] = field(init=False, default=())
     ignored: tuple[Ignored, ...] = field(init=False, default=())
     contacts: tuple[str, ...] = field(init=False, default=())
@@ -128,6 +131,10 @@ class Observation:
     def __post_init__(self) -> None:
         object.__setattr__(self, "t", _num("t", self.t))
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        object.__setattr__(self, "crossings", tuple(self.crossings))
+        cids = [c.id for c in self.crossings]
+        if len(set(cids)) != len(cids):
+            raise ConfigError("crossings", "ids must be unique")
         if self.fov_end is not None:
             object.__setattr__(self, "fov_end", _num("fov_end", self.fov_end))
             if self.fov_end < self.ego.p:

@@ -64,6 +64,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from planner.config import Limits
+from planner.crossing import CrossingBelief
 from planner.errors import ConfigError
 
 INF = math.inf
@@ -114,12 +115,13 @@ class TrackedBound:
 @dataclass(frozen=True, slots=True)
 class Belief:
     """Where the participants the ego does not see may be: the untracked set's lower end
-    `lower` [m] (inf: nothing), the tracked participants, and what did not fit the
-    assumptions."""
+    `lower` [m] (inf: nothing), the tracked participants, what did not fit the assumptions, and
+    each crossing's hidden set and seen vehicles (`planner.crossing`)."""
 
     lower: float
     tracked: tuple[TrackedBound, ...] = ()
     warnings: tuple[BeliefWarning, ...] = ()
+    crossings: tuple[CrossingBelief, ...] = ()  # one per crossing of the session
 
     @property
     def nearest(self) -> float:

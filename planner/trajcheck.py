@@ -28,11 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.config import Limits, PlannerConfig
+from planner.crossing import hope_conflict
 from planner.reach import (
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
 )
-from planner.tree import World, first_level_clear, planning_instants
+from planner.tree import World, first_level_safe, hidden_along, planning_instants, prepare_safe
 from planner.visibility import Visibility
 
 SNAP = 1e-9  # times this close to a knot are evaluated at the knot itself [s]
@@ -201,8 +202,34 @@ def first_level_failure(prof: JerkProfile, world: World, cfg: PlannerConfig) -> 
     tree's own check, `planner.tree.first_level_clear`)."""
     T = cfg.level_durations[0]
     p, v, a = prof.state_at(np.array([T]))
-    ok = first_level_clear(T, lambda tl: prof.state_at(tl)[0][None, :], (p, v, a), world, cfg)
+    ok = first_level_safe(T, lambda tl: prof.state_at(tl)[0][None, :], (p, v, a), world, cfg)
     return "" if bool(ok[0]) else "first level fails"
+
+
+def crossing_hope_failure(prof: JerkProfile, world: World) -> str:
+    """`""` if the profile shares no zone with a seen crossing vehicle at constant speed."""
+    for cw in world.crossings:
+        hit = hope_conflict(
+            lambda tl: prof.state_at(tl)[0][None, :], 0.0, prof.duration, cw, world.ego_length
+        )
+        if hit.size and bool(hit[0]):
+            return "hope (crossing) fails"
+    return ""
+
+
+def crossing_prepare_failure(
+    prof: JerkProfile, world: World, cfg: PlannerConfig, vis: Visibility
+) -> str:
+    """`""` if at every planning instant some fallback is safe against the hoped-for world,
+    crossings included (the tree's own `prepare_safe`, the edges advanced along the profile)."""
+    ti = prepare_instants(cfg)
+    p, v, a = (x[None, :] for x in prof.state_at(ti))
+    g = view_bounds(p[0], vis)[None, :]
+    hc = hidden_along(p, ti, 0.0, np.array([[cw.h0 for cw in world.crossings]]), world)
+    ok = prepare_safe(p, v, a, ti, g, hc, world, cfg)[0]
+    if not ok.all():
+        return f"prepare (crossing) fails at t = {ti[np.argmin(ok)]:.2f} s"
+    return ""
 
 
 def verify(
@@ -224,10 +251,11 @@ def verify(
     for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True):
         if not hope_clear(prof, x, u, cfg.min_gap):
             return "hope fails"
-    if first_level:
+    why = crossing_hope_failure(prof, world)
+    if first_level and not why:
         why = first_level_failure(prof, world, cfg)
-        if why:
-            return why
-    if prepare:
+    if prepare and not why:
+        if world.crossings:
+            return crossing_prepare_failure(prof, world, cfg, vis)
         return prepare_failure(prof, world, cfg, vis)
-    return ""
+    return why

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.config import PlannerConfig
+from planner.conflict import safe_fallbacks
+from planner.crossing import EGO_LENGTH, CrossingWorld, advance_hidden, hope_conflict
 from planner.reach import (
     MARGIN,
     ego_stop_position,
@@ -36,6 +38,7 @@ from planner.reach import (
 )
 from planner.segments import (
     Segments,
+    accel_actions,
     brake_actions,
     cost,
     extrema,
@@ -67,6 +70,8 @@ class World:
     h0: float  # lower end of the untracked hidden set now [m] (inf: nothing can hide)
     tracked_x: np.ndarray = field(default_factory=_none)  # [m]
     tracked_v: np.ndarray = field(default_factory=_none)  # [m/s]
+    crossings: tuple[CrossingWorld, ...] = ()  # in the order of their zones
+    ego_length: float = EGO_LENGTH  # [m] (only crossings use it)
 
     def braking_from_now(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and speeds of every participant whose worst case is to brake from now:
@@ -393,7 +398,7 @@ def check_first_level(
     """First segment, then braking now, against every evolution from the current observation.
     The rows flagged in `brakes` (brake actions: the segment and what follows are one braking
     from its start) are decided exactly (`braking_clear`)."""
-    ok = first_level_clear(
+    ok = first_level_safe(
         seg.T,
         lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
         seg.end_state(),
@@ -401,8 +406,188 @@ def check_first_level(
         cfg,
     )
     if brakes is not None and brakes.any():
-        ok[brakes] = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
+        exact = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
+        if world.crossings:  # braking on, or the segment and then any fallback
+            stop = fallback_now(seg.p0[brakes], seg.v0[brakes], world, cfg, stop_only=True)
+            ok[brakes] |= exact & (stop >= 0)
+        else:
+            ok[brakes] = exact
     return ok
+
+
+def first_level_safe(
+    T: float,
+    positions: Callable[[np.ndarray], np.ndarray],
+    end: tuple[np.ndarray, np.ndarray, np.ndarray],
+    world: World,
+    cfg: PlannerConfig,
+) -> np.ndarray:
+    """First-level safety: the motion over `[0, T]` followed by a fallback is clear of every
+    evolution from now — braking (`first_level_clear`), or, with crossings, any fallback of
+    `planner.conflict` (the stop's lane check being `first_level_clear`'s)."""
+    stop_lane = first_level_clear(T, positions, end, world, cfg)
+    if not world.crossings:
+        return stop_lane
+    pe, ve, ae = end
+    env = cfg.env_limits
+    xs, us = world.braking_from_now()
+    bases = [
+        (
+            other_lower(np.asarray(x), np.asarray(u), np.asarray(T), env.a_min),
+            np.maximum(u + env.a_min * T, 0.0),
+        )
+        for x, u in zip(xs.tolist(), us.tolist(), strict=True)
+    ]
+    arrivals = [cw.arrival(0.0, cw.h0) for cw in world.crossings]
+    chosen = safe_fallbacks(
+        pe,
+        ve,
+        ae,
+        0.0,
+        bases,
+        np.full_like(pe, world.h0),
+        arrivals,
+        world.crossings,
+        world.ego_length,
+        cfg,
+        stop_lane=stop_lane,
+        offset=T,
+        before=lambda t: positions(np.array([t]))[:, 0],
+    )
+    return chosen >= 0
+
+
+def fallback_now(
+    p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig, stop_only: bool = False
+) -> np.ndarray:
+    """Per state, the first fallback that is safe *now* against every evolution of the world
+    (0: braking, k: clearing the k-th crossing; -1: none), exactly for braking (`braking_clear`).
+    Without crossings, braking is the only one."""
+    stop_lane = braking_clear(p, v, world, cfg)
+    if not world.crossings:
+        return np.where(stop_lane, 0, -1)
+    arrivals = [cw.arrival(0.0, cw.h0) for cw in world.crossings]
+    xs, us = world.braking_from_now()
+    zero = np.zeros_like(p)
+    chosen = safe_fallbacks(
+        p,
+        np.minimum(v, cfg.ego_limits.v_max),
+        zero,
+        0.0,
+        list(zip(xs, us, strict=True)),
+        np.full_like(p, world.h0),
+        arrivals,
+        world.crossings,
+        world.ego_length,
+        cfg,
+        stop_lane=stop_lane,
+    )
+    return np.where(chosen == 0, 0, -1) if stop_only else chosen
+
+
+def check_hope_crossings(seg: Segments, start: float, world: World) -> np.ndarray:
+    """No zone shared with a seen crossing vehicle at constant speed (`hope_conflict`)."""
+    bad = np.zeros(len(seg), dtype=bool)
+    for cw in world.crossings:
+        hit = hope_conflict(seg.position_at, start, seg.T, cw, world.ego_length)
+        if hit.size:
+            bad |= hit
+    return ~bad
+
+
+def hidden_along(
+    p: np.ndarray, t_abs: np.ndarray, start: float, hc_parent: np.ndarray, world: World
+) -> list[np.ndarray]:
+    """Each crossing's hidden edge at the planning instants of the rows (`p`: rows × instants)
+    in the hoped-for world, where nothing is seen up the crossing roads: advanced from the
+    parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it."""
+    out = []
+    for j, cw in enumerate(world.crossings):
+        h, prev, cols = hc_parent[:, j], start, []
+        for k, t in enumerate(t_abs.tolist()):
+            h = advance_hidden(h, t - prev, cw.view.seen(p[:, k]), cw.v_max)
+            cols.append(h)
+            prev = t
+        out.append(np.stack(cols, axis=1))
+    return out
+
+
+def prepare_safe(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_abs: np.ndarray,
+    g: np.ndarray,
+    hc: list[np.ndarray],
+    world: World,
+    cfg: PlannerConfig,
+) -> np.ndarray:
+    """Prepare with crossings, per state (rows × instants at relative times `t_abs`): some
+    fallback is safe against the hoped-for world then — lane participants as in
+    `check_prepare`, the crossings' hidden edges `hc` and their seen vehicles at constant speed
+    (`CrossingWorld.arrival`)."""
+    env = cfg.env_limits
+    bases: list[tuple[np.ndarray, np.ndarray]] = [
+        (x + u * t_abs, np.full_like(t_abs, u))
+        for x, u in zip(world.x.tolist(), world.u.tolist(), strict=True)
+    ]
+    x_tr, v_tr = world.tracked_at(t_abs, env.a_min)
+    bases += [(np.maximum(x, g), u) for x, u in zip(x_tr, v_tr, strict=True)]
+    arrivals = [cw.arrival(t_abs, h) for cw, h in zip(world.crossings, hc, strict=True)]
+    chosen = safe_fallbacks(
+        p,
+        v,
+        a,
+        cfg.t_p,
+        bases,
+        np.maximum(g, world.h0),
+        arrivals,
+        world.crossings,
+        world.ego_length,
+        cfg,
+    )
+    return chosen >= 0
+
+
+def check_prepare_crossings(
+    seg: Segments,
+    start: float,
+    g_parent: np.ndarray,
+    hc_parent: np.ndarray,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    peaks: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Prepare with crossings; returns `(ok, g at the end, crossing edges at the end)`.
+
+    A row whose stop fallback rests `min_gap` before every zone it has not left, from every
+    instant (by `stop_bound`), needs nothing of the crossings: `check_prepare` decides it.
+    The others are checked instant by instant (`prepare_safe`)."""
+    local = planning_instants(start, seg.T, cfg.t_p)
+    t_abs = start + local
+    n = len(seg)
+    p, v, a = seg.state_at(np.broadcast_to(local, (n, local.size)))
+    g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[:, None])
+    hc = hidden_along(p, t_abs, start, hc_parent, world)
+    hc_end = np.stack([h[:, -1] for h in hc], axis=1)
+    v_top, a_top = peak_state(seg, *peaks)
+    top = stop_bound(seg.end_state()[0], v_top, a_top, cfg) + MARGIN
+    gap = cfg.min_gap + MARGIN
+    far = np.ones(n, dtype=bool)
+    for cw in world.crossings:
+        far &= (top <= cw.z_in - gap) | (seg.p0 - world.ego_length >= cw.z_out + MARGIN)
+    ok = np.zeros(n, dtype=bool)
+    idx = np.flatnonzero(far)
+    if idx.size:
+        ok[idx] = check_prepare(
+            seg.take(idx), start, g_parent[idx], world, cfg, vis, (peaks[0][idx], peaks[1][idx])
+        )[0]
+    idx = np.flatnonzero(~far)
+    if idx.size:
+        safe = prepare_safe(p[idx], v[idx], a[idx], t_abs, g[idx], [h[idx] for h in hc], world, cfg)
+        ok[idx] = np.all(safe, axis=1)
+    return ok, g[:, -1], hc_end
 
 
 def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig) -> np.ndarray:
@@ -545,6 +730,9 @@ def build_tree(
     par_a = np.array([a0], dtype=float)
     par_cost = np.zeros(1)
     par_g = np.array([-np.inf])  # the farthest view end along each branch (see check_prepare)
+    crossing = bool(world.crossings)
+    # each branch's hidden edges of the crossings (see check_prepare_crossings)
+    par_hc = np.array([[cw.h0 for cw in world.crossings]], dtype=float).reshape(1, -1)
     history: list[tuple[Segments, np.ndarray]] = []  # kept segments and their parents
     stats: list[LevelStats] = []
     t_max = cfg.horizon
@@ -565,31 +753,50 @@ def build_tree(
         rep = lambda x: np.repeat(x, q)  # noqa: E731
         quart = quartic_actions(rep(par_p), rep(par_v), rep(par_a), v_f.ravel(), t_f.ravel(), T)
         brake = brake_actions(par_p, par_v, lim.a_min, T)
-        seg = Segments.concat([quart, brake], T)
-        parent = np.concatenate([np.repeat(np.arange(n_par), q), np.arange(n_par)])
+        parts = [quart, brake]
+        if crossing:  # the clearing fallback's first part
+            parts.append(accel_actions(par_p, par_v, lim.a_max, lim.v_max, T))
+        seg = Segments.concat(parts, T)
+        parent = np.concatenate(
+            [np.repeat(np.arange(n_par), q), *[np.arange(n_par)] * (len(parts) - 1)]
+        )
         _, v_hi, _, a_hi = ext = extrema(seg)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)
         if start == 0.0 and not (
             lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9 and -1e-9 <= v0 <= lim.v_max + 1e-9
         ):
             ok[: n_par * q] = False  # quartics would start outside the limits: only braking
+            ok[n_par * (q + 1) :] = False
         n_feas = int(ok.sum())
         rows = np.flatnonzero(ok)
-        is_brake = np.arange(len(seg)) >= n_par * q  # the brake actions come last
+        index = np.arange(len(seg))
+        is_brake = (index >= n_par * q) & (index < n_par * (q + 1))  # after the quartics
         ok[rows] = check_hope(seg.take(rows), start, world, cfg, is_brake[rows])
+        if crossing:
+            rows = np.flatnonzero(ok)
+            ok[rows] = check_hope_crossings(seg.take(rows), start, world)
         n_hope = int(ok.sum())
         g_end = np.full(len(seg), -np.inf)
+        hc_end = np.zeros((len(seg), len(world.crossings)))
         if checks.prepare:
             rows = np.flatnonzero(ok)
-            ok_p, g_rows = check_prepare(
-                seg.take(rows),
-                start,
-                par_g[parent[rows]],
-                world,
-                cfg,
-                vis,
-                (v_hi[rows], a_hi[rows]),
-            )
+            peaks = (v_hi[rows], a_hi[rows])
+            if crossing:
+                ok_p, g_rows, hc_rows = check_prepare_crossings(
+                    seg.take(rows),
+                    start,
+                    par_g[parent[rows]],
+                    par_hc[parent[rows]],
+                    world,
+                    cfg,
+                    vis,
+                    peaks,
+                )
+                hc_end[rows] = hc_rows
+            else:
+                ok_p, g_rows = check_prepare(
+                    seg.take(rows), start, par_g[parent[rows]], world, cfg, vis, peaks
+                )
             ok[rows] = ok_p
             g_end[rows] = g_rows
         if checks.first_level and start == 0.0:
@@ -609,7 +816,7 @@ def build_tree(
             return TreeResult(None, stats)
         history.append((valid.take(keep), parent[rows[keep]]))
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
-        par_cost, par_g = cum[keep], g_end[rows[keep]]
+        par_cost, par_g, par_hc = cum[keep], g_end[rows[keep]], hc_end[rows[keep]]
     best = int(np.argmin(par_cost))
     segments: list[Segments] = []
     node = best

@@ -167,6 +167,10 @@ class QPBounds:
         tk = self.t[1:]
         for x, uu in zip(world.x.tolist(), world.u.tolist(), strict=True):
             p_hi = np.minimum(p_hi, x + uu * tk - gap - MARGIN - eps)
+        for cw in world.crossings:  # hope: where the reference waits before a zone, it stays
+            for t_a, t_b in zip(*(w.tolist() for w in cw.windows()), strict=True):
+                inside = (tk >= t_a) & (tk <= t_b) & (p <= cw.z_in - MARGIN)
+                p_hi = np.where(inside, np.minimum(p_hi, cw.z_in - MARGIN - eps), p_hi)
         k1 = self.k1
         if self.first_level:
             T0 = self.t[k1]
@@ -178,7 +182,11 @@ class QPBounds:
                 )
                 p_hi = np.where(during, np.minimum(p_hi, low - gap - MARGIN - eps), p_hi)
             pe, ve = ref.p[k1], ref.v[k1]
-            slack = world.h0 - gap - MARGIN - (pe + ve * ve / (2 * brake))
+            rest = pe + ve * ve / (2 * brake)
+            slack = world.h0 - gap - MARGIN - rest
+            for cw in world.crossings:  # where braking then rests before a zone, it stays so
+                if rest <= cw.z_in - gap - MARGIN:
+                    slack = min(slack, cw.z_in - gap - MARGIN - rest)
             for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 s_ = min(T0, uu / -env.a_min)
                 x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
@@ -273,6 +281,13 @@ class QPBounds:
             (np.maximum(x, g), u, np.where(g > x, sigma, 0.0))
             for x, u in zip(x_tr, v_tr, strict=True)
         ]
+        # Crossings: at an instant where the reference's stop rests before a zone, the stop
+        # keeps resting there — as behind a participant standing at `z_in` (clearing instead
+        # is left to the re-verification).
+        for cw in world.crossings:
+            before = stop <= cw.z_in - gap - MARGIN
+            at = np.where(before, cw.z_in, stop + 1e6)
+            lows.append((at, np.zeros_like(ti), np.zeros_like(ti)))
         ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
         for X, U, sig in lows:
             gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))

@@ -1,0 +1,125 @@
+"""Which fallback motion is safe, with crossings on the path (PLANNER.md §8).
+
+From a state the ego has `1 + K` fallbacks (`planner.crossing.Motion`): stop, or clear
+through the `k`-th crossing (in the order of their zones). A fallback is safe when it passes
+the ego-lane checks — behind every lane participant braking from its state at the motion's
+start (`bases`) and resting behind the lane's hidden bound `H` — and is safe for every crossing
+(`planner.crossing.crossing_safe`). The tree's prepare and first-level checks, the smoothed
+plan's re-verification and the plan served when no branch survives all ask this module.
+
+The lane check of the stop fallback is the exact closed form of `planner.reach` (whole trace).
+That of a clearing fallback is taken where it begins to brake: until then its front is at most
+there and every lane participant at least where it is then (both only move forwards), so a
+braking from there that stays clear of them keeps the whole motion clear.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.crossing import CrossingWorld, Motion
+from planner.reach import (
+    MARGIN,
+    fallback_clear_of_hidden,
+    fallback_clear_of_seen,
+    other_lower,
+)
+
+Bases = Sequence[tuple[np.ndarray, np.ndarray]]
+
+
+def motions(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_hold: float,
+    crossings: Sequence[CrossingWorld],
+    ego_length: float,
+    cfg: PlannerConfig,
+) -> list[Motion]:
+    """The stop fallback, then one clearing fallback per crossing (nearest zone first)."""
+    lim = cfg.ego_limits
+    targets = [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
+    return [Motion(p, v, a, t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p) for x in targets]
+
+
+def lane_clear(motion: Motion, bases: Bases, H: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+    """The ego-lane checks of one fallback (see the module doc)."""
+    lim, env = cfg.ego_limits, cfg.env_limits
+    if not np.isfinite(motion.x_clear):
+        m = motion
+        ok = fallback_clear_of_hidden(m.p, m.v, m.a, m.t_hold, H, lim.v_max, lim.a_min, cfg.min_gap)
+        for x, u in bases:
+            ok = ok & fallback_clear_of_seen(
+                m.p, m.v, m.a, m.t_hold, x, u, lim.v_max, lim.a_min, env.a_min, cfg.min_gap
+            )
+        return ok
+    t_b, p_b, v_b = motion.brake_start()
+    zero = np.zeros_like(p_b)
+    ok = fallback_clear_of_hidden(p_b, v_b, zero, 0.0, H, lim.v_max, lim.a_min, cfg.min_gap)
+    for x, u in bases:
+        x_b = other_lower(x, u, t_b, env.a_min)
+        u_b = np.maximum(u + env.a_min * t_b, 0.0)
+        ok = ok & fallback_clear_of_seen(
+            p_b, v_b, zero, 0.0, x_b, u_b, lim.v_max, lim.a_min, env.a_min, cfg.min_gap
+        )
+    return ok
+
+
+def crossings_clear(
+    motion: Motion,
+    arrivals: Sequence[np.ndarray],
+    crossings: Sequence[CrossingWorld],
+    ego_length: float,
+    gap: float,
+    offset: float = 0.0,
+    before: Callable[[float], np.ndarray] | None = None,
+) -> np.ndarray:
+    """Whether `motion` is safe for every crossing: it rests `gap` before the zone, or its rear
+    has left the zone by the earliest arrival there. Arrivals are relative to a time `offset`
+    before the motion starts (the first level's segment); an arrival inside that segment takes
+    the ego's position there from `before(t)`."""
+    ok = np.ones(np.shape(motion.p), dtype=bool)
+    rest = motion.rest()
+    for cw, arr in zip(crossings, arrivals, strict=True):
+        stops = rest <= cw.z_in - gap - MARGIN
+        tau = np.asarray(arr, dtype=float) - offset
+        at = np.where(np.isfinite(tau), np.maximum(tau, 0.0), 1e9)
+        pos = motion.position_at(at)
+        if before is not None and np.ndim(tau) == 0 and tau < 0.0:
+            pos = before(float(arr))
+        ok = ok & (stops | (pos >= cw.z_out + ego_length + MARGIN))
+    return ok
+
+
+def safe_fallbacks(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    t_hold: float,
+    bases: Bases,
+    H: np.ndarray,
+    arrivals: Sequence[np.ndarray],
+    crossings: Sequence[CrossingWorld],
+    ego_length: float,
+    cfg: PlannerConfig,
+    *,
+    stop_lane: np.ndarray | None = None,
+    offset: float = 0.0,
+    before: Callable[[float], np.ndarray] | None = None,
+) -> np.ndarray:
+    """Per state, the index of the first safe fallback (0: stop, k: clear through the k-th
+    crossing), or -1 where none is. `stop_lane`, if given, is the stop's lane check computed
+    already (the first level's, over its segment)."""
+    out = np.full(np.broadcast_shapes(np.shape(p), np.shape(H)), -1, dtype=np.int64)
+    for i, m in enumerate(motions(p, v, a, t_hold, crossings, ego_length, cfg)):
+        open_ = out < 0
+        if not open_.any():
+            break
+        lane = stop_lane if i == 0 and stop_lane is not None else lane_clear(m, bases, H, cfg)
+        ok = lane & crossings_clear(m, arrivals, crossings, ego_length, cfg.min_gap, offset, before)
+        out = np.where(open_ & ok, i, out)
+    return out

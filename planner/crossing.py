@@ -1,0 +1,537 @@
+"""Crossings: conflict zones on the ego's path whose crossing traffic has priority.
+
+A crossing has a conflict zone `[z_in, z_out]` on the ego's path (positions along it). The ego
+occupies the zone while its front is past `z_in` and its rear (front minus `length`) before
+`z_out`. A crossing vehicle is described by `d`, the distance of its front to the zone's near
+edge along the crossing road (it approaches: `d` falls), its speed `v ∈ [0, v_max]` and its
+`length`; it occupies the zone while `-(width + length) ≤ d ≤ 0`. Once past the zone
+(`d < -(width + length)`) it never returns.
+
+**View.** How far up the crossing road the ego sees is a function of its own position
+(`CrossingView`, a table): a crossing vehicle is seen iff `d ≤ seen(p_ego)`; the zone and what
+lies beyond it are in sight.
+
+**Hidden set** (`CrossingTracker`). Up the road beyond what is seen a vehicle may hide at any
+speed up to `v_max`; what the ego knows is the near edge `h` of where one can be:
+`h ← max(h − v_max Δt, seen)` at every observation (`advance_hidden`) — it advances toward the
+zone while unseen, never behind what is seen now. A vehicle that was seen and is not seen now
+(the view shrank) is beyond the view's end and no nearer than it can have come: the edge is
+lowered to it.
+
+**Fallbacks.** From any state the ego has two ways out of a crossing, and the planner needs one
+of them safe for every crossing at once (`motion_*`): *stop* — hold the acceleration one
+cycle, then brake at `a_min` — and *clear through crossing k* — hold one cycle, accelerate at
+`a_max` (to `v_max`) until the rear has left crossing `k`'s zone, then brake. A motion is safe
+for crossing `j` (`crossing_safe`) when it comes to rest with its front `min_gap` before
+`z_in`, or its rear is past `z_out` by the earliest time any crossing vehicle can reach the
+zone (`arrival_time`: a hidden one at `v_max` from `h`, a seen one accelerating at `a_max`
+from its state; one in the zone now, at once). A vehicle may stop anywhere, also in the zone, so
+no later time is safe. Both motions are held to the ego-lane checks as the stop alone was.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from planner.errors import ConfigError
+from planner.errors import checked_number as _num
+from planner.reach import MARGIN, hold_time
+
+EGO_LENGTH = 4.5  # [m] the ego's length when the observation does not give one
+VEHICLE_LENGTH = 4.5  # [m] a crossing vehicle's length when not given
+MAX_CROSSINGS = 8
+D_MAX = 1e4  # [m] the largest distance along a crossing road
+POSITION_SLACK = 1e-3  # [m] as in planner.tracker: the edge keeps this much of the view's end
+
+
+@dataclass(frozen=True)
+class CrossingView:
+    """How far up the crossing road the ego sees [m from the zone's near edge], piecewise
+    linear in the ego's front position through `points` (`[p_ego, seen]`), held beyond its
+    ends."""
+
+    points: tuple[tuple[float, float], ...]
+    _xp: np.ndarray = field(init=False, repr=False, compare=False)
+    _fp: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        pts = self.points
+        if not isinstance(pts, list | tuple) or not 1 <= len(pts) <= 10000:
+            raise ConfigError("visibility.points", "must be a list of 1 to 10000 [p_ego, seen]")
+        clean: list[tuple[float, float]] = []
+        for i, pt in enumerate(pts):
+            if not isinstance(pt, list | tuple) or len(pt) != 2:
+                raise ConfigError(f"visibility.points.{i}", "must be a pair [p_ego, seen]")
+            p = _num(f"visibility.points.{i}.0", pt[0], -1e6, 1e6)
+            s = _num(f"visibility.points.{i}.1", pt[1], 0.0, D_MAX)
+            if clean and p <= clean[-1][0]:
+                raise ConfigError(f"visibility.points.{i}.0", "p_ego must increase strictly")
+            clean.append((p, s))
+        object.__setattr__(self, "points", tuple(clean))
+        object.__setattr__(self, "_xp", np.array([q[0] for q in clean]))
+        object.__setattr__(self, "_fp", np.array([q[1] for q in clean]))
+
+    def seen(self, p: Any) -> Any:
+        out = np.interp(p, self._xp, self._fp)
+        return out if np.ndim(p) else float(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "table", "points": [list(q) for q in self.points]}
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """A crossing's geometry and view, fixed for a session (see the module doc)."""
+
+    id: str
+    z_in: float
+    z_out: float
+    width: float
+    v_max: float
+    view: CrossingView
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not 1 <= len(self.id) <= 128:
+            raise ConfigError("id", "must be a string of 1 to 128 characters")
+        object.__setattr__(self, "z_in", _num("zone.0", self.z_in, -1e6, 1e6))
+        object.__setattr__(self, "z_out", _num("zone.1", self.z_out, -1e6, 1e6))
+        if not self.z_out > self.z_in:
+            raise ConfigError("zone", f"must be [z_in, z_out] with z_out > z_in, got {self.zone}")
+        object.__setattr__(self, "width", _num("width", self.width, 0.0, 1000.0))
+        object.__setattr__(self, "v_max", _num("v_max", self.v_max, 0.01, 100.0))
+
+    @property
+    def zone(self) -> list[float]:
+        return [self.z_in, self.z_out]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "zone": self.zone,
+            "width": self.width,
+            "v_max": self.v_max,
+            "visibility": self.view.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Crossing:
+        """From the wire's form (`docs/CONTRACTS.md`): `id, zone, width, v_max, visibility`."""
+        vis = data.get("visibility")
+        if not isinstance(vis, dict) or vis.get("kind") != "table":
+            raise ConfigError("visibility", "must be a table: {'kind': 'table', 'points': [...]}")
+        zone = data.get("zone")
+        if not isinstance(zone, list | tuple) or len(zone) != 2:
+            raise ConfigError("zone", "must be [z_in, z_out]")
+        return cls(
+            data.get("id"),  # type: ignore[arg-type]
+            zone[0],
+            zone[1],
+            data.get("width", 0.0),
+            data.get("v_max"),  # type: ignore[arg-type]
+            CrossingView(vis.get("points")),  # type: ignore[arg-type]
+        )
+
+
+def crossings_from_dicts(items: Any) -> tuple[Crossing, ...]:
+    """A session's crossings; a bad field is named `crossings.{i}.{field}`."""
+    if items is None:
+        return ()
+    if not isinstance(items, list | tuple) or len(items) > MAX_CROSSINGS:
+        raise ConfigError("crossings", f"must be a list of at most {MAX_CROSSINGS} crossings")
+    out = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ConfigError(f"crossings.{i}", "must be an object")
+        try:
+            out.append(Crossing.from_dict(item))
+        except ConfigError as exc:
+            raise ConfigError(f"crossings.{i}.{exc.field}", exc.reason) from None
+    ids = [c.id for c in out]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("crossings", "ids must be unique")
+    return tuple(out)
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingVehicle:
+    """A seen crossing vehicle: front distance `d` to the zone's near edge [m], speed `v`,
+    `length` [m]."""
+
+    id: str
+    d: float
+    v: float
+    length: float = VEHICLE_LENGTH
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not 1 <= len(self.id) <= 128:
+            raise ConfigError("id", "must be a string of 1 to 128 characters")
+        object.__setattr__(self, "d", _num("d", self.d, -D_MAX, D_MAX))
+        object.__setattr__(self, "v", _num("v", self.v, 0.0, 100.0))
+        object.__setattr__(self, "length", _num("length", self.length, 0.0, 100.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "d": self.d, "v": self.v, "length": self.length}
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingObs:
+    """What one observation shows of a crossing: the vehicles seen on it and, optionally, how
+    far up its road the view reaches now (`seen`; else the crossing's view model says)."""
+
+    id: str
+    vehicles: tuple[CrossingVehicle, ...] = ()
+    seen: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not 1 <= len(self.id) <= 128:
+            raise ConfigError("id", "must be a string of 1 to 128 characters")
+        object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        if self.seen is not None:
+            object.__setattr__(self, "seen", _num("seen", self.seen, 0.0, D_MAX))
+        ids = [v.id for v in self.vehicles]
+        if len(set(ids)) != len(ids):
+            raise ConfigError("vehicles", "ids must be unique")
+
+
+def crossing_obs_from_dicts(items: Any) -> tuple[CrossingObs, ...]:
+    """An observation's `crossings` (`[{id, seen?, vehicles: [{id, d, v, length?}]}]`); a bad
+    field is named `crossings.{i}.{field}`."""
+    if items is None:
+        return ()
+    if not isinstance(items, list | tuple) or len(items) > MAX_CROSSINGS:
+        raise ConfigError("crossings", f"must be a list of at most {MAX_CROSSINGS}")
+    out = []
+    for i, item in enumerate(items):
+        where = f"crossings.{i}"
+        if not isinstance(item, dict):
+            raise ConfigError(where, "must be an object")
+        vehicles = []
+        for k, vd in enumerate(item.get("vehicles", [])):
+            try:
+                vehicles.append(
+                    CrossingVehicle(
+                        vd.get("id"), vd.get("d"), vd.get("v"), vd.get("length", VEHICLE_LENGTH)
+                    )
+                )
+            except (ConfigError, AttributeError) as exc:
+                reason = exc.reason if isinstance(exc, ConfigError) else "must be an object"
+                name = exc.field if isinstance(exc, ConfigError) else ""
+                raise ConfigError(f"{where}.vehicles.{k}.{name}".rstrip("."), reason) from None
+        try:
+            out.append(CrossingObs(item.get("id", ""), tuple(vehicles), item.get("seen")))
+        except ConfigError as exc:
+            raise ConfigError(f"{where}.{exc.field}", exc.reason) from None
+    return tuple(out)
+
+
+# The hidden set ------------------------------------------------------------------------------
+
+
+def advance_hidden(h: Any, dt: Any, seen: Any, v_max: float) -> Any:
+    """The hidden set's near edge after `dt` unseen, then a view reaching `seen`: it advances
+    toward the zone at `v_max`, and what is seen now is empty (up to `POSITION_SLACK`). The
+    tracker and the tree's hoped-for world both use this, so that a branch's prediction of the
+    edge is what the next cycle's tracker will hold."""
+    return np.maximum(h - v_max * dt, seen - POSITION_SLACK)
+
+
+def nearest_reach(d: float, v: float, tau: float, a_max: float, v_cap: float) -> float:
+    """The least `d` a crossing vehicle seen at `(d, v)` can have after `tau`: accelerating at
+    `a_max` up to `v_cap` toward the zone."""
+    v = min(v, v_cap)
+    s = min(tau, max(v_cap - v, 0.0) / a_max)
+    return d - (v * s + 0.5 * a_max * s * s + v_cap * (tau - s))
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingBelief:
+    """What the tracker holds of one crossing: the hidden set's near edge `hidden` [m], the
+    speed limit it assumes (`v_max`, widened to every faster speed seen), the seen vehicles
+    that have not left the zone, and what did not fit (`warnings`: `(code, message)`, the
+    codes of `planner.tracker`'s warnings)."""
+
+    id: str
+    hidden: float
+    v_max: float
+    vehicles: tuple[CrossingVehicle, ...] = ()
+    warnings: tuple[tuple[str, str], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "hidden": self.hidden,
+            "v_max": self.v_max,
+            "vehicles": [v.to_dict() for v in self.vehicles],
+        }
+
+
+class CrossingTracker:
+    """The hidden set of one crossing between observations (see the module doc).
+
+    **Guarantee.** If every crossing vehicle moves toward the zone at a speed of at most the
+    tracker's `v_max` (the crossing's, widened to every faster speed seen) and accelerates at
+    most `a_max`, keeps its id, and perception is perfect up to `seen`, then after every update
+    every vehicle on the crossing road that is not seen now and has not passed the zone has its
+    front at `d ≥ hidden`. (`tests/planner/test_crossing.py` checks it over random worlds.)
+    """
+
+    def __init__(self, crossing: Crossing, a_max: float) -> None:
+        self.crossing = crossing
+        self.a_max = a_max
+        self.v_cap = crossing.v_max
+        self.hidden = math.inf
+        self.t: float | None = None
+        self.last: dict[str, tuple[float, float]] = {}  # id -> (d, v) at self.t
+
+    def update(self, t: float, p_ego: float, obs: CrossingObs | None) -> CrossingBelief:
+        c = self.crossing
+        seen = float(c.view.seen(p_ego)) if obs is None or obs.seen is None else obs.seen
+        vehicles = () if obs is None else obs.vehicles
+        notes: list[tuple[str, str]] = []
+        for veh in vehicles:
+            if veh.v > self.v_cap:
+                notes.append(
+                    (
+                        "speed_above_limit",
+                        f"crossing {c.id}: vehicle {veh.id} at {veh.v} m/s exceeds v_max = "
+                        f"{self.v_cap} m/s; assumed possible from now on",
+                    )
+                )
+                self.v_cap = veh.v
+        if self.t is None:
+            hidden = seen - POSITION_SLACK
+        else:
+            dt = t - self.t
+            hidden = float(advance_hidden(self.hidden, dt, seen, self.v_cap))
+            now = {v.id for v in vehicles}
+            for vid, (d, v) in self.last.items():
+                if vid in now:
+                    continue
+                # Not seen and not (known to be) past the zone: beyond the view's end, no
+                # nearer than it can have come.
+                near = nearest_reach(d, v, dt, self.a_max, self.v_cap)
+                hidden = min(hidden, max(near, seen - POSITION_SLACK))
+            for veh in vehicles:
+                before = self.last.get(veh.id)
+                if before is None:
+                    if veh.d < self.hidden - self.v_cap * dt - POSITION_SLACK:
+                        notes.append(
+                            (
+                                "unexpected_participant",
+                                f"crossing {c.id}: vehicle {veh.id} appeared at d = {veh.d} m, "
+                                "where nothing could hide",
+                            )
+                        )
+                    continue
+                d0, v0 = before
+                near = nearest_reach(d0, v0, dt, self.a_max, self.v_cap)
+                if veh.d < near - POSITION_SLACK or veh.d > d0 + POSITION_SLACK:
+                    notes.append(
+                        (
+                            "implausible_motion",
+                            f"crossing {c.id}: vehicle {veh.id} seen at d = {veh.d} m, outside "
+                            f"what it could reach from d = {d0} m",
+                        )
+                    )
+        self.hidden, self.t = hidden, t
+        inside = tuple(v for v in vehicles if v.d >= -(c.width + v.length))
+        self.last = {v.id: (v.d, v.v) for v in inside}
+        return CrossingBelief(c.id, hidden, self.v_cap, inside, tuple(notes))
+
+
+# The tree's view of a crossing -----------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingWorld:
+    """One crossing as the tree plans against it, at the tree's root time: its geometry and
+    view, the hidden set's edge `h0` now, the seen vehicles (`d, v, length`), the limits the
+    crossing's traffic is assumed to keep (`v_max`, `a_max`)."""
+
+    z_in: float
+    z_out: float
+    width: float
+    v_max: float
+    a_max: float
+    view: CrossingView
+    h0: float
+    d: np.ndarray
+    v: np.ndarray
+    length: np.ndarray
+
+    @classmethod
+    def of(cls, crossing: Crossing, belief: CrossingBelief, a_max: float) -> CrossingWorld:
+        return cls(
+            crossing.z_in,
+            crossing.z_out,
+            crossing.width,
+            belief.v_max,
+            a_max,
+            crossing.view,
+            belief.hidden,
+            np.array([v.d for v in belief.vehicles], dtype=float),
+            np.array([v.v for v in belief.vehicles], dtype=float),
+            np.array([v.length for v in belief.vehicles], dtype=float),
+        )
+
+    def windows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each seen vehicle's zone occupancy `[t_a, t_b]` at constant speed (relative to the
+        root; empty, `t_a > t_b`, if it never occupies the zone)."""
+        far = -(self.width + self.length)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_a = np.where(self.v > 0, self.d / self.v, np.where(self.d <= 0, -np.inf, np.inf))
+            t_b = np.where(
+                self.v > 0, (self.d - far) / self.v, np.where(self.d >= far, np.inf, -np.inf)
+            )
+        return t_a, t_b
+
+    def arrival(self, tau: Any, h: Any) -> Any:
+        """The earliest time after relative time `tau` (array) that any crossing vehicle of the
+        hoped-for world can reach the zone: the hidden edge `h` (same shape) at `v_max`, the
+        seen ones from their constant-speed prediction at `tau`, accelerating."""
+        out = np.maximum(h, 0.0) / self.v_max
+        for d, v, ln in zip(self.d.tolist(), self.v.tolist(), self.length.tolist(), strict=True):
+            out = np.minimum(
+                out, arrival_time(d - v * tau, v, self.v_max, self.a_max, self.width + ln)
+            )
+        return out
+
+
+def arrival_time(d: Any, v: float, v_max: float, a_max: float, extent: float) -> Any:
+    """The earliest time a crossing vehicle at `(d, v)` can have its front at the zone,
+    accelerating at `a_max` up to `max(v_max, v)`: 0 if it is in the zone already, never
+    (inf) once past it (`d < -extent`)."""
+    d = np.asarray(d, dtype=float)
+    cap = max(v_max, v)
+    t1 = (cap - v) / a_max
+    d1 = v * t1 + 0.5 * a_max * t1 * t1
+    dp = np.maximum(d, 0.0)
+    accel = (np.sqrt(v * v + 2.0 * a_max * dp) - v) / a_max
+    out = np.where(dp <= d1, accel, t1 + (dp - d1) / cap)
+    return np.where(d < -extent, np.inf, out)
+
+
+def hope_conflict(
+    position_at: Any, start: float, T: float, cw: CrossingWorld, ego_length: float
+) -> np.ndarray:
+    """Rows whose motion over relative times `[start, start + T]` (`position_at(local)`, rows ×
+    times; positions never decrease) occupies the zone while a seen vehicle at constant speed
+    does: exactly, as the positions over an interval fill `[p(first), p(last)]`."""
+    bad: np.ndarray | None = None
+    t_a, t_b = cw.windows()
+    for a, b in zip(t_a.tolist(), t_b.tolist(), strict=True):
+        lo, hi = max(a - start, 0.0), min(b - start, T)
+        if lo > hi:
+            continue
+        p = position_at(np.array([lo, hi]))
+        here = (p[:, 1] > cw.z_in - MARGIN) & (p[:, 0] < cw.z_out + ego_length + MARGIN)
+        bad = here if bad is None else bad | here
+    return bad if bad is not None else np.zeros(0, dtype=bool)
+
+
+# The fallback motions ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Motion:
+    """A fallback from `(p, v, a)` (arrays): hold `a` for `t_hold` (speed kept in
+    `[0, v_max]`), accelerate at `a_max` up to `v_max` until the first multiple of `step`
+    (after the hold) at which the front has reached `x_clear`, then brake at `a_min` to rest.
+    `x_clear = -inf` is the stop fallback (it brakes right after the hold).
+
+    Braking begins on the cycle grid so that the plan of the next cycle, one `step` later,
+    continues the same motion: one cycle of accelerating (the tree's accelerate action) and
+    the same fallback from there, or the brake action once it is due."""
+
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    t_hold: float
+    x_clear: float
+    v_max: float
+    a_min: float
+    a_max: float
+    step: float
+
+    def _hold_end(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(t_a, p_a, v_h)`: how long `a` acts in the hold, where it ends, the speed held."""
+        t_a = hold_time(self.v, self.a, self.t_hold, self.v_max)
+        v_h = np.clip(self.v + self.a * t_a, 0.0, self.v_max)
+        return t_a, self.p + t_a * (self.v + 0.5 * self.a * t_a), v_h
+
+    def _accel(self, v_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and speed after `s` of accelerating at `a_max` up to `v_max` from `v_h`."""
+        s1 = np.minimum(s, (self.v_max - v_h) / self.a_max)
+        return v_h * s1 + 0.5 * self.a_max * s1 * s1 + self.v_max * (s - s1), np.minimum(
+            v_h + self.a_max * s, self.v_max
+        )
+
+    def brake_start(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(τ_b, p_b, v_b)`: when (after the start), where and how fast braking begins."""
+        t_a, p_a, v_h = self._hold_end()
+        p_h = p_a + v_h * (self.t_hold - t_a)
+        if not math.isfinite(self.x_clear):
+            return np.full_like(p_h, self.t_hold), p_h, v_h
+        need = np.maximum(self.x_clear - p_h, 0.0)
+        vm, am = self.v_max, self.a_max
+        t1 = (vm - v_h) / am
+        d1 = v_h * t1 + 0.5 * am * t1 * t1
+        s = np.where(
+            need <= d1, (np.sqrt(v_h * v_h + 2.0 * am * need) - v_h) / am, t1 + (need - d1) / vm
+        )
+        s = np.ceil(s / self.step - 1e-9) * self.step
+        dist, v_b = self._accel(v_h, s)
+        return self.t_hold + s, p_h + dist, v_b
+
+    def rest(self) -> np.ndarray:
+        _, p_b, v_b = self.brake_start()
+        return p_b + v_b * v_b / (-2.0 * self.a_min)
+
+    def state_at(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`(p, v, a)` at time `tau` after the start (broadcast against the state arrays)."""
+        t_a, p_a, v_h = self._hold_end()
+        tau = np.asarray(tau, dtype=float)
+        s0 = np.minimum(tau, t_a)
+        in_a = tau < t_a
+        p_hold = np.where(
+            tau <= t_a,
+            self.p + s0 * (self.v + 0.5 * self.a * s0),
+            p_a + v_h * (np.minimum(tau, self.t_hold) - t_a),
+        )
+        v_hold = np.where(in_a, self.v + self.a * s0, v_h)
+        a_hold = np.where(in_a, self.a, 0.0)
+        t_b, p_b, v_b = self.brake_start()
+        p_h = p_a + v_h * (self.t_hold - t_a)
+        s = np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold)
+        dist, v_acc = self._accel(v_h, s)
+        a_acc = np.where(v_acc < self.v_max, self.a_max, 0.0)
+        sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
+        p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
+        v_brk = np.maximum(v_b + self.a_min * sb, 0.0)
+        a_brk = np.where(v_brk > 0.0, self.a_min, 0.0)
+        hold, acc = tau < self.t_hold, tau < t_b
+        pick = lambda x, y, z: np.where(hold, x, np.where(acc, y, z))  # noqa: E731
+        return (
+            pick(p_hold, p_h + dist, p_brk),
+            pick(v_hold, v_acc, v_brk),
+            pick(a_hold, a_acc, a_brk),
+        )
+
+    def position_at(self, tau: np.ndarray) -> np.ndarray:
+        return self.state_at(tau)[0]
+
+
+def crossing_safe(
+    motion: Motion, arrival: np.ndarray, cw: CrossingWorld, ego_length: float, gap: float
+) -> np.ndarray:
+    """Whether `motion` is safe for the crossing: it rests `gap` before `z_in`, or its rear has
+    left the zone by the earliest `arrival` of crossing traffic (relative to its start)."""
+    stops = motion.rest() <= cw.z_in - gap - MARGIN
+    clears = motion.position_at(np.where(np.isfinite(arrival), arrival, 1e9)) >= (
+        cw.z_out + ego_length + MARGIN
+    )
+    return stops | clears
