@@ -290,7 +290,10 @@ class CrossingTracker:
     def update(self, t: float, p_ego: float, obs: CrossingObs | None) -> CrossingBelief:
         c = self.crossing
         seen = float(c.view.seen(p_ego)) if obs is None or obs.seen is None else obs.seen
-        vehicles = () if obs is None else obs.vehicles
+        # A vehicle past the zone has left for good: nothing to track or check of it.
+        vehicles = tuple(
+            v for v in (() if obs is None else obs.vehicles) if v.d >= -(c.width + v.length)
+        )
         notes: list[tuple[str, str]] = []
         for veh in vehicles:
             if veh.v > self.v_cap:
@@ -338,9 +341,8 @@ class CrossingTracker:
                         )
                     )
         self.hidden, self.t = hidden, t
-        inside = tuple(v for v in vehicles if v.d >= -(c.width + v.length))
-        self.last = {v.id: (v.d, v.v) for v in inside}
-        return CrossingBelief(c.id, hidden, self.v_cap, inside, tuple(notes))
+        self.last = {v.id: (v.d, v.v) for v in vehicles}
+        return CrossingBelief(c.id, hidden, self.v_cap, vehicles, tuple(notes))
 
 
 # The tree's view of a crossing -----------------------------------------------------------------

@@ -32,6 +32,7 @@ from planner.config import (
     MAX_LEVELS,
     MAX_SAMPLES,
 )
+from planner.crossing import D_MAX, MAX_CROSSINGS, VEHICLE_LENGTH
 from planner.visibility import P_MODEL, R_MAX
 
 STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
@@ -220,6 +221,58 @@ class VehicleIn(Strict):
     length: Length | None = Field(None, description="[m]; unknown: its rear only")
 
 
+CrossingDistance = Annotated[float, Field(ge=-D_MAX, le=D_MAX)]
+SeenPoint = Annotated[
+    list[Annotated[float, Field(ge=-P_MODEL, le=P_MODEL)]], Field(min_length=2, max_length=2)
+]
+
+
+class CrossingViewIn(Strict):
+    """How far up the crossing road the ego sees [m from the zone's near edge], piecewise
+    linear in the ego's front position through `[p_ego, seen]` points (p_ego increasing
+    strictly, `seen` in [0, 10000]), held beyond its ends."""
+
+    kind: Literal["table"]
+    points: Annotated[list[SeenPoint], Field(min_length=1, max_length=MAX_TABLE_POINTS)]
+
+
+class CrossingIn(Strict):
+    """A crossing of the ego's path whose traffic has priority (docs/PLANNER.md §8): its
+    conflict zone on the ego's path, its extent along the crossing road, the crossing
+    traffic's speed limit and the ego's view up the crossing road."""
+
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    zone: Annotated[list[ModelPosition], Field(min_length=2, max_length=2)] = Field(
+        description="[z_in, z_out] on the ego's path [m], z_out > z_in"
+    )
+    width: Annotated[float, Field(ge=0.0, le=1000.0)] = Field(
+        description="the zone's extent along the crossing road [m]"
+    )
+    v_max: Annotated[float, Field(ge=0.01, le=SPEED_MAX)] = Field(
+        description="the crossing traffic's speed limit [m/s]"
+    )
+    visibility: CrossingViewIn
+
+
+class CrossingVehicleIn(Strict):
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    d: CrossingDistance = Field(description="its front's distance to the zone's near edge [m]")
+    v: Speed = Field(description="its speed toward the zone [m/s]")
+    length: Length = Field(VEHICLE_LENGTH, description="[m]")
+
+
+class CrossingObsIn(Strict):
+    """What an observation shows of one crossing of the session."""
+
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    seen: Annotated[float, Field(ge=0.0, le=D_MAX)] | None = Field(
+        None,
+        description="how far up the crossing road the view reaches now [m]; else the "
+        "crossing's visibility table",
+    )
+    vehicles: Annotated[list[CrossingVehicleIn], Field(max_length=MAX_VEHICLES)] = []
+
+
 class ObservationIn(Strict):
     """OBS: what the ego knows at time `t` [s]. Vehicles behind the ego or in another lane
     are accepted and ignored (the PLAN lists them)."""
@@ -229,6 +282,9 @@ class ObservationIn(Strict):
     vehicles: Annotated[list[VehicleIn], Field(max_length=MAX_VEHICLES)] = []
     fov_end: Position | None = Field(
         None, description="end of the view [m]; required without a visibility model, else from it"
+    )
+    crossings: Annotated[list[CrossingObsIn], Field(max_length=MAX_CROSSINGS)] = Field(
+        [], description="what is seen of each crossing of the session (by its id)"
     )
 
 
@@ -254,6 +310,9 @@ class PlanRequest(Strict):
         description="lowest position a hidden participant may occupy [m], not behind the "
         "ego front; null: the hidden set starts at fov_end",
     )
+    crossings: Annotated[list[CrossingIn], Field(max_length=MAX_CROSSINGS)] = Field(
+        [], description="crossings of the ego's path with priority traffic (ids unique)"
+    )
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(None, description=DEADLINE_DOC)
 
@@ -264,6 +323,9 @@ class SessionCreate(Strict):
     planner: PlannerName = "contingency"
     config: ConfigIn = Field(default_factory=ConfigIn)
     visibility: VisibilityIn = Field(default_factory=_observed)
+    crossings: Annotated[list[CrossingIn], Field(max_length=MAX_CROSSINGS)] = Field(
+        [], description="crossings of the ego's path with priority traffic (ids unique)"
+    )
     smoothing: bool = True
     deadline_ms: DeadlineMs = Field(
         None, description=DEADLINE_DOC + " — for every plan of the session"
@@ -302,12 +364,32 @@ class TrackedOut(BaseModel):
     t_seen: float = Field(description="when it was last seen [s]")
 
 
+class CrossingVehicleOut(BaseModel):
+    id: str
+    d: float
+    v: float
+    length: float
+
+
+class CrossingHiddenOut(BaseModel):
+    id: str
+    hidden: float = Field(
+        description="hidden crossing traffic's fronts are this far from the "
+        "zone's near edge or farther [m]"
+    )
+    v_max: float = Field(description="the speed limit assumed of it [m/s]")
+    vehicles: list[CrossingVehicleOut] = Field(description="seen, not past the zone")
+
+
 class HiddenOut(BaseModel):
     lower: float | None = Field(
         description="lowest position any participant the ego does not "
         "see may occupy [m]; null when nothing can hide"
     )
     tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
+    crossings: list[CrossingHiddenOut] = Field(
+        [], description="per crossing: where hidden traffic may be, and the seen vehicles"
+    )
 
 
 class WarningOut(BaseModel):
@@ -371,6 +453,9 @@ class HiddenSetOut(BaseModel):
         description="the untracked set: [lo, hi]; hi null for infinity"
     )
     tracked: list[TrackedOut] = Field(description="participants seen before and hidden now")
+    crossings: list[CrossingHiddenOut] = Field(
+        [], description="per crossing: where hidden traffic may be, and the seen vehicles"
+    )
     t: float | None
 
 

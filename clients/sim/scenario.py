@@ -12,12 +12,16 @@ from pydantic import Field, ValidationError
 
 from clients.sim.errors import ScenarioError
 from planner import ENV_DEFAULT, ConfigError, Limits, PlannerConfig, visibility_from_dict
+from planner.crossing import MAX_CROSSINGS, VEHICLE_LENGTH, crossings_from_dicts
 from service.errors import from_validation
 from service.schemas import (
     ACCEL_MAX,
     MAX_VEHICLES,
     ConfigIn,
+    CrossingDistance,
+    CrossingIn,
     EnvLimitsIn,
+    Length,
     Position,
     Speed,
     Strict,
@@ -41,6 +45,48 @@ class VehicleSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class CrossingVehicleSpec:
+    """A crossing vehicle of the world: its front `d` [m] from the zone's near edge, speed,
+    length, and acceleration commands (as `VehicleSpec`'s)."""
+
+    id: str
+    d: float
+    v: float
+    length: float = 4.5
+    accel: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+    accel_at = VehicleSpec.accel_at
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingSpec:
+    """A crossing of the world: what the planner is told of it (`wire`, the session's
+    `crossings` entry: id, zone, width, v_max, visibility) and its vehicles."""
+
+    wire: dict[str, Any]
+    vehicles: tuple[CrossingVehicleSpec, ...] = ()
+
+    @property
+    def id(self) -> str:
+        return str(self.wire["id"])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **self.wire,
+            "vehicles": [
+                {
+                    "id": v.id,
+                    "d": v.d,
+                    "v": v.v,
+                    "length": v.length,
+                    "accel": [list(a) for a in v.accel],
+                }
+                for v in self.vehicles
+            ],
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class Scenario:
     """A closed loop to run. `environment` are the world's own limits (the simulator keeps its
     vehicles within them); `planner` configures the planner, whose `env_limits` are what it
@@ -54,6 +100,7 @@ class Scenario:
     vehicles: tuple[VehicleSpec, ...] = ()
     planner: dict[str, Any] = field(default_factory=dict)
     environment: Limits = ENV_DEFAULT
+    crossings: tuple[CrossingSpec, ...] = ()
 
     def planner_config(self) -> dict[str, Any]:
         """The planner's configuration: the `planner` section, its `env_limits` defaulting to
@@ -74,6 +121,7 @@ class Scenario:
                 for v in self.vehicles
             ],
             "planner": dict(self.planner),
+            **({"crossings": [c.to_dict() for c in self.crossings]} if self.crossings else {}),
         }
 
 
@@ -110,6 +158,7 @@ class ScenarioEgoIn(Strict):
     a: Annotated[float, Field(ge=-ACCEL_MAX, le=ACCEL_MAX)] = Field(
         0.0, description="acceleration [m/s²]"
     )
+    length: Length | None = Field(None, description="[m]; with crossings 4.5 if not given")
 
 
 Command = Annotated[
@@ -128,6 +177,25 @@ class ScenarioVehicleIn(Strict):
     )
 
 
+class ScenarioCrossingVehicleIn(Strict):
+    id: Annotated[str, Field(min_length=1, max_length=128)]
+    d: CrossingDistance = Field(description="front distance to the zone's near edge [m]")
+    v: Speed = Field(description="speed toward the zone [m/s], at most the crossing's v_max")
+    length: Length = Field(VEHICLE_LENGTH, description="[m]")
+    accel: Annotated[list[Command], Field(min_length=1, max_length=1000)] = Field(
+        default_factory=lambda: [[0.0, 0.0]],
+        description="piecewise-constant acceleration commands, clipped to the environment",
+    )
+
+
+class ScenarioCrossingIn(CrossingIn):
+    """A crossing as the session is told of it, and the world's vehicles on it."""
+
+    vehicles: Annotated[list[ScenarioCrossingVehicleIn], Field(max_length=MAX_VEHICLES)] = Field(
+        default_factory=list
+    )
+
+
 class ScenarioIn(Strict):
     """A scenario file (docs/CONTRACTS.md): the wire's own models for its visibility, its
     environment and its planner section, so that both are checked alike."""
@@ -142,6 +210,9 @@ class ScenarioIn(Strict):
         default_factory=list
     )
     planner: ConfigIn = Field(default_factory=ConfigIn)
+    crossings: Annotated[list[ScenarioCrossingIn], Field(max_length=MAX_CROSSINGS)] = Field(
+        default_factory=list
+    )
 
 
 def _refused(exc: ValidationError) -> ScenarioError:
@@ -178,15 +249,7 @@ def scenario_from_dict(data: Any) -> Scenario:
         raise ScenarioError(f"dt: must divide the planning cycle t_p = {cfg.t_p} s, got {doc.dt}")
     vehicles = []
     for i, vd in enumerate(doc.vehicles):
-        cmds = tuple((float(t), float(a)) for t, a in vd.accel)
-        for k, (t_start, a) in enumerate(cmds):
-            if not (0.0 <= t_start <= 3600.0 and -100.0 <= a <= 100.0):
-                raise ScenarioError(
-                    f"vehicles.{i}.accel.{k}: must be [t_start in [0, 3600] s, "
-                    "a in [-100, 100] m/s²]"
-                )
-        if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
-            raise ScenarioError(f"vehicles.{i}.accel: start times must not decrease")
+        cmds = _commands(f"vehicles.{i}", vd.accel)
         if vd.v > environment.v_max:
             raise ScenarioError(
                 f"vehicles.{i}.v: {vd.v} m/s exceeds the world's "
@@ -197,6 +260,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise ScenarioError("vehicles: ids must be unique")
+    crossings = _crossings(doc, environment)
     return Scenario(
         doc.name,
         doc.duration,
@@ -206,7 +270,50 @@ def scenario_from_dict(data: Any) -> Scenario:
         tuple(vehicles),
         planner_doc,
         environment,
+        crossings,
     )
+
+
+def _commands(where: str, accel: list[list[float]]) -> tuple[tuple[float, float], ...]:
+    cmds = tuple((float(t), float(a)) for t, a in accel)
+    for k, (t_start, a) in enumerate(cmds):
+        if not (0.0 <= t_start <= 3600.0 and -100.0 <= a <= 100.0):
+            raise ScenarioError(
+                f"{where}.accel.{k}: must be [t_start in [0, 3600] s, a in [-100, 100] m/s²]"
+            )
+    if any(b[0] < a[0] for a, b in itertools.pairwise(cmds)):
+        raise ScenarioError(f"{where}.accel: start times must not decrease")
+    return cmds
+
+
+def _crossings(doc: ScenarioIn, environment: Limits) -> tuple[CrossingSpec, ...]:
+    """The scenario's crossings, checked as the session will check them (and their vehicles
+    within the crossing's limit)."""
+    out = []
+    for i, cd in enumerate(doc.crossings):
+        wire = cd.model_dump(exclude={"vehicles"})
+        try:
+            crossings_from_dicts([wire])
+        except ConfigError as exc:
+            raise ScenarioError(
+                f"crossings.{i}.{exc.field.split('.', 2)[-1]}: {exc.reason}"
+            ) from None
+        vehicles = []
+        for k, vd in enumerate(cd.vehicles):
+            where = f"crossings.{i}.vehicles.{k}"
+            if vd.v > cd.v_max:
+                raise ScenarioError(
+                    f"{where}.v: {vd.v} m/s exceeds the crossing's v_max = {cd.v_max} m/s"
+                )
+            vehicles.append(
+                CrossingVehicleSpec(vd.id, vd.d, vd.v, vd.length, _commands(where, vd.accel))
+            )
+        if len({v.id for v in vehicles}) != len(vehicles):
+            raise ScenarioError(f"crossings.{i}.vehicles: ids must be unique")
+        out.append(CrossingSpec(wire, tuple(vehicles)))
+    if len({c.id for c in out}) != len(out):
+        raise ScenarioError("crossings: ids must be unique")
+    return tuple(out)
 
 
 CREST = {"kind": "crest", "r_max": 50.0, "r_crest": 15.0, "p_crest": 50.0}
@@ -234,6 +341,49 @@ BUILTINS: dict[str, dict[str, Any]] = {
         "planner": PAPER_PLANNER,
     },
 }
+
+
+# Occluded intersections (docs/PLANNER.md §8): a crossing road from the left and one from the
+# right share the junction 100 m ahead; buildings hide both until the ego is close.
+CORNER_VIEW = {"kind": "table", "points": [[0.0, 5.0], [90.0, 12.0], [97.0, 60.0], [100.0, 150.0]]}
+TOWN_PLANNER = {"v_des": 12.0}
+
+
+def _junction(name: str, left_vehicles: list[dict[str, Any]]) -> dict[str, Any]:
+    return {
+        "name": name,
+        "duration": 16.0,
+        "dt": 0.02,
+        "ego": {"p": 0.0, "v": 12.0, "a": 0.0, "length": 4.5},
+        "visibility": {"kind": "range", "r": 150.0},
+        "vehicles": [],
+        "planner": TOWN_PLANNER,
+        "crossings": [
+            {
+                "id": "left",
+                "zone": [100.0, 103.5],
+                "width": 7.0,
+                "v_max": 14.0,
+                "visibility": CORNER_VIEW,
+                "vehicles": left_vehicles,
+            },
+            {
+                "id": "right",
+                "zone": [103.5, 107.0],
+                "width": 7.0,
+                "v_max": 14.0,
+                "visibility": CORNER_VIEW,
+                "vehicles": [],
+            },
+        ],
+    }
+
+
+BUILTINS["intersection-free"] = _junction("intersection-free", [])
+BUILTINS["intersection-hidden"] = _junction(
+    "intersection-hidden",
+    [{"id": "c1", "d": 110.0, "v": 13.0, "length": 4.5, "accel": [[0.0, 0.0]]}],
+)
 
 
 def load_scenario(name_or_path: str) -> Scenario:

@@ -20,9 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from clients.sim.scenario import Scenario, VehicleSpec, assumption_notes, limits_dict
+from clients.sim.scenario import (
+    CrossingSpec,
+    Scenario,
+    VehicleSpec,
+    assumption_notes,
+    limits_dict,
+)
 from clients.sim.transport import InprocTransport, Transport
 from planner import Limits, PlannerConfig, visibility_from_dict
+from planner.crossing import EGO_LENGTH, CrossingView
 
 
 def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, float]:
@@ -56,6 +63,53 @@ class Traffic:
     def seen(self, fov_end: float) -> list[dict[str, Any]]:
         """The vehicles a view ending at `fov_end` shows (`x ≤ fov_end`), as in an OBS."""
         return [{"id": vid, "p": x, "v": u} for vid, (x, u) in self.state.items() if x <= fov_end]
+
+
+class CrossingTraffic:
+    """One crossing of the world: its vehicles approach the zone (`d` falls) following their
+    commands within the world's accelerations and the crossing's `v_max`, exactly (`advance`
+    on the distance travelled); one is seen iff `d ≤ seen(p_ego)` (the crossing's table)."""
+
+    def __init__(self, spec: CrossingSpec, env: Limits) -> None:
+        self.spec = spec
+        self.env = env
+        self.id = spec.id
+        self.z_in, self.z_out = (float(z) for z in spec.wire["zone"])
+        self.width = float(spec.wire["width"])
+        self.v_max = float(spec.wire["v_max"])
+        self.view = CrossingView(tuple(tuple(p) for p in spec.wire["visibility"]["points"]))
+        self.state = {v.id: (v.d, v.v) for v in spec.vehicles}
+        self.lengths = {v.id: v.length for v in spec.vehicles}
+        self.specs = {v.id: v for v in spec.vehicles}
+
+    def step(self, t: float, dt: float) -> None:
+        env = self.env
+        for vid, (d, u) in self.state.items():
+            a = min(max(self.specs[vid].accel_at(t), env.a_min), env.a_max)
+            run, u_new = advance(0.0, u, a, dt, self.v_max)
+            self.state[vid] = (d - run, u_new)
+
+    def seen_now(self, p_ego: float) -> float:
+        return float(self.view.seen(p_ego))
+
+    def observed(self, p_ego: float) -> dict[str, Any]:
+        """The crossing as an OBS reports it."""
+        seen = self.seen_now(p_ego)
+        return {
+            "id": self.id,
+            "seen": seen,
+            "vehicles": [
+                {"id": vid, "d": d, "v": u, "length": self.lengths[vid]}
+                for vid, (d, u) in self.state.items()
+                if d <= seen
+            ],
+        }
+
+    def occupied(self) -> bool:
+        """Whether a vehicle is in the zone now (`-(width + length) ≤ d ≤ 0`)."""
+        return any(
+            -(self.width + self.lengths[vid]) <= d <= 0.0 for vid, (d, _) in self.state.items()
+        )
 
 
 def plan_state(tr: dict[str, Any], tau: float) -> tuple[float, float, float]:
@@ -125,12 +179,29 @@ def simulate(
     env = scenario.environment  # the world's own limits, whatever the planner assumes
     transport = transport or InprocTransport()
     told = planner_visibility if planner_visibility is not None else scenario.visibility
-    session = transport.open_session(planner, config, told, smoothing)
+    session = transport.open_session(
+        planner, config, told, smoothing, crossings=tuple(c.wire for c in scenario.crossings)
+    )
     dt = scenario.dt
     steps_per_cycle = round(cfg.t_p / dt)
     n_steps = round(scenario.duration / dt)
     ego_p, ego_v, ego_a = scenario.ego["p"], scenario.ego["v"], scenario.ego["a"]
     traffic = Traffic(scenario.vehicles, env)
+    crossing = [CrossingTraffic(c, env) for c in scenario.crossings]
+    length = scenario.ego.get("length")
+    ego_length = float(length) if length is not None else EGO_LENGTH
+    told_length = length is not None or bool(crossing)
+    crows: dict[str, dict[str, Any]] = {
+        c.id: {
+            "zone": [c.z_in, c.z_out],
+            "width": c.width,
+            "v_max": c.v_max,
+            "seen": [],
+            "vehicles": {vid: {"d": [], "v": [], "seen": []} for vid in c.state},
+        }
+        for c in crossing
+    }
+    conflict_t: float | None = None
     rows: dict[str, list[float]] = {k: [] for k in ("t", "p", "v", "a", "fov_end")}
     vrows: dict[str, dict[str, list[Any]]] = {
         k: {"p": [], "v": [], "seen": []} for k in traffic.state
@@ -147,13 +218,22 @@ def simulate(
             fov = max(float(vis.fov_end(ego_p)), ego_p)  # a view cannot end behind the ego
             if collision_t is None and any(ego_p > x for x, _ in traffic.state.values()):
                 collision_t = t  # contact: the run ends here, nothing is planned from it
-            if step % steps_per_cycle == 0 and step < n_steps and collision_t is None:
+            if conflict_t is None and any(
+                c.z_in < ego_p and ego_p - ego_length < c.z_out and c.occupied() for c in crossing
+            ):
+                conflict_t = t  # the ego and a crossing vehicle share a zone: the run ends
+            ended = collision_t is not None or conflict_t is not None
+            if step % steps_per_cycle == 0 and step < n_steps and not ended:
                 obs = {
                     "t": t,
                     "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
                     "vehicles": traffic.seen(fov),
                     "fov_end": fov,
                 }
+                if told_length:
+                    obs["ego"]["length"] = ego_length
+                if crossing:
+                    obs["crossings"] = [c.observed(ego_p) for c in crossing]
                 plan = session.plan(obs)
                 cycles.append(
                     {
@@ -181,13 +261,25 @@ def simulate(
                 vrows[key]["p"].append(x)
                 vrows[key]["v"].append(u)
                 vrows[key]["seen"].append(bool(x <= fov))
-            if collision_t is not None or step == n_steps:
+            for c in crossing:
+                rows_c = crows[c.id]
+                seen = c.seen_now(ego_p)
+                rows_c["seen"].append(seen)
+                for vid, (d, u) in c.state.items():
+                    rows_c["vehicles"][vid]["d"].append(d)
+                    rows_c["vehicles"][vid]["v"].append(u)
+                    rows_c["vehicles"][vid]["seen"].append(bool(d <= seen))
+            if ended or step == n_steps:
                 break
             traffic.step(t, dt)
+            for c in crossing:
+                c.step(t, dt)
             step += 1
     finally:
         session.close()
     summary = summarize(rows, vrows, cycles, dt, collision_t, assumption_notes(env, cfg))
+    if crossing:
+        summary.update(crossing_summary(rows, crows, ego_length, conflict_t))
     a_arr = np.asarray(rows["a"])
     j = np.zeros_like(a_arr)
     if a_arr.size > 1:
@@ -204,6 +296,28 @@ def simulate(
         "vehicles": vrows,
         "cycles": cycles,
         "summary": summary,
+        **({"ego_length": ego_length, "crossings": crows} if crossing else {}),
+    }
+
+
+def crossing_summary(
+    ego: dict[str, list[float]],
+    crossings: dict[str, dict[str, Any]],
+    ego_length: float,
+    conflict_t: float | None,
+) -> dict[str, Any]:
+    """When the ego's rear left each zone (None: never), and whether it shared one with a
+    crossing vehicle (the run ends there)."""
+    p = np.asarray(ego["p"], dtype=float)
+    t = np.asarray(ego["t"], dtype=float)
+    crossed: dict[str, float | None] = {}
+    for cid, rows in crossings.items():
+        out = np.flatnonzero(p - ego_length >= rows["zone"][1])
+        crossed[cid] = float(t[out[0]]) if out.size else None
+    return {
+        "crossed": crossed,
+        "zone_conflict": conflict_t is not None,
+        "zone_conflict_t": conflict_t,
     }
 
 

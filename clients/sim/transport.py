@@ -18,6 +18,7 @@ from planner import (
     PlanningSession,
     visibility_from_dict,
 )
+from planner.crossing import crossing_obs_from_dicts, crossings_from_dicts
 from planner.state import vehicle
 
 
@@ -35,6 +36,7 @@ class Transport(Protocol):
         visibility: dict[str, Any],
         smoothing: bool,
         entries: tuple[float, ...] = (),
+        crossings: tuple[dict[str, Any], ...] = (),
     ) -> Session: ...
 
     def close(self) -> None: ...
@@ -71,6 +73,7 @@ def observation_from_dict(obs: dict[str, Any]) -> Observation:
             for i, v in enumerate(vehicles)
         ),
         fov_end=obs.get("fov_end"),
+        crossings=crossing_obs_from_dicts(obs.get("crossings", [])),
     )
 
 
@@ -95,12 +98,14 @@ class InprocTransport:
         visibility: dict[str, Any],
         smoothing: bool,
         entries: tuple[float, ...] = (),
+        crossings: tuple[dict[str, Any], ...] = (),
     ) -> InprocSession:
         p = Planner(
             PlannerConfig.from_dict(config),
             visibility_from_dict(visibility),
             planner,
             smoothing=smoothing,
+            crossings=crossings_from_dicts(list(crossings)),
         )
         return InprocSession(PlanningSession(p, tuple(entries)))
 
