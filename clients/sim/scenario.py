@@ -37,11 +37,16 @@ class VehicleSpec:
     accel: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
     def accel_at(self, t: float) -> float:
-        a = 0.0
-        for t_start, value in self.accel:
-            if t + 1e-12 >= t_start:
-                a = value
-        return a
+        return command_at(self.accel, t)
+
+
+def command_at(accel: tuple[tuple[float, float], ...], t: float) -> float:
+    """The acceleration commanded at `t` by piecewise-constant `(t_start, a)` commands."""
+    a = 0.0
+    for t_start, value in accel:
+        if t + 1e-12 >= t_start:
+            a = value
+    return a
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +60,8 @@ class CrossingVehicleSpec:
     length: float = 4.5
     accel: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
 
-    accel_at = VehicleSpec.accel_at
+    def accel_at(self, t: float) -> float:
+        return command_at(self.accel, t)
 
 
 @dataclass(frozen=True, slots=True)

@@ -224,7 +224,7 @@ def simulate(
                 conflict_t = t  # the ego and a crossing vehicle share a zone: the run ends
             ended = collision_t is not None or conflict_t is not None
             if step % steps_per_cycle == 0 and step < n_steps and not ended:
-                obs = {
+                obs: dict[str, Any] = {
                     "t": t,
                     "ego": {"p": ego_p, "v": ego_v, "a": ego_a},
                     "vehicles": traffic.seen(fov),
