@@ -197,7 +197,9 @@ def simulate(
             "width": c.width,
             "v_max": c.v_max,
             "seen": [],
-            "vehicles": {vid: {"d": [], "v": [], "seen": []} for vid in c.state},
+            "vehicles": {
+                vid: {"length": c.lengths[vid], "d": [], "v": [], "seen": []} for vid in c.state
+            },
         }
         for c in crossing
     }
