@@ -73,8 +73,65 @@ def figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
     return path
 
 
+def intersection_figure(traces: dict[str, dict[str, dict[str, Any]]], path: Path) -> Path:
+    """`traces[scenario][planner]` of scenarios with crossings → per scenario the speed over
+    time (a cross where the ego shares a zone with a crossing vehicle, a dot where its rear
+    leaves a zone) over how far up each crossing road the ego sees."""
+    scenarios = list(traces)
+    fig, axes = plt.subplots(
+        2, len(scenarios), figsize=(6 * len(scenarios), 6.5), sharex=True, squeeze=False
+    )
+    styles = ("-", "--", ":", "-.")
+    for col, name in enumerate(scenarios):
+        ax_v, ax_s = axes[0][col], axes[1][col]
+        for planner, tr in traces[name].items():
+            t, v = tr["ego"]["t"], tr["ego"]["v"]
+            s = tr["summary"]
+            color = COLORS.get(planner)
+            label = planner + (" (zone conflict)" if s.get("zone_conflict") else "")
+            ax_v.plot(t, v, color=color, lw=1.6, label=label)
+            if s.get("zone_conflict"):
+                ax_v.plot(t[-1], v[-1], "x", color=color, ms=10, mew=2.5)
+            for crossed in (s.get("crossed") or {}).values():
+                if crossed is not None:
+                    k = min(range(len(t)), key=lambda i: abs(t[i] - crossed))
+                    ax_v.plot(crossed, v[k], "o", color=color, ms=4)
+            for i, (cid, rows) in enumerate(tr.get("crossings", {}).items()):
+                ax_s.plot(
+                    t,
+                    rows["seen"],
+                    color=color,
+                    ls=styles[i % len(styles)],
+                    lw=1.2,
+                    label=f"{cid} ({planner})" if planner == "contingency" else None,
+                )
+        ax_v.set_title(name)
+        ax_v.set_ylabel("velocity [m/s]")
+        ax_s.set_ylabel("seen up the crossing road [m]")
+        ax_s.set_xlabel("time [s]")
+        ax_v.text(
+            0.98,
+            0.03,
+            "dot: rear leaves a zone",
+            fontsize=8,
+            transform=ax_v.transAxes,
+            ha="right",
+            va="bottom",
+        )
+        ax_v.legend(loc="lower left", fontsize=8)
+        ax_s.legend(loc="upper left", fontsize=8)
+        for ax in (ax_v, ax_s):
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def trace_figure(trace: dict[str, Any], path: Path) -> Path:
-    return figure({trace["scenario"]: {trace["planner"]: trace}}, path)
+    draw = intersection_figure if trace.get("crossings") else figure
+    return draw({trace["scenario"]: {trace["planner"]: trace}}, path)
 
 
 def sumo_figure(trace: dict[str, Any], path: Path) -> Path:

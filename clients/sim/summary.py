@@ -14,7 +14,7 @@ def summary_line(trace: dict[str, Any]) -> str:
     """One row under HEADER; a figure that a run has none of (no vehicle, no plan) is `-`."""
     s = trace["summary"]
     return (
-        f"{trace['scenario']:<14} {trace['planner']:<14} "
+        f"{trace['scenario']:<19} {trace['planner']:<14} "
         f"{'yes' if s['collision'] else 'no':<9} {_num(s['min_gap'], 7, 2)} "
         f"{_num(s['min_a'], 6, 2)} {_num(s['jerk_cost'], 9, 1)} {s['interventions']:>5} "
         f"{s['fallbacks']:>5} {_num(s['mean_v'], 6, 2)} {_num(s['plan_ms_p50'], 7, 2)}"
@@ -33,6 +33,6 @@ def notes(trace: dict[str, Any]) -> list[str]:
 
 
 HEADER = (
-    f"{'scenario':<14} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
+    f"{'scenario':<19} {'planner':<14} {'collision':<9} {'min_gap':>7} {'min_a':>6} "
     f"{'∫j²':>9} {'intv':>5} {'fallb':>5} {'mean_v':>6} {'plan_ms':>7}"
 )

@@ -7,13 +7,18 @@ Families of scenarios (`FAMILIES`):
 - `plateau`: a view that drops to an occluder's plateau while a lead reaches it, up to exactly
   one cycle of `v_max` short of it, then brakes at any time; parked vehicles behind it;
 - `corner`: a lead driving away past a corner, braking hard behind it or not;
-- `gentle`: a world whose others brake more gently than the ego, a lead braking at any time.
+- `gentle`: a world whose others brake more gently than the ego, a lead braking at any time;
+- `intersection`: one or two junctions ahead with crossing roads from the left and the right
+  (docs/PLANNER.md §8): random zones, views up the crossing roads (corners opening early or
+  late, views that shrink), crossing speeds and vehicles, sometimes a lead in the lane.
 Only safe starts are kept: braking at t = 0 must be safe against everything the ego can know
 of.
 
-Properties checked on every run (`check_trace`): no collision, braking now is safe at every
-cycle start (`clients.sim.audit`), the trace is kinematically consistent (the ego follows its
-plans), and no fallback happens unless an observation broke the planner's assumptions.
+Properties checked on every run (`check_trace`): no collision, no zone conflict, some fallback
+is safe at every cycle start (`clients.sim.audit`), the trace is kinematically consistent (the
+ego follows its plans), no fallback happens unless an observation broke the planner's
+assumptions, and no deadlock: where no vehicle comes and the view at the stop line suffices to
+clear from rest, the ego does not stand before the crossing (`WAIT_LIMIT`).
 `hopeplan sweep --runs 2000` is the large sweep (`make sweep`; `clients.sim.campaign`).
 """
 
@@ -280,12 +285,116 @@ def gentle_scenario(rng: np.random.Generator, duration: float = 8.0) -> Scenario
             )
 
 
+def _crossing_view(rng: np.random.Generator, z_in: float) -> dict[str, Any]:
+    """How far up a crossing road the ego sees: little far away, a corner that opens near
+    the junction, early or late; sometimes a parked truck that narrows it again first."""
+    far = rng.uniform(0.0, 15.0)
+    opens = z_in - rng.uniform(0.5, 20.0)  # where the corner has opened
+    start = opens - rng.uniform(2.0, 15.0)
+    wide = rng.uniform(20.0, 200.0)
+    points = [[start - 30.0, far], [start, far + rng.uniform(0.0, 10.0)]]
+    if rng.random() < 0.3:  # a view that shrinks before it opens
+        points.append([start + 0.5 * (opens - start), rng.uniform(0.0, far + 1.0)])
+    points += [[opens, wide], [z_in + 10.0, wide]]
+    return {"kind": "table", "points": points}
+
+
+def intersection_scenario(rng: np.random.Generator, duration: float = 14.0) -> Scenario:
+    """One or two junctions ahead, each with one or two crossing roads (left, right) whose
+    traffic has priority: random geometry, views up the crossing roads (corners that open
+    early or late, views that shrink), crossing speeds, vehicles (none, emerging from behind
+    a corner, braking, stopping, several), and sometimes a lead in the ego's lane."""
+    cfg = PlannerConfig()
+    env = cfg.env_limits
+    while True:
+        v0 = rng.uniform(4.0, 15.0)
+        r = rng.uniform(60.0, 150.0)
+        crossings: list[dict[str, Any]] = []
+        z = rng.uniform(35.0, 110.0)
+        for junction in range(int(rng.integers(1, 3))):
+            lanes = int(rng.integers(1, 3))
+            for side in ("left", "right")[:lanes]:
+                extent = rng.uniform(3.0, 7.0)
+                v_max = rng.uniform(8.0, 17.0)
+                vehicles = []
+                for k in range(int(rng.integers(0, 3))):
+                    v = rng.uniform(0.0, v_max)
+                    accel = [[0.0, rng.uniform(-1.0, 3.0)]]
+                    if rng.random() < 0.4:
+                        accel.append([rng.uniform(0.0, duration), env.a_min])
+                    vehicles.append(
+                        {
+                            "id": f"{side}{junction}-{k}",
+                            "d": rng.uniform(5.0, 250.0),
+                            "v": v,
+                            "length": rng.uniform(3.5, 12.0),
+                            "accel": accel,
+                        }
+                    )
+                crossings.append(
+                    {
+                        "id": f"{side}-{junction}",
+                        "zone": [z, z + extent],
+                        "width": rng.uniform(3.0, 10.0),
+                        "v_max": v_max,
+                        "visibility": _crossing_view(rng, z),
+                        "vehicles": vehicles,
+                    }
+                )
+                z += extent
+            z += rng.uniform(30.0, 80.0)
+        leads: list[tuple[float, float]] = []
+        lead_cmd: list[list[float]] = []
+        if rng.random() < 0.3:
+            x0, u = rng.uniform(20.0, 60.0), rng.uniform(3.0, 15.0)
+            leads = [(x0, u)]
+            lead_cmd = [[0.0, 0.0], [rng.uniform(0.0, duration), env.a_min]]
+        if not braking_now_is_safe(v0, r, leads, cfg):
+            continue
+        doc: dict[str, Any] = {
+            "name": "intersection",
+            "duration": duration,
+            "dt": 0.02,
+            "ego": {"p": 0.0, "v": v0, "a": 0.0, "length": 4.5},
+            "visibility": {"kind": "range", "r": r},
+            "vehicles": [{"id": "lead", "p": x, "v": u, "accel": lead_cmd} for x, u in leads],
+            "planner": {"v_des": float(rng.choice([12.0, 15.0]))},
+            "crossings": crossings,
+        }
+        return scenario_from_dict(doc)
+
+
 FAMILIES = {
     "crest": random_scenario,
     "plateau": plateau_scenario,
     "corner": corner_scenario,
     "gentle": gentle_scenario,
+    "intersection": intersection_scenario,
 }
+
+
+def clearing_view(trace: dict[str, Any], cid: str) -> bool:
+    """Whether, stopped at the stop line of its junction (`min_gap` before the first zone of
+    the run of adjacent zones it belongs to), the ego sees far enough up crossing `cid` to
+    clear it from rest — accelerating at its `a_max` up to `v_max` — before a vehicle at the
+    crossing's `v_max` from the view's end can reach the zone (1 m to spare)."""
+    crossings = trace["crossings"]
+    cfg = trace["config"]
+    lim = cfg["ego_limits"]
+    zones = sorted((c["zone"][0], c["zone"][1]) for c in crossings.values())
+    z_in, z_out = crossings[cid]["zone"]
+    first = z_in
+    for a, b in reversed(zones):  # walk back over adjacent zones
+        if a < first and b >= first - 1e-9:
+            first = a
+    stop = first - cfg["min_gap"]
+    dist = z_out + trace["ego_length"] - stop
+    t1 = lim["v_max"] / lim["a_max"]
+    d1 = 0.5 * lim["a_max"] * t1 * t1
+    t_clear = np.sqrt(2 * dist / lim["a_max"]) if dist <= d1 else t1 + (dist - d1) / lim["v_max"]
+    xs, ss = zip(*crossings[cid]["visibility"]["points"], strict=True)
+    seen = float(np.interp(stop, xs, ss))
+    return seen >= crossings[cid]["v_max"] * t_clear + 1.0
 
 
 def check_trace(trace: dict, audit: list[str] | None = None) -> list[str]:
@@ -298,6 +407,11 @@ def check_trace(trace: dict, audit: list[str] | None = None) -> list[str]:
     s = trace["summary"]
     if s["collision"]:
         problems.append(f"collision at t={s['collision_t']:.2f}")
+    if s.get("zone_conflict"):
+        problems.append(f"zone conflict at t={s['zone_conflict_t']:.2f}")
+    crossings = trace.get("crossings") or {}
+    if crossings and not trace["vehicles"] and all(not r["vehicles"] for r in crossings.values()):
+        problems += deadlocks(trace)
     err = kinematic_error(trace)
     if err > KINEMATIC_TOL:
         problems.append(f"the trace is not kinematically consistent: a step is {err:.4f} m off")
@@ -312,6 +426,34 @@ def check_trace(trace: dict, audit: list[str] | None = None) -> list[str]:
                 f"fallback at t={c['t']:.2f} that no observation explains: {c['reason']}"
             )
     return problems
+
+
+WAIT_LIMIT = 2.0  # [s] standing this long before a crossing it could clear is a deadlock
+
+
+def deadlocks(trace: dict[str, Any]) -> list[str]:
+    """Where nobody comes: stretches of `WAIT_LIMIT` or more that the ego stands still before
+    a crossing it has not crossed whose view at the stop line suffices (`clearing_view`)."""
+    t = np.asarray(trace["ego"]["t"])
+    v = np.asarray(trace["ego"]["v"])
+    rear = np.asarray(trace["ego"]["p"]) - trace["ego_length"]
+    out = []
+    for cid, rows in trace["crossings"].items():
+        if not clearing_view(trace, cid):
+            continue
+        waiting = (v < 0.05) & (rear < rows["zone"][1])
+        start = None
+        for k in range(t.size + 1):
+            if k < t.size and waiting[k]:
+                start = k if start is None else start
+                continue
+            if start is not None and t[k - 1] - t[start] >= WAIT_LIMIT:
+                out.append(
+                    f"crossing {cid}: the ego waits {t[k - 1] - t[start]:.1f} s from "
+                    f"t={t[start]:.2f} though its view at the stop line suffices and nobody comes"
+                )
+            start = None
+    return out
 
 
 def check_run(scenario: Scenario, planner: str, smoothing: bool = True) -> list[str]:
