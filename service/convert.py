@@ -16,6 +16,8 @@ from planner import (
     Visibility,
     visibility_from_dict,
 )
+from planner.crossing import Crossing, CrossingBelief, crossing_obs_from_dicts, crossings_from_dicts
+from planner.planners import check_crossing_ids
 from planner.state import vehicle
 from service.errors import InvalidInput, from_planner
 from service.schemas import MAX_TRAJECTORY_SAMPLES, MAX_TREE_WORK, ObservationIn
@@ -23,16 +25,46 @@ from service.schemas import MAX_TRAJECTORY_SAMPLES, MAX_TREE_WORK, ObservationIn
 
 @dataclass(frozen=True, slots=True)
 class PlannerSpec:
-    """What a planning worker needs to build (and cache) a planner; `key` identifies it."""
+    """What a planning worker needs to build (and cache) a planner; `key` identifies it.
+    `crossings` are in the request's order (the planner orders them by their zones)."""
 
     config: PlannerConfig
     visibility: Visibility
     variant: str
     smoothing: bool
     key: str
+    crossings: tuple[Crossing, ...] = ()
 
     def build(self) -> Planner:
-        return Planner(self.config, self.visibility, self.variant, smoothing=self.smoothing)
+        return Planner(
+            self.config,
+            self.visibility,
+            self.variant,
+            smoothing=self.smoothing,
+            crossings=self.crossings,
+        )
+
+    def ordered_crossings(self) -> tuple[Crossing, ...]:
+        """The crossings in the planner's own order (a session's tracker keeps them so, as an
+        in-process session does); no smoothing QP is set up for this."""
+        if not self.crossings:
+            return ()
+        return Planner(self.config, self.visibility, self.variant, False, self.crossings).crossings
+
+    def check_crossings(self, obs: Observation, prefix: str = "") -> None:
+        """InvalidInput, naming `{prefix}crossings.{i}.id`, for an observation that reports a
+        crossing the request (or session) does not have."""
+        try:
+            check_crossing_ids(obs, self.crossings)
+        except HopeplanError as exc:
+            raise from_planner(exc, prefix) from None
+
+    def crossing_beliefs(self, obs: Observation) -> tuple[CrossingBelief, ...]:
+        """Each crossing as `obs` alone shows it (what a stateless plan plans against)."""
+        if not self.crossings:
+            return ()
+        planner = Planner(self.config, self.visibility, self.variant, False, self.crossings)
+        return planner.crossing_beliefs(obs)
 
     def fov_end(self, obs: Observation, prefix: str = "") -> float:
         """Where the view ends for `obs` [m] (its own `fov_end`, else the model's); without a
@@ -50,13 +82,19 @@ class PlannerSpec:
             "config": self.config.to_dict(),
             "visibility": self.visibility.to_dict(),
             "smoothing": self.smoothing,
+            "crossings": [c.to_dict() for c in self.crossings],
         }
 
 
 def planner_spec(
-    planner: str, config: dict[str, Any], visibility: dict[str, Any], smoothing: bool
+    planner: str,
+    config: dict[str, Any],
+    visibility: dict[str, Any],
+    smoothing: bool,
+    crossings: list[dict[str, Any]] | tuple[dict[str, Any], ...] = (),
 ) -> PlannerSpec:
-    """Validated planner parts; raises InvalidInput naming the field."""
+    """Validated planner parts (`crossings` in their wire form); raises InvalidInput naming
+    the field."""
     try:
         cfg = PlannerConfig.from_dict(config)
     except HopeplanError as exc:
@@ -78,8 +116,15 @@ def planner_spec(
         raise from_planner(exc) from None
     except ValueError:
         raise InvalidInput("planner", f"must be one of {[v.value for v in Variant]}") from None
-    key = json.dumps([cfg.to_dict(), vis.to_dict(), variant, smoothing], sort_keys=True)
-    return PlannerSpec(cfg, vis, variant, smoothing, key)
+    try:
+        parsed = crossings_from_dicts(list(crossings))
+    except HopeplanError as exc:
+        raise from_planner(exc) from None
+    parts: list[Any] = [cfg.to_dict(), vis.to_dict(), variant, smoothing]
+    if parsed:  # the key of a spec without crossings stays what it was
+        parts.append([c.to_dict() for c in parsed])
+    key = json.dumps(parts, sort_keys=True)
+    return PlannerSpec(cfg, vis, variant, smoothing, key, parsed)
 
 
 def observation(obs: ObservationIn, prefix: str = "") -> Observation:
@@ -94,6 +139,7 @@ def observation(obs: ObservationIn, prefix: str = "") -> Observation:
                 vehicle(i, v.id, v.p, v.v, v.lane, v.length) for i, v in enumerate(obs.vehicles)
             ),
             fov_end=obs.fov_end,
+            crossings=crossing_obs_from_dicts([c.model_dump() for c in obs.crossings]),
         )
     except HopeplanError as exc:
         raise from_planner(exc, prefix) from None

@@ -64,6 +64,7 @@ class PlanningService:
         """A stateless plan (validated: raises InvalidInput naming the field)."""
         spec = self._spec(req)
         obs = observation(req.observation, "observation.")
+        spec.check_crossings(obs, "observation.")
         fov = spec.fov_end(obs, "observation.")
         if req.hidden_lower is not None and req.hidden_lower < obs.ego.p:
             raise InvalidInput(
@@ -103,6 +104,7 @@ class PlanningService:
         session = self.sessions.get(sid)
         obs = observation(obs_in)
         session.spec.fov_end(obs)  # 422 before the tracker moves, if the view's end is missing
+        session.spec.check_crossings(obs)  # and if it names a crossing the session lacks
         job = session.advance(obs)
         return self._submit(
             session.spec,
@@ -179,11 +181,14 @@ class PlanningService:
 
         def fallback(reason: str) -> bytes:
             elapsed = (time.perf_counter() - start) * 1e3
+            hidden = fallback_hidden
+            if not isinstance(hidden, Belief) and spec.crossings:  # as the plan would show them
+                hidden = Belief(float(hidden), crossings=spec.crossing_beliefs(obs))
             return encode(
                 braking_plan(
                     spec.config,
                     obs,
-                    fallback_hidden,
+                    hidden,
                     f"{reason}; braking at a_min",
                     elapsed,
                     spec.visibility,
@@ -195,7 +200,7 @@ class PlanningService:
 
 ADMIT_RETRY_S = 5.0  # [s] the Retry-After of a session refused at capacity
 
-_SPEC_FIELDS = {"planner", "config", "visibility", "smoothing"}
+_SPEC_FIELDS = {"planner", "config", "visibility", "smoothing", "crossings"}
 SPEC_CACHE = 256
 
 
@@ -219,6 +224,7 @@ class _SpecCache:
             req.config.model_dump(exclude_unset=True),
             req.visibility.model_dump(),
             req.smoothing,
+            [c.model_dump() for c in req.crossings],
         )
         with self._lock:
             self._specs[key] = spec

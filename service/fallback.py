@@ -23,11 +23,13 @@ def braking_plan(
     visibility: Visibility | None = None,
 ) -> dict[str, Any]:
     """The PLAN document of braking at `a_min` from `obs.ego`, with status `fallback`;
-    `hidden` is the hidden set's lower end, or a session's belief; `visibility` the model the
-    plan would have used."""
+    `hidden` is the hidden set's lower end, or a belief (a session's, or a stateless plan's
+    crossings); `visibility` the model the plan would have used. The belief's crossings are
+    reported as a plan reports them (`hidden.crossings`)."""
     belief = hidden if isinstance(hidden, Belief) else Belief(float(hidden))
     plan = _braking(config, obs, belief.nearest, Status.FALLBACK, reason)
     plan.tracked, plan.warnings, plan.ignored = belief.tracked, belief.warnings, obs.ignored
+    plan.crossings = belief.crossings
     if visibility is not None:
         plan.visibility = plan_view(visibility, obs)[1]
     plan.plan_ms = elapsed_ms

@@ -222,8 +222,24 @@ class VehicleIn(Strict):
 
 
 CrossingDistance = Annotated[float, Field(ge=-D_MAX, le=D_MAX)]
+# `[p_ego, seen]`: a pair with a range of each its own. The document says so (`prefixItems`);
+# validation takes a list (scenario files are validated from Python lists too) and leaves
+# `seen`'s range to the planner's check (`service.convert`), which names `points.{k}.1`.
 SeenPoint = Annotated[
-    list[Annotated[float, Field(ge=-P_MODEL, le=P_MODEL)]], Field(min_length=2, max_length=2)
+    list[Annotated[float, Field(ge=-P_MODEL, le=P_MODEL)]],
+    Field(min_length=2, max_length=2),
+    WithJsonSchema(
+        {
+            "type": "array",
+            "prefixItems": [
+                {"type": "number", "minimum": -P_MODEL, "maximum": P_MODEL},
+                {"type": "number", "minimum": 0.0, "maximum": D_MAX},
+            ],
+            "items": False,
+            "minItems": 2,
+            "maxItems": 2,
+        }
+    ),
 ]
 
 
@@ -442,6 +458,9 @@ class SessionOut(BaseModel):
     smoothing: bool
     deadline_ms: float | None = Field(description="the session's deadline; null: none")
     entries: list[float] = Field(description="the session's entry points [m]")
+    crossings: list[CrossingIn] = Field(
+        [], description="the session's crossings, as it took them (in the request's order)"
+    )
 
 
 class HiddenSetOut(BaseModel):

@@ -1,8 +1,9 @@
 """Planning sessions: the hidden-participant tracker lives here, in the service's process.
 
-Each session keeps a `planner.SessionTracker`: it advances the tracker (and checks that `t`
-increases) exactly as `planner.PlanningSession` does in-process, and the plan itself is computed
-by a worker from `(spec, observation, belief)`.
+Each session keeps a `planner.SessionTracker` (the hidden set of its lane and one per crossing,
+the crossings in the planner's order): it advances the tracker (and checks that `t` increases)
+exactly as `planner.PlanningSession` does in-process, and the plan itself is computed by a
+worker from `(spec, observation, belief)`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from planner import Belief, ConfigError, Observation, SessionTracker
+from planner.crossing import CrossingBelief
 from service.convert import PlannerSpec
 from service.errors import Conflict, NotFound, Unavailable
 
@@ -48,7 +50,10 @@ class ServiceSession:
         self.worker = worker
         self.deadline_s = deadline_s
         self.entries = entries
-        self._session = SessionTracker(spec.visibility, spec.config.env_limits, entries)
+        self._session = SessionTracker(
+            spec.visibility, spec.config.env_limits, entries, spec.ordered_crossings()
+        )
+        self._crossings: tuple[CrossingBelief, ...] = ()  # as the last observation left them
         self._lock = threading.Lock()
         self._clock = clock
         self.last_used = clock()
@@ -60,6 +65,7 @@ class ServiceSession:
                 job = PlanJob(obs, self._session.observe(obs))
             except ConfigError as exc:
                 raise Conflict(exc.field, exc.reason) from None
+            self._crossings = job.belief.crossings
             self.last_used = self._clock()
         return job
 
@@ -78,6 +84,7 @@ class ServiceSession:
                     "lower": _finite(raw["lower"]),
                     "intervals": [[_finite(a), _finite(b)] for a, b in raw["intervals"]],
                     "tracked": raw["tracked"],
+                    "crossings": [c.to_dict() for c in self._crossings],
                     "t": raw["t"],
                 }
             return {

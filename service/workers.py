@@ -54,6 +54,7 @@ from planner import (
     TrackedBound,
     VehicleObs,
 )
+from planner.crossing import CrossingBelief, CrossingObs, CrossingVehicle
 from service.convert import PlannerSpec
 from service.errors import InvalidInput, ServiceError, Unavailable
 
@@ -80,10 +81,11 @@ def encode(doc: dict[str, Any]) -> bytes:
 #
 # A job crosses to its worker as a pickle. Frozen dataclasses pickle through Python code, one
 # call per object, which cost 70-90 µs a job each way in the service (cold caches after a plan),
-# so a job carries plain values: the observation as tuples, and the planner spec by its key
-# once the worker has it. Both ends keep the same LRU of keys, updated in the same order (one
-# connection), so the pool knows which keys its worker holds. Should they ever disagree, the
-# worker answers SPEC_UNKNOWN and the pool forgets what it thought and sends the job again.
+# so a job carries plain values: the observation and the belief (their crossings too) as
+# tuples, and the planner spec by its key once the worker has it. Both ends keep the same LRU
+# of keys, updated in the same order (one connection), so the pool knows which keys its worker
+# holds. Should they ever disagree, the worker answers SPEC_UNKNOWN and the pool forgets what
+# it thought and sends the job again.
 
 SPEC_UNKNOWN = ("spec", "the job's planner spec is unknown to its worker")
 
@@ -110,12 +112,26 @@ def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, .
         (e.p, e.v, e.a, e.lane, e.length),
         obs.fov_end,
         tuple((v.id, v.p, v.v, v.lane, v.length) for v in obs.vehicles),
+        tuple(
+            (c.id, c.seen, tuple((v.id, v.d, v.v, v.length) for v in c.vehicles))
+            for c in obs.crossings
+        ),
     )
     if isinstance(hidden, Belief):  # plain values too (see above)
         hidden = (
             hidden.lower,
             tuple((b.id, b.p_min, b.v_min, b.p_max, b.t_seen) for b in hidden.tracked),
             tuple((w.code, w.message) for w in hidden.warnings),
+            tuple(
+                (
+                    c.id,
+                    c.hidden,
+                    c.v_max,
+                    tuple((v.id, v.d, v.v, v.length) for v in c.vehicles),
+                    c.warnings,
+                )
+                for c in hidden.crossings
+            ),
         )
     return "plan", sid, spec.key, None if spec.key in held else spec, plain, hidden
 
@@ -127,17 +143,32 @@ def delivered(wired: tuple[Any, ...], held: OrderedDict[str, Any]) -> None:
 
 
 def _observation(plain: tuple[Any, ...]) -> Observation:
-    t, ego, fov_end, vehicles = plain
-    return Observation(t, EgoState(*ego), tuple(VehicleObs(*x) for x in vehicles), fov_end)
+    t, ego, fov_end, vehicles, crossings = plain
+    return Observation(
+        t,
+        EgoState(*ego),
+        tuple(VehicleObs(*x) for x in vehicles),
+        fov_end,
+        tuple(
+            CrossingObs(cid, tuple(CrossingVehicle(*v) for v in seen_vehicles), seen)
+            for cid, seen, seen_vehicles in crossings
+        ),
+    )
 
 
 def _hidden(plain: Any) -> float | Belief | None:
     """A job's hidden part from its wire form: None, a lower bound, or a session's belief."""
     if not isinstance(plain, tuple):
         return plain
-    lower, tracked, warnings = plain
+    lower, tracked, warnings, crossings = plain
     return Belief(
-        lower, tuple(TrackedBound(*b) for b in tracked), tuple(BeliefWarning(*w) for w in warnings)
+        lower,
+        tuple(TrackedBound(*b) for b in tracked),
+        tuple(BeliefWarning(*w) for w in warnings),
+        tuple(
+            CrossingBelief(cid, h, v_max, tuple(CrossingVehicle(*v) for v in seen), notes)
+            for cid, h, v_max, seen, notes in crossings
+        ),
     )
 
 

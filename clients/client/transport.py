@@ -46,6 +46,7 @@ class ServiceTransport:
         visibility: Doc,
         smoothing: bool,
         entries: tuple[float, ...] = (),
+        crossings: tuple[Doc, ...] = (),
     ) -> ServiceSession:
         doc = self.client.create_session(
             planner=planner,
@@ -54,6 +55,7 @@ class ServiceTransport:
             smoothing=smoothing,
             deadline_ms=self.deadline_ms,
             entries=list(entries),
+            crossings=list(crossings),
         )
         return ServiceSession(self.client, doc["id"])
 

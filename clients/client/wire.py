@@ -24,6 +24,7 @@ def plan_body(
     hidden_lower: float | None,
     smoothing: bool,
     deadline_ms: float | str | None,
+    crossings: Sequence[Doc] = (),
 ) -> Doc:
     """A stateless plan request (docs/CONTRACTS.md): what is left out takes the service's."""
     body: Doc = {
@@ -33,7 +34,7 @@ def plan_body(
         "hidden_lower": hidden_lower,
         "smoothing": smoothing,
     }
-    return _options(body, visibility, deadline_ms)
+    return _options(body, visibility, deadline_ms, crossings)
 
 
 def session_body(
@@ -43,17 +44,22 @@ def session_body(
     smoothing: bool,
     deadline_ms: float | str | None,
     entries: Sequence[float],
+    crossings: Sequence[Doc] = (),
 ) -> Doc:
     """A session-create request (docs/CONTRACTS.md): what is left out takes the service's."""
     body: Doc = {"planner": planner, "config": config or {}, "smoothing": smoothing}
     if entries:
         body["entries"] = list(entries)
-    return _options(body, visibility, deadline_ms)
+    return _options(body, visibility, deadline_ms, crossings)
 
 
-def _options(body: Doc, visibility: Doc | None, deadline_ms: float | str | None) -> Doc:
+def _options(
+    body: Doc, visibility: Doc | None, deadline_ms: float | str | None, crossings: Sequence[Doc]
+) -> Doc:
     if visibility is not None:
         body["visibility"] = visibility
+    if crossings:
+        body["crossings"] = list(crossings)
     if deadline_ms != SERVICE_DEADLINE:
         body["deadline_ms"] = deadline_ms
     return body

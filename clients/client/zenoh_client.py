@@ -213,10 +213,19 @@ class ZenohClient:
         hidden_lower: float | None = None,
         smoothing: bool = True,
         deadline_ms: float | str | None = SERVICE_DEADLINE,
+        crossings: Sequence[Doc] = (),
     ) -> Doc:
-        """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's)."""
+        """A stateless plan → PLAN (`deadline_ms`: None for none, else the service's;
+        `crossings`: the crossings of the ego's path, which the observation's refer to)."""
         body = plan_body(
-            observation, planner, config, visibility, hidden_lower, smoothing, deadline_ms
+            observation,
+            planner,
+            config,
+            visibility,
+            hidden_lower,
+            smoothing,
+            deadline_ms,
+            crossings,
         )
         return self.plan_raw(encode(body))
 
@@ -237,11 +246,14 @@ class ZenohClient:
         smoothing: bool = True,
         deadline_ms: float | str | None = SERVICE_DEADLINE,
         entries: Sequence[float] = (),
+        crossings: Sequence[Doc] = (),
     ) -> Doc:
         """Opens a session under `session_id` (a fresh one if None) → `{"id", "config", ...}`;
         `deadline_ms` None: its plans have no deadline (lock-step), a number: that one, else
-        the service's; `entries`: positions where participants may enter the lane."""
-        body = session_body(planner, config, visibility, smoothing, deadline_ms, entries)
+        the service's; `entries`: positions where participants may enter the lane;
+        `crossings`: the crossings of the ego's path (the session keeps a hidden set for
+        each)."""
+        body = session_body(planner, config, visibility, smoothing, deadline_ms, entries, crossings)
         return self.request(self._session_key(session_id or uuid.uuid4().hex), encode(body))
 
     def session_plan(self, session_id: str, observation: Doc) -> Doc:

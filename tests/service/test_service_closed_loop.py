@@ -1,4 +1,5 @@
-"""Closed loops of the paper's two scenarios over REST and Zenoh equal the in-process ones."""
+"""Closed loops of the paper's two scenarios, and of the occluded intersections, over REST and
+Zenoh equal the in-process ones."""
 
 from __future__ import annotations
 
@@ -16,6 +17,10 @@ from clients.sim.transport import InprocTransport
 
 PLANNERS = ("contingency", "safety_filter", "hope_only")
 SCENARIOS = ("crest-free", "crest-hidden")
+# (scenario, planner) of the crossings' runs: the hidden car with every planner, the free road
+CROSSING_RUNS = [("intersection-hidden", p) for p in PLANNERS] + [
+    ("intersection-free", "contingency")
+]
 
 
 def scenario(name: str) -> Scenario:
@@ -56,6 +61,9 @@ def assert_same_run(got: dict[str, Any], want: dict[str, Any]) -> None:
         np.testing.assert_allclose(got["ego"][k], want["ego"][k], rtol=0, atol=1e-9)
     for key in ("collision", "interventions", "fallbacks"):
         assert got["summary"][key] == want["summary"][key]
+    for key in ("crossed", "zone_conflict", "zone_conflict_t"):  # runs with crossings
+        assert got["summary"].get(key) == want["summary"].get(key)
+    assert got.get("crossings") == want.get("crossings")  # their traffic, seen as it was
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
@@ -72,6 +80,33 @@ def test_closed_loop_over_zenoh_equals_in_process(service, name, planner):
         pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
     got = run_over(lambda: ZenohTransport(service.zenoh, service.prefix), name, planner)
     assert_same_run(got, inproc(name, planner))
+
+
+@pytest.mark.parametrize(("name", "planner"), CROSSING_RUNS)
+@pytest.mark.parametrize("transport", ["rest", "zenoh"])
+def test_closed_loop_with_crossings_over_the_transports_equals_in_process(
+    service, transport, name, planner
+):
+    """A session with crossings over the service: the hidden sets per crossing live in the
+    service, the plans in its workers; the run is the in-process one, plan for plan, with the
+    same crossing times."""
+    if transport == "zenoh" and not service.zenoh:
+        pytest.skip("no Zenoh endpoint (HOPEPLAN_ZENOH) given")
+
+    def make() -> Any:
+        if transport == "rest":
+            return RestTransport(service.url)
+        return ZenohTransport(service.zenoh, service.prefix)
+
+    got = run_over(make, name, planner)
+    want = inproc(name, planner)
+    assert_same_run(got, want)
+    assert got["summary"]["crossed"] == want["summary"]["crossed"]
+    if planner == "contingency":  # it never shares a zone with a crossing car, and crosses
+        assert not got["summary"]["zone_conflict"]
+        assert None not in got["summary"]["crossed"].values()
+    if (name, planner) == ("intersection-hidden", "hope_only"):
+        assert got["summary"]["zone_conflict"]  # it hopes the hidden road is empty
 
 
 @pytest.mark.parametrize("transport", ["rest", "zenoh"])

@@ -95,6 +95,33 @@ def with_obs(**fields: Any) -> dict[str, Any]:
     return plan(observation={**copy.deepcopy(OBS), **fields})
 
 
+LEFT: dict[str, Any] = {
+    "id": "left",
+    "zone": [60.0, 63.5],
+    "width": 7.0,
+    "v_max": 14.0,
+    "visibility": {"kind": "table", "points": [[0.0, 5.0], [50.0, 60.0]]},
+}
+
+
+def crossing(**fields: Any) -> dict[str, Any]:
+    return {**copy.deepcopy(LEFT), **fields}
+
+
+def seen(cid: str = "left", *vehicles: str) -> dict[str, Any]:
+    """What an observation shows of crossing `cid`: vehicles of these ids, far up its road."""
+    return {
+        "id": cid,
+        "vehicles": [{"id": v, "d": 80.0 + k, "v": 10.0} for k, v in enumerate(vehicles)],
+    }
+
+
+def crossing_plan(crossings: list[dict[str, Any]], *shown: dict[str, Any]) -> dict[str, Any]:
+    body = with_obs(crossings=list(shown))
+    body["crossings"] = crossings
+    return body
+
+
 # (path, a schema-valid body that breaks one rule, the field the 422 names)
 BROKEN_RULES = [
     ("/v1/plan", plan(config={"v_des": 20.0, "ego_limits": {"v_max": 15.0}}), "config.v_des"),
@@ -128,6 +155,51 @@ BROKEN_RULES = [
     ("/v1/sessions", {"visibility": {**CREST, "r_crest": 60.0}}, "visibility.r_crest"),
     ("/v1/sessions/{id}/plan", {**OBS, "fov_end": 5.0}, "fov_end"),
     ("/v1/sessions/{id}/plan", {**OBS, "fov_end": None}, "fov_end"),
+    # crossings
+    ("/v1/plan", crossing_plan([crossing(zone=[63.5, 60.0])]), "crossings.0.zone"),
+    ("/v1/plan", crossing_plan([crossing(zone=[60.0, 60.0])]), "crossings.0.zone"),
+    (
+        "/v1/plan",
+        crossing_plan(
+            [crossing(visibility={"kind": "table", "points": [[0, 5], [50, 60], [50, 70]]})]
+        ),
+        "crossings.0.visibility.points.2.0",
+    ),
+    (
+        "/v1/plan",
+        crossing_plan([crossing(visibility={"kind": "table", "points": [[50, 60], [0, 5]]})]),
+        "crossings.0.visibility.points.1.0",
+    ),
+    ("/v1/plan", crossing_plan([crossing(), crossing(zone=[70.0, 73.5])]), "crossings"),
+    ("/v1/plan", crossing_plan([crossing()], seen("right")), "observation.crossings.0.id"),
+    ("/v1/plan", crossing_plan([], seen("left")), "observation.crossings.0.id"),
+    ("/v1/plan", crossing_plan([crossing()], seen(), seen()), "observation.crossings"),
+    (
+        "/v1/plan",
+        crossing_plan([crossing()], seen("left", "c1", "c1")),
+        "observation.crossings.0.vehicles",
+    ),
+    ("/v1/sessions", {"crossings": [crossing(zone=[63.5, 60.0])]}, "crossings.0.zone"),
+    (
+        "/v1/sessions",
+        {"crossings": [crossing(visibility={"kind": "table", "points": [[50, 60], [0, 5]]})]},
+        "crossings.0.visibility.points.1.0",
+    ),
+    ("/v1/sessions", {"crossings": [crossing(), crossing(zone=[70.0, 73.5])]}, "crossings"),
+]
+
+# A session's plan and the crossings of its session: (the session's crossings, a schema-valid
+# observation that breaks a rule, the field the 422 names)
+BROKEN_SESSION_RULES = [
+    ([LEFT], {**OBS, "crossings": [seen("right")]}, "crossings.0.id"),
+    ([], {**OBS, "crossings": [seen("left")]}, "crossings.0.id"),
+    ([LEFT], {**OBS, "crossings": [seen(), seen()]}, "crossings"),
+    ([LEFT], {**OBS, "crossings": [seen("left", "c1", "c1")]}, "crossings.0.vehicles"),
+    (
+        [LEFT, crossing(id="right", zone=[63.5, 67.0])],
+        {**OBS, "crossings": [seen(), seen()]},
+        "crossings",
+    ),
 ]
 
 
@@ -137,15 +209,23 @@ def http(service) -> Iterator[httpx.Client]:
         yield client
 
 
-def send(http: httpx.Client, path: str, body: Any) -> httpx.Response:
+def send(
+    http: httpx.Client, path: str, body: Any, crossings: list[dict[str, Any]] | None = None
+) -> httpx.Response:
     """POST `body` lock-step; a session's plan goes to a session of its own (no visibility
-    model: fov_end comes with each plan), deleted after."""
+    model: fov_end comes with each plan; these `crossings`), deleted after."""
     if isinstance(body, dict) and path in ("/v1/plan", "/v1/sessions"):
         body = {"deadline_ms": None, **body}
     sid = None
     if "{id}" in path:
         created = http.post(
-            "/v1/sessions", json={"config": {"levels": 3}, "smoothing": False, "deadline_ms": None}
+            "/v1/sessions",
+            json={
+                "config": {"levels": 3},
+                "smoothing": False,
+                "deadline_ms": None,
+                "crossings": crossings or [],
+            },
         )
         assert created.status_code == 201, created.text
         sid = created.json()["id"]
@@ -171,12 +251,31 @@ def test_each_rule_the_schema_cannot_state_is_refused_by_name_and_repaired(
     assert accepted.status_code in (200, 201), accepted.text
 
 
+@pytest.mark.parametrize(("crossings", "body", "field"), BROKEN_SESSION_RULES)
+def test_each_rule_of_a_sessions_crossings_is_refused_by_name_and_repaired(
+    http: httpx.Client, crossings: list[dict[str, Any]], body: dict[str, Any], field: str
+) -> None:
+    path = "/v1/sessions/{id}/plan"
+    refused = send(http, path, body, crossings)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["field"] == field, refused.text
+    repaired = follow_rules(path, copy.deepcopy(body), [c["id"] for c in crossings])
+    assert repaired != body
+    accepted = send(http, path, repaired, crossings)
+    assert accepted.status_code == 200, accepted.text
+
+
 def test_the_rules_leave_a_body_that_obeys_them_alone() -> None:
     body = plan(
         config={"t_p": 0.2, "horizon": 0.3, "dt_out": 0.05, "qp_dt": 0.1, "v_des": 10.0},
         visibility={"kind": "table", "points": [[0, 50], [40, 70]]},
     )
     assert follow_rules("/v1/plan", copy.deepcopy(body)) == body
+    right = crossing(id="right", zone=[63.5, 67.0])
+    body = crossing_plan([crossing(), right], seen("right", "c1", "c2"), seen("left"))
+    assert follow_rules("/v1/plan", copy.deepcopy(body)) == body
+    obs = {**OBS, "crossings": [seen("right", "c1")]}
+    assert follow_rules("/v1/sessions/{id}/plan", copy.deepcopy(obs), ["left", "right"]) == obs
 
 
 @pytest.mark.parametrize(("name", "count"), [("levels", 3.0), ("samples", 128.0)])

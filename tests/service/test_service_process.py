@@ -23,6 +23,8 @@ from clients.client.zenoh_client import ZenohClient
 from clients.testing import RunningService, start_service
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
 from planner.visibility import PAPER_CREST as CREST_MODEL
+from tests.service import crossing_cases
+from tests.service.crossing_cases import APPROACH, CROSSINGS
 
 CREST = CREST_MODEL.to_dict()
 
@@ -54,7 +56,7 @@ def test_late_plan_is_replaced_by_exact_braking_with_a_reason(strict):
     assert got["status"] == "fallback"
     assert "deadline of 1 ms" in got["reason"]
     assert got["visibility"] == {**CREST_MODEL.to_dict(), "fov_end": 50.0}
-    assert got["hidden"] == {"lower": 50.0, "tracked": []}
+    assert got["hidden"] == {"lower": 50.0, "tracked": [], "crossings": []}
     want = braking_reference(obs)
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_allclose(got["trajectory"][k], want["trajectory"][k], rtol=0, atol=1e-9)
@@ -409,3 +411,65 @@ def test_a_session_outlives_its_killed_worker_and_keeps_what_it_tracked():
     assert after["hidden"] == reference["hidden"]
     assert after["trajectory"] == reference["trajectory"]
     assert f"planning worker {worker} exited with -9" in log, log
+
+
+def test_a_crossing_session_outlives_its_killed_worker_and_keeps_its_hidden_sets():
+    """As above, with crossings: the hidden set of each crossing lives in the service too. A
+    session whose worker is killed mid-approach plans on the replacement as a session that
+    never lost its worker, and as an in-process one."""
+    config = {"levels": 4, "v_des": 12.0}
+
+    def open_session(client: RestClient) -> str:
+        return client.create_session(
+            config=config, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS
+        )["id"]
+
+    with start_service(["--workers", "1"], zenoh=False) as svc, RestClient(svc.url) as client:
+        sid = open_session(client)
+        for obs in APPROACH[:3]:  # c1 seen twice
+            client.session_plan(sid, obs)
+        (worker,) = _planning_workers(svc.process.pid)
+        os.kill(worker, signal.SIGKILL)
+        end = time.monotonic() + 30.0
+        while _planning_workers(svc.process.pid) in ([], [worker]) and time.monotonic() < end:
+            time.sleep(0.02)
+        assert _planning_workers(svc.process.pid) not in ([], [worker]), "the worker was replaced"
+        after = [client.session_plan(sid, obs) for obs in APPROACH[3:]]
+        fresh = open_session(client)
+        reference = [client.session_plan(fresh, obs) for obs in APPROACH][3:]
+        log = svc.log()
+    local = crossing_cases.session(config)
+    want = [local.step(crossing_cases.observation(obs)).to_dict() for obs in APPROACH][3:]
+    for got, ref, loc in zip(after, reference, want, strict=True):
+        assert got["status"] == ref["status"] == loc["status"], got["reason"]
+        assert got["hidden"] == ref["hidden"] == loc["hidden"]
+        assert got["trajectory"] == ref["trajectory"] == loc["trajectory"]
+    left = {c["id"]: c for c in after[0]["hidden"]["crossings"]}["left"]
+    assert left["hidden"] == pytest.approx(4.0 - 1e-3)  # c1, lost from view, is just beyond it
+    assert f"planning worker {worker} exited with -9" in log, log
+
+
+def test_a_late_crossing_plan_brakes_and_shows_the_crossings_hidden_sets(strict):
+    """The deadline's braking fallback reports the crossings as the plan would have: a
+    session's hidden sets as its tracker holds them, a stateless plan's as its observation
+    shows them."""
+    local = crossing_cases.session({})
+    with RestClient(strict.url) as client:
+        sid = client.create_session(visibility=CREST, smoothing=False, crossings=CROSSINGS)["id"]
+        try:
+            for obs in APPROACH[:4]:
+                got = client.session_plan(sid, obs)
+                belief = local.observe(crossing_cases.observation(obs))
+                assert got["status"] == "fallback" and "deadline" in got["reason"]
+                assert got["hidden"]["crossings"] == [c.to_dict() for c in belief.crossings]
+                assert got["trajectory"]["a"][0] == -5.0
+            assert client.session(sid)["hidden"]["crossings"] == got["hidden"]["crossings"]
+        finally:
+            client.delete_session(sid)
+        obs = APPROACH[2]
+        got = client.plan(obs, visibility=CREST, smoothing=False, crossings=CROSSINGS)
+    assert got["status"] == "fallback" and "deadline" in got["reason"]
+    planner = crossing_cases.planner({})
+    shown = planner.crossing_beliefs(crossing_cases.observation(obs))
+    assert got["hidden"]["crossings"] == [c.to_dict() for c in shown]
+    assert got["hidden"]["lower"] == obs["fov_end"] and got["hidden"]["tracked"] == []

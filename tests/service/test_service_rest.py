@@ -18,6 +18,8 @@ from clients.client.rest import RestClient
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
 from planner.tracker import POSITION_SLACK
 from planner.visibility import PAPER_CREST
+from tests.service import crossing_cases
+from tests.service.crossing_cases import APPROACH, CROSSINGS, crossing_obs
 
 OBS: dict[str, Any] = {
     "t": 1.2,
@@ -131,7 +133,7 @@ def test_plan_equals_the_in_process_plan(http):
     want = Planner(smoothing=False).plan(observation(OBS)).to_dict()
     assert got["status"] == want["status"] == "nominal"
     assert got["t0"] == 1.2
-    assert got["hidden"] == {"lower": 50.0, "tracked": []}
+    assert got["hidden"] == {"lower": 50.0, "tracked": [], "crossings": []}
     assert [lv["candidates"] for lv in got["stats"]["levels"]] == [
         lv["candidates"] for lv in want["stats"]["levels"]
     ]
@@ -153,7 +155,7 @@ def test_plan_uses_the_given_hidden_lower(http):
     got = post(
         http, "/v1/plan", {"observation": OBS, "hidden_lower": 44.0, "smoothing": False}
     ).json()
-    assert got["hidden"] == {"lower": 44.0, "tracked": []}
+    assert got["hidden"] == {"lower": 44.0, "tracked": [], "crossings": []}
 
 
 def test_plan_without_a_visibility_model_needs_the_views_end_and_invents_no_crest(http):
@@ -165,18 +167,22 @@ def test_plan_without_a_visibility_model_needs_the_views_end_and_invents_no_cres
         http, "/v1/plan", {"observation": {**obs, "fov_end": 40.0}, "smoothing": False}
     ).json()
     assert got["visibility"] == {"kind": "observed", "r": 40.0, "fov_end": 40.0}
-    assert got["hidden"] == {"lower": 40.0, "tracked": []}
+    assert got["hidden"] == {"lower": 40.0, "tracked": [], "crossings": []}
     got = post(
         http,
         "/v1/plan",
         {"observation": obs, "smoothing": False, "visibility": {"kind": "range", "r": 30}},
     ).json()
-    assert got["hidden"] == {"lower": 30.0, "tracked": []}
+    assert got["hidden"] == {"lower": 30.0, "tracked": [], "crossings": []}
     assert got["visibility"] == {"kind": "range", "r": 30.0, "fov_end": 30.0}
     got = post(
         http, "/v1/plan", {"observation": obs, "smoothing": False, "visibility": {"kind": "crest"}}
     ).json()
-    assert got["hidden"] == {"lower": 50.0, "tracked": []}  # min(0 + r_max, p_crest)
+    assert got["hidden"] == {
+        "lower": 50.0,
+        "tracked": [],
+        "crossings": [],
+    }  # min(0 + r_max, p_crest)
     assert_error(
         post(http, "/v1/plan", {"observation": obs, "visibility": {"r": 30}}),
         422,
@@ -429,10 +435,16 @@ def test_session_state_before_and_after_an_observation(http, session_id):
     assert r.status_code == 200
     # a session's hidden set keeps POSITION_SLACK of the view's end (planner.tracker)
     edge = 50.0 - POSITION_SLACK
-    assert r.json()["hidden"] == {"lower": edge, "tracked": []}
+    assert r.json()["hidden"] == {"lower": edge, "tracked": [], "crossings": []}
     info = http.get(f"/v1/sessions/{session_id}").json()
     assert info["t"] == 0.0
-    assert info["hidden"] == {"lower": edge, "intervals": [[edge, None]], "tracked": [], "t": 0.0}
+    assert info["hidden"] == {
+        "lower": edge,
+        "intervals": [[edge, None]],
+        "tracked": [],
+        "crossings": [],
+        "t": 0.0,
+    }
 
 
 def test_session_plans_equal_an_in_process_session(rest):
@@ -696,3 +708,233 @@ def test_status_shows_the_load_and_how_plans_were_answered(http):
     assert doc["plans"]["nominal"] == before["plans"].get("nominal", 0) + 1
     assert doc["plans_per_s"]["nominal"] > 0 and doc["plan_ms"] > 0 and doc["workers"] >= 1
     assert 0.0 <= doc["utilisation"] <= 1.0
+
+
+# Crossings --------------------------------------------------------------------------------
+
+
+def test_a_crossing_session_is_201_and_shows_its_crossings_as_taken(http):
+    r = post(http, "/v1/sessions", {"crossings": CROSSINGS, "smoothing": False})
+    assert r.status_code == 201, r.text
+    doc = r.json()
+    assert doc["crossings"] == CROSSINGS  # in the request's order
+    try:
+        info = http.get(f"/v1/sessions/{doc['id']}").json()
+        assert info["crossings"] == CROSSINGS and info["hidden"] is None
+    finally:
+        assert http.delete(f"/v1/sessions/{doc['id']}").status_code == 204
+    plain = post(http, "/v1/sessions", {"smoothing": False}).json()
+    assert plain["crossings"] == []
+    http.delete(f"/v1/sessions/{plain['id']}")
+
+
+def test_a_crossing_session_plans_as_an_in_process_one_and_keeps_a_hidden_set_per_crossing(rest):
+    config = {"levels": 4, "v_des": 12.0}
+    sid = rest.create_session(
+        config=config, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS
+    )["id"]
+    local = crossing_cases.session(config)
+    try:
+        plans = []
+        for doc in APPROACH:
+            got = rest.session_plan(sid, doc)
+            want = local.step(crossing_cases.observation(doc)).to_dict()
+            assert got["status"] == want["status"], got["reason"]
+            assert got["hidden"] == want["hidden"]
+            assert got["warnings"] == want["warnings"]
+            assert got["trajectory"] == want["trajectory"]
+            info = rest.session(sid)
+            assert info["hidden"]["crossings"] == got["hidden"]["crossings"]
+            plans.append({c["id"]: c for c in got["hidden"]["crossings"]})
+        assert [c["id"] for c in got["hidden"]["crossings"]] == ["left", "right"]  # zone order
+        assert plans[2]["left"]["vehicles"] == [
+            {**APPROACH[2]["crossings"][0]["vehicles"][0], "length": 4.5}
+        ]
+        # c1 went out of a view that shrank to 4 m: it may be just beyond it
+        assert plans[3]["left"]["hidden"] == pytest.approx(4.0 - POSITION_SLACK)
+        assert plans[3]["left"]["vehicles"] == []
+        # the right road, never seen but as far as its view reaches
+        seen = 5.0 + 7.0 * 29.2 / 40.0
+        assert plans[4]["right"]["hidden"] == pytest.approx(seen - POSITION_SLACK)
+        assert plans[4]["right"]["v_max"] == 14.0
+    finally:
+        rest.delete_session(sid)
+
+
+def test_a_stateless_plan_with_crossings_equals_the_in_process_plan(http):
+    doc = APPROACH[2]
+    r = post(
+        http,
+        "/v1/plan",
+        {
+            "config": {"levels": 4},
+            "visibility": CREST,
+            "observation": doc,
+            "crossings": CROSSINGS,
+            "smoothing": False,
+        },
+    )
+    assert r.status_code == 200, r.text
+    got = r.json()
+    want = crossing_cases.planner({"levels": 4}).plan(crossing_cases.observation(doc)).to_dict()
+    assert got["status"] == want["status"]
+    assert got["hidden"] == want["hidden"]
+    assert got["trajectory"] == want["trajectory"]
+    (left,) = [c for c in got["hidden"]["crossings"] if c["id"] == "left"]
+    assert left["vehicles"] == [{"id": "c1", "d": 5.4, "v": 13.0, "length": 4.5}]
+
+
+def crossing_session(http: httpx.Client, crossings: list[dict[str, Any]] = CROSSINGS) -> str:
+    r = post(
+        http, "/v1/sessions", {"crossings": crossings, "smoothing": False, "config": {"levels": 3}}
+    )
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def left_at(zone: Any = None, **fields: Any) -> dict[str, Any]:
+    c = {**CROSSINGS[1], **fields}
+    if zone is not None:
+        c["zone"] = zone
+    return c
+
+
+BAD_CROSSINGS = [
+    ([left_at([53.5, 50.0])], "crossings.0.zone"),
+    ([left_at([50.0, 50.0])], "crossings.0.zone"),
+    ([left_at(zone=[1e7, 2e7])], "crossings.0.zone.0"),
+    (
+        [left_at(visibility={"kind": "table", "points": [[0, 5], [40, 12], [40, 60]]})],
+        "crossings.0.visibility.points.2.0",
+    ),
+    (
+        [left_at(visibility={"kind": "table", "points": [[40, 12], [0, 5]]})],
+        "crossings.0.visibility.points.1.0",
+    ),
+    (
+        [left_at(visibility={"kind": "table", "points": [[0, -5]]})],
+        "crossings.0.visibility.points.0.1",
+    ),
+    (
+        [left_at(visibility={"kind": "table", "points": [[0, 2e4]]})],
+        "crossings.0.visibility.points.0.1",
+    ),
+    ([left_at(visibility={"kind": "crest"})], "crossings.0.visibility.kind"),
+    ([left_at(), left_at(zone=[60.0, 63.5])], "crossings"),
+    ([left_at(v_max=0.0)], "crossings.0.v_max"),
+    ([left_at(width=-1.0)], "crossings.0.width"),
+    ([left_at(id="")], "crossings.0.id"),
+    ([{**left_at(), "lanes": 2}], "crossings.0.lanes"),
+    ([{k: v for k, v in left_at().items() if k != "zone"}], "crossings.0.zone"),
+    ([left_at(id=f"c{i}", zone=[50.0 + 4 * i, 53.0 + 4 * i]) for i in range(9)], "crossings"),
+]
+
+
+@pytest.mark.parametrize(("crossings", "field"), BAD_CROSSINGS)
+@pytest.mark.parametrize("path", ["/v1/sessions", "/v1/plan"])
+def test_a_bad_crossing_is_422_naming_the_field_and_creates_nothing(http, path, crossings, field):
+    before = http.get("/v1/status").json()["sessions"]
+    body: dict[str, Any] = {"crossings": crossings}
+    if path == "/v1/plan":
+        body["observation"] = crossing_obs(0.0, 20.0, 12.0)
+    body = assert_error(post(http, path, body), 422, field)
+    assert "NaN" not in json.dumps(body)
+    assert http.get("/v1/status").json()["sessions"] <= before
+
+
+VEHICLE = crossing_cases.CAR
+BAD_CROSSING_OBS = [
+    ([{"id": "nowhere", "vehicles": []}], "crossings.0.id"),
+    ([{"id": "left"}, {"id": "elsewhere"}], "crossings.1.id"),
+    ([{"id": "left"}, {"id": "left"}], "crossings"),
+    ([{"id": "left", "vehicles": [{**VEHICLE, "v": -1.0}]}], "crossings.0.vehicles.0.v"),
+    ([{"id": "left", "vehicles": [{**VEHICLE, "v": 101.0}]}], "crossings.0.vehicles.0.v"),
+    ([{"id": "left", "vehicles": [{**VEHICLE, "d": 1e5}]}], "crossings.0.vehicles.0.d"),
+    ([{"id": "left", "vehicles": [{**VEHICLE, "length": -4.5}]}], "crossings.0.vehicles.0.length"),
+    ([{"id": "left", "vehicles": [VEHICLE, VEHICLE]}], "crossings.0.vehicles"),
+    ([{"id": "left", "vehicles": [{"id": "c1", "d": 8.0}]}], "crossings.0.vehicles.0.v"),
+    ([{"id": "left", "seen": -1.0}], "crossings.0.seen"),
+    ([{"id": "left", "colour": "red"}], "crossings.0.colour"),
+    ([{"id": f"x{i}"} for i in range(9)], "crossings"),
+]
+
+
+@pytest.mark.parametrize(("shown", "field"), BAD_CROSSING_OBS)
+def test_a_bad_crossing_observation_is_422_naming_the_field_and_changes_nothing(http, shown, field):
+    sid = crossing_session(http)
+    try:
+        first = crossing_obs(0.0, 20.0, 12.0, {"id": "left", "vehicles": [VEHICLE]})
+        assert post(http, f"/v1/sessions/{sid}/plan", first).status_code == 200
+        before = http.get(f"/v1/sessions/{sid}").json()
+        bad = {**crossing_obs(0.2, 22.4, 12.0), "crossings": shown}
+        assert_error(post(http, f"/v1/sessions/{sid}/plan", bad), 422, field)
+        after = http.get(f"/v1/sessions/{sid}").json()
+        assert after["t"] == before["t"] and after["hidden"] == before["hidden"]
+        # the same observation without its fault is taken: t was not used up
+        ok = post(http, f"/v1/sessions/{sid}/plan", crossing_obs(0.2, 22.4, 12.0))
+        assert ok.status_code == 200, ok.text
+    finally:
+        http.delete(f"/v1/sessions/{sid}")
+    stateless = {
+        "observation": {**crossing_obs(0.0, 20.0, 12.0), "crossings": shown},
+        "crossings": CROSSINGS,
+    }
+    assert_error(post(http, "/v1/plan", stateless), 422, f"observation.{field}")
+
+
+def test_an_observation_naming_a_crossing_of_a_session_without_any_is_422(http):
+    sid = crossing_session(http, [])
+    try:
+        r = post(http, f"/v1/sessions/{sid}/plan", crossing_obs(0.0, 20.0, 12.0, {"id": "left"}))
+        body = assert_error(r, 422, "crossings.0.id")
+        assert "it has none" in body["detail"]
+        assert http.get(f"/v1/sessions/{sid}").json()["t"] is None
+    finally:
+        http.delete(f"/v1/sessions/{sid}")
+    r = post(http, "/v1/plan", {"observation": crossing_obs(0.0, 20.0, 12.0, {"id": "left"})})
+    assert_error(r, 422, "observation.crossings.0.id")
+
+
+def test_a_refused_crossing_observation_leaves_the_session_planning_as_one_that_never_saw_it(rest):
+    config = {"levels": 4, "v_des": 12.0}
+    sid = rest.create_session(
+        config=config, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS
+    )["id"]
+    local = crossing_cases.session(config)
+    try:
+        for k, doc in enumerate(APPROACH):
+            if k == 1:  # a first observation at this t that names a crossing there is not
+                with pytest.raises(ServiceError) as err:
+                    rest.session_plan(sid, {**doc, "crossings": [{"id": "north"}]})
+                assert err.value.status == 422 and err.value.field == "crossings.0.id"
+            got = rest.session_plan(sid, doc)
+            want = local.step(crossing_cases.observation(doc)).to_dict()
+            assert got["hidden"] == want["hidden"] and got["trajectory"] == want["trajectory"]
+    finally:
+        rest.delete_session(sid)
+
+
+def test_the_openapi_document_shows_the_crossings(http):
+    schemas = http.get("/openapi.json").json()["components"]["schemas"]
+    for model in ("SessionCreate", "PlanRequest", "ObservationIn", "HiddenOut", "SessionOut"):
+        assert "crossings" in schemas[model]["properties"], model
+    assert schemas["SessionCreate"]["properties"]["crossings"]["maxItems"] == 8
+    assert schemas["SessionCreate"]["properties"]["crossings"]["items"] == {
+        "$ref": "#/components/schemas/CrossingIn"
+    }
+    assert schemas["ObservationIn"]["properties"]["crossings"]["items"] == {
+        "$ref": "#/components/schemas/CrossingObsIn"
+    }
+    crossing = schemas["CrossingIn"]
+    assert set(crossing["required"]) == {"id", "zone", "width", "v_max", "visibility"}
+    assert crossing["additionalProperties"] is False
+    point = schemas["CrossingViewIn"]["properties"]["points"]["items"]
+    assert [(b["minimum"], b["maximum"]) for b in point["prefixItems"]] == [
+        (-1e6, 1e6),
+        (0.0, 1e4),
+    ]
+    vehicle = schemas["CrossingVehicleIn"]["properties"]
+    assert vehicle["v"]["minimum"] == 0.0 and vehicle["length"]["default"] == 4.5
+    hidden = schemas["CrossingHiddenOut"]["properties"]
+    assert set(hidden) == {"id", "hidden", "v_max", "vehicles"}
+    assert "crossings" in schemas["HiddenSetOut"]["properties"]

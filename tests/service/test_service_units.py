@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import json
 import multiprocessing
 import os
 import pickle
@@ -23,6 +24,7 @@ import pytest
 from starlette.requests import ClientDisconnect
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner.visibility import PAPER_CREST
 from service.app import PlanRoutes
 from service.convert import PlannerSpec, planner_spec
 from service.errors import from_validation
@@ -45,6 +47,7 @@ from service.workers import (
     take_message,
     wire_job,
 )
+from tests.service import crossing_cases
 
 
 def test_settings_read_hopeplan_environment_variables():
@@ -166,9 +169,9 @@ def test_braking_fallback_is_the_planners_own():
     assert got["status"] == "fallback" and got["reason"] == "late"
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_array_equal(got["trajectory"][k], want["trajectory"][k])
-    assert got["hidden"] == {"lower": 60.0, "tracked": []}
+    assert got["hidden"] == {"lower": 60.0, "tracked": [], "crossings": []}
     nothing = braking_plan(cfg, obs, float("inf"), "x", 1.0)["hidden"]
-    assert nothing == {"lower": None, "tracked": []}
+    assert nothing == {"lower": None, "tracked": [], "crossings": []}
 
 
 @pytest.fixture(params=[None, "asyncio", "uvloop"])
@@ -778,3 +781,64 @@ def test_concurrent_creates_are_admitted_no_further_than_the_capacity():
         assert svc.status()["admitted_load"] == pytest.approx(0.6)
     finally:
         svc.close()
+
+
+def _crossing_spec(smoothing: bool = False) -> PlannerSpec:
+    return planner_spec(
+        "contingency", {"levels": 3}, PAPER_CREST.to_dict(), smoothing, crossing_cases.CROSSINGS
+    )
+
+
+def test_a_planner_spec_carries_its_crossings_and_the_planner_orders_them():
+    spec = _crossing_spec()
+    assert [c.id for c in spec.crossings] == ["right", "left"]  # as given
+    assert [c.id for c in spec.ordered_crossings()] == ["left", "right"]  # by zone
+    assert [c.id for c in spec.build().crossings] == ["left", "right"]
+    assert spec.describe()["crossings"] == crossing_cases.CROSSINGS
+    plain = planner_spec("contingency", {"levels": 3}, PAPER_CREST.to_dict(), False)
+    assert plain.crossings == () and plain.describe()["crossings"] == []
+    assert plain.key != spec.key
+    # the key of a spec without crossings is what it was before there were any
+    assert plain.key == json.dumps(
+        [plain.config.to_dict(), plain.visibility.to_dict(), "contingency", False], sort_keys=True
+    )
+
+
+def test_a_crossing_job_crosses_to_its_worker_whole_and_plans_as_in_process():
+    """The observation's crossings and the belief's (each crossing's hidden edge, speed limit,
+    seen vehicles and warnings) go to the worker as plain values and come back as they were:
+    the worker plans what an in-process session plans."""
+    spec = _crossing_spec()
+    local = crossing_cases.session({"levels": 3})
+    state, held = _WorkerState(), type(_WorkerState().specs)()
+    fast = crossing_cases.crossing_obs(
+        1.0, 30.0, 10.0, {"id": "right", "vehicles": [{"id": "f", "d": 9.0, "v": 20.0}]}
+    )
+    for doc in [*crossing_cases.APPROACH, fast]:
+        obs = crossing_cases.observation(doc)
+        belief = local.observe(obs)
+        body = wire_job(("plan", "s", spec, obs, belief), held)
+        assert pickle.loads(pickle.dumps(body[4:])) == body[4:]  # plain values only
+        delivered(body, held)
+        ok, sent = state.handle(body)
+        assert ok, sent
+        want = local.planner.plan(obs, belief=belief).to_dict()
+        got = orjson.loads(sent)
+        assert got["hidden"] == want["hidden"] and got["warnings"] == want["warnings"]
+        assert got["trajectory"]["p"] == want["trajectory"]["p"]
+    assert [w["code"] for w in got["warnings"]] == ["speed_above_limit"]  # 20 m/s > 14 m/s
+    assert {c["id"]: c["v_max"] for c in got["hidden"]["crossings"]} == {
+        "left": 14.0,
+        "right": 20.0,
+    }
+
+
+def test_the_braking_fallback_reports_a_beliefs_crossings():
+    cfg = PlannerConfig()
+    local = crossing_cases.session({})
+    obs = crossing_cases.observation(crossing_cases.APPROACH[1])
+    belief = local.observe(obs)
+    got = braking_plan(cfg, obs, belief, "late", 1.0)
+    assert got["hidden"]["crossings"] == [c.to_dict() for c in belief.crossings]
+    assert [c["id"] for c in got["hidden"]["crossings"]] == ["left", "right"]
+    assert got["trajectory"]["a"][0] == cfg.ego_limits.a_min

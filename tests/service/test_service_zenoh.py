@@ -18,6 +18,9 @@ import zenoh
 from clients.client.errors import ServiceError
 from clients.client.rest import RestClient
 from clients.client.zenoh_client import ZenohClient
+from planner.visibility import PAPER_CREST
+from tests.service import crossing_cases
+from tests.service.crossing_cases import APPROACH, CROSSINGS, crossing_obs
 
 OBS: dict[str, Any] = {
     "t": 1.2,
@@ -25,6 +28,9 @@ OBS: dict[str, Any] = {
     "vehicles": [{"id": "car-7", "p": 41.0, "v": 9.5}],
     "fov_end": 50.0,
 }
+
+
+CREST = PAPER_CREST.to_dict()
 
 
 def obs_at(t: float, p: float = 0.0) -> dict[str, Any]:
@@ -55,7 +61,7 @@ def test_stateless_plan_query_equals_rest(zclient, rest: RestClient):
     z = zclient.plan(OBS, smoothing=False, deadline_ms=None)
     r = rest.plan(OBS, smoothing=False, deadline_ms=None)
     assert z["status"] == r["status"] == "nominal"
-    assert z["hidden"] == r["hidden"] == {"lower": 50.0, "tracked": []}
+    assert z["hidden"] == r["hidden"] == {"lower": 50.0, "tracked": [], "crossings": []}
     for k in ("t", "p", "v", "a", "j"):
         np.testing.assert_allclose(z["trajectory"][k], r["trajectory"][k], rtol=0, atol=1e-9)
 
@@ -233,4 +239,91 @@ def test_published_observation_gets_a_published_plan(zclient):
     finally:
         sub.undeclare()
         err_sub.undeclare()
+        zclient.delete_session(sid)
+
+
+def test_a_crossing_session_over_zenoh_plans_as_over_rest_and_in_process(zclient, rest):
+    """The same session created over Zenoh and over REST, the same approach to a junction:
+    the same plans, each the in-process session's, over the queryable and the streaming path."""
+    config = {"levels": 4, "v_des": 12.0}
+    sid = f"crossing-{uuid.uuid4().hex[:8]}"
+    doc = zclient.create_session(
+        sid, config=config, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS
+    )
+    assert doc["crossings"] == CROSSINGS
+    streamed = f"crossing-stream-{uuid.uuid4().hex[:8]}"
+    zclient.create_session(
+        streamed,
+        config=config,
+        visibility=CREST,
+        smoothing=False,
+        deadline_ms=None,
+        crossings=CROSSINGS,
+    )
+    over_rest = rest.create_session(
+        config=config, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS
+    )["id"]
+    local = crossing_cases.session(config)
+    try:
+        with zclient.stream(streamed) as stream:
+            for obs in APPROACH:
+                z = zclient.session_plan(sid, obs)
+                s = stream.step(obs, timeout=10.0)
+                r = rest.session_plan(over_rest, obs)
+                want = local.step(crossing_cases.observation(obs)).to_dict()
+                for got in (z, s, r):
+                    assert got["status"] == want["status"]
+                    assert got["hidden"] == want["hidden"]
+                    assert got["trajectory"] == want["trajectory"]
+        assert zclient.session(sid)["hidden"]["crossings"] == want["hidden"]["crossings"]
+    finally:
+        zclient.delete_session(sid)
+        zclient.delete_session(streamed)
+        rest.delete_session(over_rest)
+
+
+def test_a_stateless_plan_with_crossings_over_zenoh_equals_rest(zclient, rest):
+    obs = APPROACH[2]
+    z = zclient.plan(obs, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS)
+    r = rest.plan(obs, visibility=CREST, smoothing=False, deadline_ms=None, crossings=CROSSINGS)
+    assert z["hidden"] == r["hidden"] and z["trajectory"] == r["trajectory"]
+    assert [c["id"] for c in z["hidden"]["crossings"]] == ["left", "right"]
+
+
+@pytest.mark.parametrize(
+    ("key", "payload", "field"),
+    [
+        (
+            "v1/sessions/bad-zone",
+            {"crossings": [{**CROSSINGS[0], "zone": [57.0, 53.5]}]},
+            "crossings.0.zone",
+        ),
+        ("v1/sessions/twice", {"crossings": [CROSSINGS[0], CROSSINGS[0]]}, "crossings"),
+        (
+            "v1/plan",
+            {"observation": crossing_obs(0.0, 20.0, 12.0, {"id": "north"}), "crossings": CROSSINGS},
+            "observation.crossings.0.id",
+        ),
+    ],
+)
+def test_a_bad_crossing_gets_an_error_reply_naming_the_field(zclient, key, payload, field):
+    assert_error_reply(raw_query(zclient, key, json.dumps(payload).encode()), 422, field)
+    if key.startswith("v1/sessions/"):
+        assert_error_reply(raw_query(zclient, key, None), 404, "id")  # nothing was made
+
+
+def test_an_observation_naming_an_unknown_crossing_is_answered_on_every_path(zclient):
+    sid = f"crossing-bad-{uuid.uuid4().hex[:8]}"
+    zclient.create_session(sid, smoothing=False, deadline_ms=None, crossings=CROSSINGS)
+    bad = crossing_obs(0.0, 20.0, 12.0, {"id": "north"})
+    try:
+        with pytest.raises(ServiceError) as err:
+            zclient.session_plan(sid, bad)
+        assert err.value.status == 422 and err.value.field == "crossings.0.id"
+        with zclient.stream(sid) as stream:
+            with pytest.raises(ServiceError) as err:
+                stream.step(bad, timeout=10.0)
+            assert err.value.status == 422 and err.value.field == "crossings.0.id"
+            assert stream.step(APPROACH[0], timeout=10.0)["t0"] == 0.0  # nothing had changed
+    finally:
         zclient.delete_session(sid)
