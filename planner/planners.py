@@ -355,34 +355,10 @@ class Planner:
         elif self._smoother is not None:
             smoothing = not_applied(SmoothingStatus.SKIPPED, f"nothing to smooth: {status}")
         if branch is None:
-            way = self.safe_fallback(obs, world)
-            if way < 0:
-                notes.append(
-                    BeliefWarning(
-                        "unsafe_state",
-                        "braking now at ego_limits.a_min may not stay clear of "
-                        "every participant that can be where the ego cannot see or brake hard "
-                        "ahead"
-                        + (" (nor can it clear a crossing in time)" if self.crossings else "")
-                        + ": the state is unsafe already",
-                    )
-                )
-            if way > 0 and status is Status.FALLBACK and self.variant is Variant.CONTINGENCY:
-                # Braking would stop in a zone: the fallback that is safe clears it.
-                crossing = self.crossings[way - 1]
-                motion = motions(
-                    np.array([ego.p]),
-                    np.array([min(ego.v, cfg.ego_limits.v_max)]),
-                    np.zeros(1),
-                    0.0,
-                    world.crossings,
-                    world.ego_length,
-                    cfg,
-                )[way]
-                reason += f"; clearing crossing {crossing.id}"
-                plan = motion_plan(cfg, obs, motion, nearest, status, reason, t_start)
-            else:
-                plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
+            clear = status is Status.FALLBACK and self.variant is Variant.CONTINGENCY
+            plan, safe = self._fallback(obs, world, nearest, status, reason, t_start, clear)
+            if not safe:
+                notes.append(self._unsafe())
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
             plan.visibility, plan.ignored = view, obs.ignored
@@ -411,6 +387,61 @@ class Planner:
             ignored=obs.ignored,
             crossings=crossing_beliefs,
         )
+
+    def _fallback(
+        self,
+        obs: Observation,
+        world: World,
+        nearest: float,
+        status: Status,
+        reason: str,
+        t_start: float,
+        clear: bool = True,
+    ) -> tuple[Plan, bool]:
+        """The plan when there is no branch to serve, and whether it is safe: the first
+        fallback safe now (`safe_fallback`) — braking, or, where braking would stop inside a
+        zone and `clear` allows, clearing it — else braking."""
+        cfg, ego = self.config, obs.ego
+        way = self.safe_fallback(obs, world)
+        if way > 0 and clear:
+            motion = motions(
+                np.array([ego.p]),
+                np.array([min(ego.v, cfg.ego_limits.v_max)]),
+                np.zeros(1),
+                0.0,
+                world.crossings,
+                world.ego_length,
+                cfg,
+            )[way]
+            reason += f"; clearing crossing {self.crossings[way - 1].id}"
+            return motion_plan(cfg, obs, motion, nearest, status, reason, t_start), True
+        return braking_plan(cfg, obs, nearest, status, reason, t_start), way == 0
+
+    def _unsafe(self) -> BeliefWarning:
+        return BeliefWarning(
+            "unsafe_state",
+            "braking now at ego_limits.a_min may not stay clear of "
+            "every participant that can be where the ego cannot see or brake hard "
+            "ahead"
+            + (" (nor can it clear a crossing in time)" if self.crossings else "")
+            + ": the state is unsafe already",
+        )
+
+    def abandoned(self, obs: Observation, belief: Belief, reason: str) -> Plan:
+        """The plan served when planning is abandoned (a missed deadline, a failed worker):
+        as when no branch survives — the fallback that is safe now, braking or clearing a
+        crossing — from the observation and the belief, in well under a millisecond."""
+        t_start = time.perf_counter()
+        beliefs = belief.crossings
+        if self.crossings and len(beliefs) != len(self.crossings):
+            beliefs = self.crossing_beliefs(obs)
+        world = self.world(obs, belief.lower, belief.tracked, beliefs)
+        plan, safe = self._fallback(
+            obs, world, belief.nearest, Status.FALLBACK, reason, t_start, clear=True
+        )
+        plan.tracked, plan.ignored, plan.crossings = belief.tracked, obs.ignored, beliefs
+        plan.warnings = belief.warnings + (() if safe else (self._unsafe(),))
+        return plan
 
     def safe_fallback(self, obs: Observation, world: World) -> int:
         """Which fallback is safe now against every evolution of the world (`fallback_now`):
@@ -463,18 +494,19 @@ class SessionTracker:
         self.visibility = visibility
         self.env = env
         self.entries = entries
-        self.crossings = crossings
+        # in the order of their zones, as the planner keeps them
+        self.crossings = tuple(sorted(crossings, key=lambda c: (c.z_out, c.z_in)))
         self.tracker: HiddenTracker | None = None
-        self.crossing_trackers = [CrossingTracker(c, env.a_max) for c in crossings]
+        self.crossing_trackers = [CrossingTracker(c, env.a_max) for c in self.crossings]
         self.last_t: float | None = None
 
     def observe(self, obs: Observation) -> Belief:
         if self.last_t is not None and not obs.t > self.last_t:
             raise ConfigError("t", f"must increase: {obs.t} after {self.last_t}")
         fov = observed_fov_end(obs, self.visibility)
+        check_crossing_ids(obs, self.crossings)  # before anything changes
         if self.tracker is None:
             self.tracker = HiddenTracker(self.env, [(obs.ego.p, np.inf)], self.entries, t=obs.t)
-        check_crossing_ids(obs, self.crossings)
         belief = self.tracker.update(
             obs.t, (obs.ego.p, fov), [(v.id, v.p, v.v) for v in obs.ahead], ahead_of=obs.ego.p
         )

@@ -189,9 +189,11 @@ class PlanningService:
                     spec.config,
                     obs,
                     hidden,
-                    f"{reason}; braking at a_min",
+                    f"{reason}; "
+                    + ("the fallback safe now" if spec.crossings else "braking at a_min"),
                     elapsed,
                     spec.visibility,
+                    spec.crossings,
                 )
             )
 

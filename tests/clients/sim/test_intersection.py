@@ -64,9 +64,10 @@ def test_contingency_crosses_the_free_junction_without_stopping_and_gently(runs)
     assert s["min_a"] >= -2.5
     assert s["jerk_cost"] < 20.0
     # It hoped: faster through the junction than the filter, which brakes to its view.
-    assert s["crossed"]["right"] <= runs["intersection-free", "safety_filter"]["summary"][
-        "crossed"
-    ]["right"]
+    assert (
+        s["crossed"]["right"]
+        <= runs["intersection-free", "safety_filter"]["summary"]["crossed"]["right"]
+    )
 
 
 def test_the_trace_carries_the_crossings_on_the_common_time_base(runs):
@@ -110,3 +111,35 @@ def test_contingency_is_safe_and_never_deadlocks_in_random_intersections(chunk):
         scenario = intersection_scenario(np.random.default_rng(run_seed(1217, i)))
         problems = check_trace(simulate(scenario, "contingency"))
         assert problems == [], f"run {i} (seed {run_seed(1217, i)}): {problems}"
+
+
+def test_an_abandoned_plan_clears_the_zone_where_braking_would_stop_inside_it():
+    """Where the ego is committed to a junction, braking is not safe: the plan served when
+    planning is abandoned (a missed deadline, in the service too) clears the zone instead."""
+    from clients.sim.transport import observation_from_dict
+    from planner import Planner, PlannerConfig, PlanningSession, visibility_from_dict
+    from planner.crossing import crossings_from_dicts
+    from service.fallback import braking_plan
+
+    sc = load_scenario("intersection-hidden")
+    tr = simulate(sc, "contingency", record_observations=True)
+    crossings = crossings_from_dicts([c.wire for c in sc.crossings])
+    cfg = PlannerConfig.from_dict(sc.planner_config())
+    vis = visibility_from_dict(sc.visibility)
+    planner = Planner(cfg, vis, "contingency", smoothing=False, crossings=crossings)
+    session = PlanningSession(planner)
+    committed = 0
+    for c in tr["cycles"]:
+        obs = observation_from_dict(c["observation"])
+        belief = session.observe(obs)
+        world = planner.world(obs, belief.lower, belief.tracked, belief.crossings)
+        if planner.safe_fallback(obs, world) <= 0:
+            continue
+        committed += 1
+        plan = planner.abandoned(obs, belief, "deadline missed")
+        assert "clearing crossing" in plan.reason and plan.trajectory.a[0] > 0.0
+        assert not any(w.code == "unsafe_state" for w in plan.warnings)
+        served = braking_plan(cfg, obs, belief, "deadline missed", 1.0, vis, crossings)
+        assert served["trajectory"]["a"] == plan.to_dict()["trajectory"]["a"]
+        assert served["status"] == "fallback" and served["hidden"]["crossings"]
+    assert committed >= 3  # the run passes states where only clearing is safe
