@@ -562,7 +562,7 @@ def check_prepare_crossings(
     """Prepare with crossings; returns `(ok, g at the end, crossing edges at the end)`.
 
     A row whose stop fallback rests `min_gap` before every zone it has not left, from every
-    instant (by `stop_bound`), needs nothing of the crossings: `check_prepare` decides it.
+    instant, needs nothing of the crossings: `check_prepare` decides it.
     The others are checked instant by instant (`prepare_safe`)."""
     local = planning_instants(start, seg.T, cfg.t_p)
     t_abs = start + local
@@ -571,12 +571,13 @@ def check_prepare_crossings(
     g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[:, None])
     hc = hidden_along(p, t_abs, start, hc_parent, world)
     hc_end = np.stack([h[:, -1] for h in hc], axis=1)
-    v_top, a_top = peak_state(seg, *peaks)
-    top = stop_bound(seg.end_state()[0], v_top, a_top, cfg) + MARGIN
+    lim = cfg.ego_limits
+    rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
     gap = cfg.min_gap + MARGIN
     far = np.ones(n, dtype=bool)
     for cw in world.crossings:
-        far &= (top <= cw.z_in - gap) | (seg.p0 - world.ego_length >= cw.z_out + MARGIN)
+        before = rest <= cw.z_in - gap - MARGIN
+        far &= np.all(before | (p - world.ego_length >= cw.z_out + MARGIN), axis=1)
     ok = np.zeros(n, dtype=bool)
     idx = np.flatnonzero(far)
     if idx.size:
