@@ -196,6 +196,7 @@ def simulate(
             "zone": [c.z_in, c.z_out],
             "width": c.width,
             "v_max": c.v_max,
+            "visibility": c.spec.wire["visibility"],
             "seen": [],
             "vehicles": {
                 vid: {"length": c.lengths[vid], "d": [], "v": [], "seen": []} for vid in c.state
