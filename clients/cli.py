@@ -133,6 +133,11 @@ def cmd_sumo(args: argparse.Namespace) -> int:
         else None
     )
     config = json_arg("--config", args.planner_config) if args.planner_config else {}
+    crossings = (
+        json_arg("--crossings", args.crossings)
+        if args.crossings
+        else sumo.scenario_crossings(args.config)
+    )
     args.transport = {"inprocess": "inproc"}.get(args.transport, args.transport)
     _deadline_needs_a_service(args)
     with _transport(args) as transport:
@@ -148,11 +153,14 @@ def cmd_sumo(args: argparse.Namespace) -> int:
             libsumo=not args.traci,
             progress=_progress(cfg.stem),
             planner_visibility=told,
+            crossings=crossings,
         )
     if sys.stderr.isatty():
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
+    if (line := sumo.crossing_line(trace)) is not None:
+        print(line)
     s = trace["summary"]["sumo"]
     print(
         f"SUMO: {s['collisions']} collisions involving {args.ego}, {s['teleports']} "
@@ -284,7 +292,8 @@ def parser() -> argparse.ArgumentParser:
     sm = sub.add_parser("sumo", help="drive a SUMO vehicle with the planner (lock-step)")
     sm.add_argument(
         "config",
-        help="a SUMO configuration (.sumocfg) or a shipped scenario (crest, traffic, merge)",
+        help="a SUMO configuration (.sumocfg) or a shipped scenario (crest, traffic, merge, "
+        "junction)",
     )
     sm.add_argument("--ego", default="ego", help="the SUMO vehicle to drive (default ego)")
     sm.add_argument(
@@ -296,6 +305,12 @@ def parser() -> argparse.ArgumentParser:
         "--planner-visibility",
         metavar="JSON_OR_FILE",
         help="what the planner is told (default: the same model)",
+    )
+    sm.add_argument(
+        "--crossings",
+        metavar="JSON_OR_FILE",
+        help="crossing roads with priority traffic: [{id, lanes, view[, v_max]}] "
+        "(clients/sim/sumo_scenarios/README.md; a shipped scenario has its own)",
     )
     sm.add_argument("--planner", choices=PLANNERS, default="contingency")
     sm.add_argument(

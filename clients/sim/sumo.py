@@ -43,6 +43,43 @@ How SUMO's world becomes the planner's (one lane, positions along the ego's rout
   divide it), from the ego's state then (its acceleration the plan's at that time); SUMO waits
   for the plan, so the sessions have no deadline unless the transport was given one.
 
+**Crossings** (the crossing model of `planner/crossing.py`; `crossings=`, a shipped scenario's
+`crossings.json`): roads across the ego's route whose traffic has priority, each described by
+its lanes, the ego's view up it and optionally its speed limit (`CrossingRoad`). What comes
+from where:
+
+- **From the scenario**: the crossing's `lanes` (normal lanes in driving order, one lane of
+  traffic a crossing), its `view` — how far up the road the ego sees from the zone's near
+  edge, a table over the ego's front position *relative to that edge* (negative before it),
+  so that it does not depend on where the ego departs; the buildings that hide the road are
+  in that table and nowhere else — and `v_max` if given.
+- **From the network** (`SumoEgo._resolve`, at the ego's departure): the junctions' internal
+  lanes between the crossing's lanes (each connection's `via`, as for the ego); the **zone**
+  `[z_in, z_out]` on the ego's route and where it begins and ends along the crossing lanes
+  (`near`, `width`): where the areas of the two lane sequences overlap, each lane the band of
+  its width (`lane.getWidth`) around its shape (`band_overlap`: the overlap's corners
+  projected on each lane). For lanes that cross at right angles that is the crossing lane's
+  width on the ego's route and the ego lane's width on the crossing road; a body that keeps
+  within its lane is in the other's lane exactly while it is in the zone. `v_max` defaults to
+  the highest speed limit of the crossing's lanes. The session is told each crossing's zone,
+  width, `v_max` and its view shifted to route coordinates.
+- **From SUMO, every step**: a vehicle on a crossing's lanes (junction included) has
+  `d = near - (start of its lane along the crossing's lanes + its lane position)` — lane
+  lengths, never another edge's coordinates; its front is its lane position — and its speed
+  and length; `seen` is the table at the ego's route position and a vehicle is seen iff
+  `d <= seen`. One past the zone (`d < -(width + length)`) drops out of the observation; the
+  trace keeps its `d` while it is on the crossing's lanes (null before and after).
+- **Zone conflict** (`summary.zone_conflict`, `zone_conflict_t`), from the same geometry: the
+  ego's front past `z_in` and its rear (front less its length) before `z_out` while a crossing
+  vehicle has `-(width + length) <= d <= 0`. Unlike the simulator's, the run goes on after one:
+  SUMO says whether the bodies touch, and a collision ends the run as before. SUMO counts a
+  collision inside a junction only with `--collision.check-junctions true` (the shipped
+  junction has it; without it the trace says so).
+- **Trace**: `ego_length`, `crossings` (per crossing: `zone`, `width`, `v_max`, the view in
+  route coordinates, its `lanes`, `seen` per step and each vehicle's `d`, `v`, `seen` per step
+  and `length`), and `summary.crossed` (when the ego's rear left each zone), as the
+  simulator's traces have them.
+
 `summary.sumo` holds what SUMO counted: `collisions` involving the ego (with
 `--collision.action warn`; `--collision.mingap-factor 0` makes a collision contact, not a
 breach of SUMO's own minGap), `teleports` and `arrived` vehicles.
@@ -51,9 +88,12 @@ breach of SUMO's own minGap), `teleports` and `arrived` vehicles.
 from __future__ import annotations
 
 import contextlib
+import inspect
 import itertools
+import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -61,13 +101,220 @@ import numpy as np
 
 from clients.sim.errors import SumoError
 from clients.sim.scenario import limits_dict
-from clients.sim.simulator import plan_state, summarize
+from clients.sim.simulator import crossing_summary, plan_state, summarize
 from clients.sim.transport import InprocTransport, Session, Transport
-from planner import PlannerConfig, visibility_from_dict
+from planner import ConfigError, PlannerConfig, visibility_from_dict
+from planner.crossing import CrossingView
 
 SCENARIOS = Path(__file__).resolve().parent / "sumo_scenarios"
 MAX_SENT = 64  # vehicles an observation carries (the service's limit)
 LOOKAHEAD = 2900.0  # [m] SUMO's best lanes look about 3 km ahead
+
+
+Point = tuple[float, float]
+LaneGeometry = tuple[Sequence[Point], float, float, float]  # shape, start, length, width
+AREA_TOL = 1e-6  # [m²] lanes that only touch (side by side) share no area
+
+
+@dataclass(frozen=True, slots=True)
+class CrossingRoad:
+    """A crossing road as a scenario describes it (`crossings.json`): its `lanes` in driving
+    order (normal lanes; the junctions' internal lanes between them are found), the ego's
+    view up it (`view`: `[s, seen]`, `s` the ego's front past the zone's near edge — negative
+    before it — and `seen` how far up the road it sees from that edge, both metres) and
+    optionally its traffic's speed limit `v_max` (default: the highest of its lanes')."""
+
+    id: str
+    lanes: tuple[str, ...]
+    view: tuple[tuple[float, float], ...]
+    v_max: float | None = None
+
+
+def crossing_roads(items: Any) -> tuple[CrossingRoad, ...]:
+    """A scenario's crossing roads from their JSON form; a bad field is a SumoError naming
+    it (`crossings.{i}.{field}`). `CrossingRoad`s are taken as they are."""
+    if items is None:
+        return ()
+    if not isinstance(items, list | tuple):
+        raise SumoError("crossings: must be a list of {id, lanes, view[, v_max]}")
+    out = []
+    for i, item in enumerate(items):
+        where = f"crossings.{i}"
+        if isinstance(item, CrossingRoad):
+            out.append(item)
+            continue
+        if not isinstance(item, dict):
+            raise SumoError(f"{where}: must be an object {{id, lanes, view[, v_max]}}")
+        extra = sorted(set(item) - {"id", "lanes", "view", "v_max"})
+        if extra:
+            raise SumoError(f"{where}.{extra[0]}: unknown field (id, lanes, view, v_max)")
+        cid, lanes, view = item.get("id"), item.get("lanes"), item.get("view")
+        if not isinstance(cid, str) or not 1 <= len(cid) <= 128:
+            raise SumoError(f"{where}.id: must be a string of 1 to 128 characters")
+        if (
+            not isinstance(lanes, list)
+            or not lanes
+            or not all(isinstance(ln, str) and ln for ln in lanes)
+        ):
+            raise SumoError(f"{where}.lanes: must be a non-empty list of SUMO lane ids")
+        try:
+            points = CrossingView(view).points  # type: ignore[arg-type]
+        except ConfigError as exc:
+            field = exc.field.replace("visibility.points", "view")
+            raise SumoError(f"{where}.{field}: {exc.reason}") from None
+        v_max = item.get("v_max")
+        if v_max is not None and (
+            isinstance(v_max, bool)
+            or not isinstance(v_max, int | float)
+            or not 0.01 <= v_max <= 100.0
+        ):
+            raise SumoError(f"{where}.v_max: must be a speed in [0.01, 100] m/s")
+        out.append(CrossingRoad(cid, tuple(lanes), points, None if v_max is None else float(v_max)))
+    if len({c.id for c in out}) != len(out):
+        raise SumoError("crossings: ids must be unique")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class SumoCrossing:
+    """A crossing road resolved against the network and the ego's route: the lanes its
+    traffic drives through (`starts`: each lane's start along them), the conflict zone
+    `[z_in, z_out]` on the ego's route, where it begins along the crossing lanes (`near`)
+    and its extent there (`width`), the speed limit and the view in route coordinates."""
+
+    id: str
+    starts: dict[str, float]
+    z_in: float
+    z_out: float
+    near: float
+    width: float
+    v_max: float
+    view: CrossingView
+
+    def d(self, lane: str, front_pos: float) -> float:
+        """A vehicle's `d`: its front's distance to the zone's near edge along the lanes."""
+        return self.near - (self.starts[lane] + front_pos)
+
+    def wire(self) -> dict[str, Any]:
+        """The session's `crossings` entry."""
+        return {
+            "id": self.id,
+            "zone": [self.z_in, self.z_out],
+            "width": self.width,
+            "v_max": self.v_max,
+            "visibility": self.view.to_dict(),
+        }
+
+
+def _segments(
+    lanes: Sequence[LaneGeometry],
+) -> list[tuple[np.ndarray, np.ndarray, float, float, float]]:
+    """Lanes' centre lines as segments `(a, b, s_a, s_b, half width)`, `s` along the lanes
+    (a lane's own positions: its shape's arc scaled to its length, as SUMO measures it)."""
+    out = []
+    for shape, start, length, width in lanes:
+        pts = [np.asarray(q, dtype=float) for q in shape]
+        arcs = [0.0]
+        for a, b in itertools.pairwise(pts):
+            arcs.append(arcs[-1] + float(np.hypot(*(b - a))))
+        scale = length / arcs[-1] if arcs[-1] > 0 else 0.0
+        for k, (a, b) in enumerate(itertools.pairwise(pts)):
+            if arcs[k + 1] > arcs[k]:
+                out.append((a, b, start + arcs[k] * scale, start + arcs[k + 1] * scale, width / 2))
+    return out
+
+
+def _rectangle(a: np.ndarray, b: np.ndarray, half: float) -> list[np.ndarray]:
+    """The band of half width `half` around segment `a b`, counter-clockwise."""
+    u = (b - a) / float(np.hypot(*(b - a)))
+    n = np.array([-u[1], u[0]]) * half
+    return [a - n, b - n, b + n, a + n]
+
+
+def _cross(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    return float((p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0]))
+
+
+def _clip(subject: list[np.ndarray], window: list[np.ndarray]) -> list[np.ndarray]:
+    """The part of convex polygon `subject` inside convex polygon `window` (both
+    counter-clockwise; Sutherland–Hodgman)."""
+    out = subject
+    for e0, e1 in zip(window, window[1:] + window[:1], strict=True):
+        if not out:
+            return out
+        pts, out = out, []
+        for p, q in zip(pts, pts[1:] + pts[:1], strict=True):
+            cp, cq = _cross(e0, e1, p), _cross(e0, e1, q)
+            if cp >= 0:
+                out.append(p)
+            if (cp >= 0) != (cq >= 0):
+                out.append(p + (q - p) * (cp / (cp - cq)))
+    return out
+
+
+def _area(poly: list[np.ndarray]) -> float:
+    return 0.5 * abs(
+        sum(_cross(np.zeros(2), p, q) for p, q in zip(poly, poly[1:] + poly[:1], strict=True))
+    )
+
+
+def band_overlap(
+    ego: Sequence[LaneGeometry], other: Sequence[LaneGeometry]
+) -> tuple[float, float, float, float] | None:
+    """Where two lane sequences' areas overlap (each lane its centre line's band of the
+    lane's width): `(a_lo, a_hi, b_lo, b_hi)`, the overlap's extent along each sequence
+    (its corners projected on the segment they overlap), or None if they share no area. A
+    body that covers its lane's width overlaps the other's area exactly while it overlaps
+    `[lo, hi]` along its own lanes."""
+    found: list[tuple[float, float, float, float]] = []
+    for a0, a1, sa0, sa1, ha in _segments(ego):
+        rect_a = _rectangle(a0, a1, ha)
+        for b0, b1, sb0, sb1, hb in _segments(other):
+            poly = _clip(rect_a, _rectangle(b0, b1, hb))
+            if len(poly) < 3 or _area(poly) <= AREA_TOL:
+                continue
+            ta = [_along(q, a0, a1) for q in poly]
+            tb = [_along(q, b0, b1) for q in poly]
+            found.append(
+                (
+                    sa0 + min(ta) * (sa1 - sa0),
+                    sa0 + max(ta) * (sa1 - sa0),
+                    sb0 + min(tb) * (sb1 - sb0),
+                    sb0 + max(tb) * (sb1 - sb0),
+                )
+            )
+    if not found:
+        return None
+    lo_a, hi_a, lo_b, hi_b = zip(*found, strict=True)
+    return min(lo_a), max(hi_a), min(lo_b), max(hi_b)
+
+
+def _along(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Where `q` projects on segment `a b`, as a fraction of it (within [0, 1])."""
+    ab = b - a
+    return min(max(float(np.dot(q - a, ab) / np.dot(ab, ab)), 0.0), 1.0)
+
+
+def lane_chain(traci: Any, lanes: Sequence[str], where: str = "lanes") -> list[str]:
+    """`lanes` (normal lanes in driving order) with the junctions' internal lanes between
+    them (each connection's `via`, and the internal lanes that follow it)."""
+    known = set(traci.lane.getIDList())
+    for ln in lanes:
+        if ln not in known:
+            raise SumoError(f"{where}: the network has no lane {ln!r}")
+    chain = [lanes[0]]
+    for nxt in lanes[1:]:
+        cur = chain[-1]
+        link = next((lk for lk in traci.lane.getLinks(cur) if lk[0] == nxt), None)
+        if link is None:
+            raise SumoError(f"{where}: no connection from {cur!r} to {nxt!r}")
+        via = link[4]
+        while via and via != nxt and len(chain) < 64:
+            chain.append(via)
+            links = traci.lane.getLinks(via)
+            via = links[0][4] if links and links[0][0] == nxt else ""
+        chain.append(nxt)
+    return chain
 
 
 class SumoEgo:
@@ -86,9 +333,11 @@ class SumoEgo:
         planner_visibility: dict[str, Any] | None = None,
         name: str = "sumo",
         until: float | None = None,
+        crossings: Any = None,
     ) -> None:
         """`until`: the simulation time to stop at (default: the configuration's end, else when
-        no vehicle is left)."""
+        no vehicle is left). `crossings`: the crossing roads of the ego's route whose traffic
+        has priority (`crossing_roads`' JSON form, or `CrossingRoad`s)."""
         self.traci = traci
         self.ego = ego_id
         self.visibility = visibility_from_dict(visibility)
@@ -123,6 +372,19 @@ class SumoEgo:
         self.entries: tuple[float, ...] = ()
         self._starts: dict[str, dict[str, float]] = {}
         self.notes: list[str] = []
+        self.roads = crossing_roads(crossings)
+        self.crossings: tuple[SumoCrossing, ...] = ()
+        self.ego_length = 0.0
+        self.crows: dict[str, dict[str, Any]] = {}
+        self.conflict_t: float | None = None
+        if (
+            self.roads
+            and "crossings" not in inspect.signature(self.transport.open_session).parameters
+        ):
+            raise SumoError(
+                f"the {type(self.transport).__name__} does not carry crossings to the "
+                "planner: drive a junction scenario in process"
+            )
 
     # One step --------------------------------------------------------------------------------
 
@@ -163,8 +425,96 @@ class SumoEgo:
         self.entries = self._entries()
         self.config, self.notes = vehicle_limits(self.config, self._vehicle())
         self.cfg = PlannerConfig.from_dict(self.config)
-        self.session = self.transport.open_session(
-            self.planner, self.config, self.told, self.smoothing, self.entries
+        self.ego_length = float(traci.vehicle.getLength(self.ego))
+        self.crossings = tuple(self._resolve(i, road) for i, road in enumerate(self.roads))
+        with contextlib.suppress(Exception):  # SUMO < 1.19 cannot tell
+            junctions = str(traci.simulation.getOption("collision.check-junctions")).lower()
+            if self.crossings and junctions not in ("true", "1"):
+                self.sumo["checks_junctions"] = False
+                self.notes.append(
+                    "SUMO's collision.check-junctions is off: it counts no collision inside "
+                    "a junction, where crossing traffic meets the ego"
+                )
+        owner: dict[str, str] = {}
+        for c in self.crossings:
+            for ln in c.starts:
+                if ln in owner:
+                    raise SumoError(
+                        f"crossings: {c.id!r} and {owner[ln]!r} share lane {ln!r} (a lane "
+                        "belongs to one crossing)"
+                    )
+                owner[ln] = c.id
+        self.crows = {
+            c.id: {
+                "zone": [c.z_in, c.z_out],
+                "width": c.width,
+                "v_max": c.v_max,
+                "visibility": c.view.to_dict(),
+                "lanes": list(c.starts),
+                "seen": [],
+                "vehicles": {},
+            }
+            for c in self.crossings
+        }
+        if self.crossings:
+            self.session = self.transport.open_session(
+                self.planner,
+                self.config,
+                self.told,
+                self.smoothing,
+                self.entries,
+                crossings=tuple(c.wire() for c in self.crossings),
+            )
+        else:
+            self.session = self.transport.open_session(
+                self.planner, self.config, self.told, self.smoothing, self.entries
+            )
+
+    def _resolve(self, i: int, road: CrossingRoad) -> SumoCrossing:
+        """A crossing road against the network and the ego's route: its lanes with the
+        junctions' internal lanes between them, the zone where their area overlaps the area
+        of the ego's lanes (`band_overlap`), its speed limit and its view in route
+        coordinates."""
+        traci, ego = self.traci, self.ego
+        where = f"crossings.{i}"
+        chain = lane_chain(traci, road.lanes, f"{where}.lanes")
+        starts: dict[str, float] = {}
+        d = 0.0
+        for ln in chain:
+            starts[ln] = d
+            d += float(traci.lane.getLength(ln))
+        lane = traci.vehicle.getLaneID(ego)
+        mine = self._lane_starts(lane)
+        shared = next((ln for ln in chain if ln in mine), None)
+        if shared is not None:
+            raise SumoError(
+                f"{where}.lanes: crossing {road.id!r} shares lane {shared!r} with the lanes "
+                f"{ego!r} drives through: a crossing road crosses the route, it does not join it"
+            )
+        p0 = float(traci.vehicle.getDistance(ego)) - float(traci.vehicle.getLanePosition(ego))
+        found = band_overlap(
+            [self._geometry(ln, p0 + s) for ln, s in mine.items()],
+            [self._geometry(ln, s) for ln, s in starts.items()],
+        )
+        if found is None:
+            raise SumoError(
+                f"{where}.lanes: crossing {road.id!r} does not cross the lanes "
+                f"{ego!r} drives through"
+            )
+        z_in, z_out, near, far = found
+        v_max = road.v_max
+        if v_max is None:
+            v_max = max(float(traci.lane.getMaxSpeed(ln)) for ln in road.lanes)
+        view = CrossingView(tuple((z_in + s, seen) for s, seen in road.view))
+        return SumoCrossing(road.id, starts, z_in, z_out, near, far - near, v_max, view)
+
+    def _geometry(self, lane: str, start: float) -> LaneGeometry:
+        lanes = self.traci.lane
+        return (
+            [tuple(q) for q in lanes.getShape(lane)],
+            start,
+            float(lanes.getLength(lane)),
+            float(lanes.getWidth(lane)),
         )
 
     def _vehicle(self) -> dict[str, float]:
@@ -187,6 +537,7 @@ class SumoEgo:
         v = float(traci.vehicle.getSpeed(ego))
         fov = max(float(self.visibility.fov_end(p)), p)
         seen, positions = self._others(p, fov)
+        crossing_obs = self._crossing_traffic(p, t) if self.crossings else []
         if self.step_index % self.steps_per_cycle == 0:
             a_now = (
                 plan_state(self.plan["trajectory"], t - self.plan["t0"])[2]
@@ -205,6 +556,8 @@ class SumoEgo:
                 "vehicles": seen,
                 "fov_end": fov,
             }
+            if self.crossings:
+                obs["crossings"] = crossing_obs
             assert self.session is not None
             self.plan = self.session.plan(obs)
             self.cycles.append(
@@ -240,6 +593,52 @@ class SumoEgo:
                 rows["v"].append(None)
                 rows["seen"].append(False)
         self.step_index += 1
+
+    def _crossing_traffic(self, p: float, t: float) -> list[dict[str, Any]]:
+        """Each crossing as an OBS reports it (its view's reach at route position `p`, and the
+        vehicles on its lanes within it that have not passed the zone), its trace rows for
+        this step, and whether the ego and a crossing vehicle share a zone now."""
+        traci = self.traci
+        n = len(self.rows["t"])  # this step's row is appended after this
+        on: dict[str, list[tuple[str, float, float, float]]] = {c.id: [] for c in self.crossings}
+        lanes = {ln: c for c in self.crossings for ln in c.starts}
+        for vid in traci.vehicle.getIDList():
+            if vid == self.ego:
+                continue
+            c = lanes.get(traci.vehicle.getLaneID(vid))
+            if c is None:
+                continue
+            d = c.d(traci.vehicle.getLaneID(vid), float(traci.vehicle.getLanePosition(vid)))
+            on[c.id].append(
+                (vid, d, float(traci.vehicle.getSpeed(vid)), float(traci.vehicle.getLength(vid)))
+            )
+        ego_in = lambda c: c.z_in < p and p - self.ego_length < c.z_out  # noqa: E731
+        out = []
+        for c in self.crossings:
+            seen = float(c.view.seen(p))
+            rows = self.crows[c.id]
+            rows["seen"].append(seen)
+            sent = []
+            for vid, d, v, length in on[c.id]:
+                vr = rows["vehicles"].setdefault(
+                    vid, {"d": [None] * n, "v": [None] * n, "seen": [False] * n, "length": length}
+                )
+                vr["d"].append(d)
+                vr["v"].append(v)
+                vr["seen"].append(bool(d <= seen))
+                inside = -(c.width + length) <= d <= 0.0
+                if inside and ego_in(c) and self.conflict_t is None:
+                    self.conflict_t = t
+                if d <= seen and d >= -(c.width + length):  # passed ones drop out
+                    sent.append({"id": vid, "d": d, "v": v, "length": length})
+            here = {vid for vid, *_ in on[c.id]}
+            for vid, vr in rows["vehicles"].items():
+                if vid not in here:
+                    vr["d"].append(None)
+                    vr["v"].append(None)
+                    vr["seen"].append(False)
+            out.append({"id": c.id, "seen": seen, "vehicles": sent[:MAX_SENT]})
+        return out
 
     def _others(
         self, p: float, fov: float
@@ -397,6 +796,8 @@ class SumoEgo:
         )
         summary["sumo"] = dict(self.sumo)
         summary["entries"] = list(self.entries)
+        if self.crossings:
+            summary.update(crossing_summary(rows, self.crows, self.ego_length, self.conflict_t))
         a = np.asarray(rows["a"])
         j = np.zeros_like(a)
         if a.size > 1:
@@ -414,6 +815,7 @@ class SumoEgo:
             "vehicles": self.vehicles,
             "cycles": self.cycles,
             "summary": summary,
+            **({"ego_length": self.ego_length, "crossings": self.crows} if self.crossings else {}),
         }
 
 
@@ -461,8 +863,8 @@ def sumo_binary() -> str:
 
 
 def scenario_files(name_or_cfg: str) -> tuple[Path, Path | None]:
-    """A shipped scenario's name (`crest`, `traffic`, `merge`) or a .sumocfg path → the
-    configuration and, for a shipped one, its `visibility.json`."""
+    """A shipped scenario's name (`crest`, `traffic`, `merge`, `junction`) or a .sumocfg
+    path → the configuration and, for a shipped one, its `visibility.json`."""
     shipped = SCENARIOS / name_or_cfg
     if shipped.is_dir():
         return next(shipped.glob("*.sumocfg")), shipped / "visibility.json"
@@ -471,6 +873,29 @@ def scenario_files(name_or_cfg: str) -> tuple[Path, Path | None]:
         names = ", ".join(sorted(p.name for p in SCENARIOS.iterdir() if p.is_dir()))
         raise SumoError(f"{name_or_cfg!r} is neither a shipped SUMO scenario ({names}) nor a file")
     return path, None
+
+
+def scenario_crossings(name_or_cfg: str) -> list[dict[str, Any]] | None:
+    """A shipped scenario's crossing roads (its `crossings.json`), else None."""
+    path = SCENARIOS / name_or_cfg / "crossings.json"
+    if not (SCENARIOS / name_or_cfg).is_dir() or not path.is_file():
+        return None
+    data: list[dict[str, Any]] = json.loads(path.read_text(encoding="utf-8"))
+    return data
+
+
+def crossing_line(trace: dict[str, Any]) -> str | None:
+    """One line on a run's crossings (when it had any): when the ego left each zone and
+    whether it shared one with crossing traffic."""
+    s = trace["summary"]
+    if "crossed" not in s:
+        return None
+    crossed = ", ".join(
+        f"{cid} {'not crossed' if t is None else f'crossed at {t:.2f} s'}"
+        for cid, t in s["crossed"].items()
+    )
+    conflict = f"at {s['zone_conflict_t']:.2f} s" if s["zone_conflict"] else "none"
+    return f"crossings: {crossed}; zone conflict: {conflict}"
 
 
 def run_sumo(
@@ -485,9 +910,13 @@ def run_sumo(
     libsumo: bool = True,
     progress: Callable[[float], None] | None = None,
     planner_visibility: dict[str, Any] | None = None,
+    crossings: Any = None,
 ) -> dict[str, Any]:
     """One closed loop of `sumocfg` with `ego_id` driven by the planner → its trace.
-    `libsumo` runs SUMO in this process (fast); else a SUMO process over TraCI."""
+    `libsumo` runs SUMO in this process (fast); else a SUMO process over TraCI. `crossings`:
+    the crossing roads with priority traffic (`crossing_roads`), e.g. a shipped scenario's
+    (`scenario_crossings`)."""
+    roads = crossing_roads(crossings)  # refused before SUMO starts
     if libsumo:
         import libsumo as traci
     else:
@@ -526,6 +955,7 @@ def run_sumo(
             planner_visibility,
             name=Path(sumocfg).stem,
             until=until,
+            crossings=roads,
         )
         end = until if until is not None else float(traci.simulation.getEndTime())
         while not ego.done:
