@@ -139,7 +139,12 @@ def sumo_figure(trace: dict[str, Any], path: Path) -> Path:
     its lane with the view's reach, over time."""
     t = trace["ego"]["t"]
     p = trace["ego"]["p"]
-    fig, (ax_v, ax_a, ax_d) = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    crossings = trace.get("crossings") or {}
+    rows = 4 if crossings else 3
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.5 * rows), sharex=True)
+    ax_v, ax_a, ax_d = axes[:3]
+    if crossings:
+        _crossing_panel(axes[3], t, crossings)
     color = COLORS.get(trace["planner"], "tab:blue")
     ax_v.plot(t, trace["ego"]["v"], color=color, lw=1.6, label=trace["planner"])
     ax_a.plot(t, trace["ego"]["a"], color=color, lw=1.2)
@@ -164,17 +169,35 @@ def sumo_figure(trace: dict[str, Any], path: Path) -> Path:
     ax_v.set_ylabel("speed [m/s]")
     ax_a.set_ylabel("acceleration [m/s²]")
     ax_d.set_ylabel("distance ahead [m]")
-    ax_d.set_xlabel("simulation time [s]")
+    axes[-1].set_xlabel("simulation time [s]")
     reach = max((f - pe for f, pe in zip(trace["ego"]["fov_end"], p, strict=True)), default=0)
     ax_d.set_ylim(0, max(2.5 * reach, 10.0))  # what is near the ego, not the whole road
     handles, labels = ax_d.get_legend_handles_labels()
     if len(labels) > 8:  # busy traffic: the view, the gap and the first few
         handles, labels = handles[:7], labels[:7]
     ax_d.legend(handles, labels, fontsize=7, loc="upper right", ncol=2)
-    for ax in (ax_v, ax_a, ax_d):
+    for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _crossing_panel(ax: Any, t: list[float], crossings: dict[str, Any]) -> None:
+    """How far up each crossing road the ego sees (dotted) and each crossing vehicle's
+    distance to its zone while it approaches (solid where seen, thin where hidden)."""
+    for i, (cid, rows) in enumerate(crossings.items()):
+        color = f"C{i}"
+        ax.plot(t, rows["seen"], color=color, ls=":", lw=1.4, label=f"{cid}: seen")
+        for vid, vr in rows["vehicles"].items():
+            d = [x if x is not None and x >= 0.0 else None for x in vr["d"]]
+            seen = [x if s else None for x, s in zip(d, vr["seen"], strict=True)]
+            ax.plot(t, d, color=color, lw=0.5, alpha=0.5)
+            ax.plot(t, seen, color=color, lw=1.3, label=vid)
+    ax.set_ylabel("up the crossing roads [m]")
+    top = max((max(r["seen"]) for r in crossings.values() if r["seen"]), default=50.0)
+    ax.set_ylim(0, min(top * 1.1, 200.0))
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles[:10], labels[:10], fontsize=7, loc="upper left", ncol=2)
