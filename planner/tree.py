@@ -558,37 +558,60 @@ def check_prepare_crossings(
     cfg: PlannerConfig,
     vis: Visibility,
     peaks: tuple[np.ndarray, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Prepare with crossings; returns `(ok, g at the end, crossing edges at the end)`.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Prepare with crossings (`hc_parent`: the parents' crossing edges, rows × crossings);
+    returns `(ok, g at the end)`.
 
     A row whose stop fallback rests `min_gap` before every zone it has not left, from every
-    instant, needs nothing of the crossings: `check_prepare` decides it.
-    The others are checked instant by instant (`prepare_safe`)."""
-    local = planning_instants(start, seg.T, cfg.t_p)
-    t_abs = start + local
+    instant, needs nothing of the crossings: `check_prepare` decides it. That is settled by
+    the segment's bound on the stop (`stop_bound`) for most rows, instant by instant for the
+    rest. The others are checked instant by instant (`prepare_safe`)."""
     n = len(seg)
-    p, v, a = seg.state_at(np.broadcast_to(local, (n, local.size)))
-    g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[:, None])
-    hc = hidden_along(p, t_abs, start, hc_parent, world)
-    hc_end = np.stack([h[:, -1] for h in hc], axis=1)
-    lim = cfg.ego_limits
-    rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
     gap = cfg.min_gap + MARGIN
+    L = world.ego_length
+    v_top, a_top = peak_state(seg, *peaks)
+    top = stop_bound(seg.end_state()[0], v_top, a_top, cfg) + MARGIN
     far = np.ones(n, dtype=bool)
     for cw in world.crossings:
-        before = rest <= cw.z_in - gap - MARGIN
-        far &= np.all(before | (p - world.ego_length >= cw.z_out + MARGIN), axis=1)
+        far &= (top <= cw.z_in - gap - MARGIN) | (seg.p0 - L >= cw.z_out + MARGIN)
+    g_end = np.full(n, -np.inf)
     ok = np.zeros(n, dtype=bool)
+    near = np.flatnonzero(~far)
+    if near.size:
+        local = planning_instants(start, seg.T, cfg.t_p)
+        t_abs = start + local
+        p, v, a = seg.take(near).state_at(np.broadcast_to(local, (near.size, local.size)))
+        lim = cfg.ego_limits
+        rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
+        stops = np.ones(near.size, dtype=bool)
+        for cw in world.crossings:
+            stops &= np.all((rest <= cw.z_in - gap - MARGIN) | (p - L >= cw.z_out + MARGIN), 1)
+        far[near[stops]] = True
+        keep = ~stops
+        rows = near[keep]
+        if rows.size:
+            p, v, a = p[keep], v[keep], a[keep]
+            g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
+            hc = hidden_along(p, t_abs, start, hc_parent[rows], world)
+            ok[rows] = np.all(prepare_safe(p, v, a, t_abs, g, hc, world, cfg), axis=1)
+            g_end[rows] = g[:, -1]
     idx = np.flatnonzero(far)
     if idx.size:
-        ok[idx] = check_prepare(
+        ok[idx], g_end[idx] = check_prepare(
             seg.take(idx), start, g_parent[idx], world, cfg, vis, (peaks[0][idx], peaks[1][idx])
-        )[0]
-    idx = np.flatnonzero(~far)
-    if idx.size:
-        safe = prepare_safe(p[idx], v[idx], a[idx], t_abs, g[idx], [h[idx] for h in hc], world, cfg)
-        ok[idx] = np.all(safe, axis=1)
-    return ok, g[:, -1], hc_end
+        )
+    return ok, g_end
+
+
+def hidden_end(
+    seg: Segments, start: float, hc_parent: np.ndarray, world: World, cfg: PlannerConfig
+) -> np.ndarray:
+    """The crossings' hidden edges at the segments' ends (rows × crossings), advanced along
+    their planning instants from the parents' (`hidden_along`)."""
+    local = planning_instants(start, seg.T, cfg.t_p)
+    p = seg.position_at(local)
+    hc = hidden_along(p, start + local, start, hc_parent, world)
+    return np.stack([h[:, -1] for h in hc], axis=1)
 
 
 def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig) -> np.ndarray:
@@ -778,12 +801,11 @@ def build_tree(
             ok[rows] = check_hope_crossings(seg.take(rows), start, world)
         n_hope = int(ok.sum())
         g_end = np.full(len(seg), -np.inf)
-        hc_end = np.zeros((len(seg), len(world.crossings)))
         if checks.prepare:
             rows = np.flatnonzero(ok)
             peaks = (v_hi[rows], a_hi[rows])
             if crossing:
-                ok_p, g_rows, hc_rows = check_prepare_crossings(
+                ok_p, g_rows = check_prepare_crossings(
                     seg.take(rows),
                     start,
                     par_g[parent[rows]],
@@ -793,7 +815,6 @@ def build_tree(
                     vis,
                     peaks,
                 )
-                hc_end[rows] = hc_rows
             else:
                 ok_p, g_rows = check_prepare(
                     seg.take(rows), start, par_g[parent[rows]], world, cfg, vis, peaks
@@ -817,7 +838,9 @@ def build_tree(
             return TreeResult(None, stats)
         history.append((valid.take(keep), parent[rows[keep]]))
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
-        par_cost, par_g, par_hc = cum[keep], g_end[rows[keep]], hc_end[rows[keep]]
+        if crossing and checks.prepare:  # the kept branches' crossing edges, for their children
+            par_hc = hidden_end(valid.take(keep), start, par_hc[parent[rows[keep]]], world, cfg)
+        par_cost, par_g = cum[keep], g_end[rows[keep]]
     best = int(np.argmin(par_cost))
     segments: list[Segments] = []
     node = best
