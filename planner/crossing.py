@@ -384,7 +384,7 @@ class CrossingWorld:
         """Each seen vehicle's zone occupancy `[t_a, t_b]` at constant speed (relative to the
         root; empty, `t_a > t_b`, if it never occupies the zone)."""
         far = -(self.width + self.length)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t_a = np.where(self.v > 0, self.d / self.v, np.where(self.d <= 0, -np.inf, np.inf))
             t_b = np.where(
                 self.v > 0, (self.d - far) / self.v, np.where(self.d >= far, np.inf, -np.inf)
