@@ -8,9 +8,13 @@ start (`bases`) and resting behind the lane's hidden bound `H` — and is safe f
 plan's re-verification and the plan served when no branch survives all ask this module.
 
 The lane check of the stop fallback is the exact closed form of `planner.reach` (whole trace).
-That of a clearing fallback is taken where it begins to brake: until then its front is at most
-there and every lane participant at least where it is then (both only move forwards), so a
-braking from there that stays clear of them keeps the whole motion clear.
+That of a clearing fallback is exact too. From where it begins to brake it is the stop's check
+from that state. Before, the gap to a participant braking from the motion's start changes at
+the rate `u_low - v`, which falls while the participant brakes at least as hard as the ego
+(the ego holds `a ≥ env a_min` or accelerates) and is at most 0 once the participant rests: the
+gap is least at the start or where braking begins, both checked. Only a hold braking harder than
+participants do (`a < env a_min`) may dip in between; that hold is checked exactly
+(`planner.reach`, the held part alone: after it that profile stands and the gap only grows).
 """
 
 from __future__ import annotations
@@ -23,8 +27,11 @@ from planner.config import PlannerConfig
 from planner.crossing import CrossingWorld, Motion
 from planner.reach import (
     MARGIN,
+    ego_fallback_phases,
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
+    min_gap_profiles,
+    other_brake_phases,
     other_lower,
 )
 
@@ -61,12 +68,34 @@ def lane_clear(motion: Motion, bases: Bases, H: np.ndarray, cfg: PlannerConfig) 
     zero = np.zeros_like(p_b)
     ok = fallback_clear_of_hidden(p_b, v_b, zero, 0.0, H, lim.v_max, lim.a_min, cfg.min_gap)
     for x, u in bases:
+        ok = ok & _clear_before_braking(motion, x, u, cfg)
         x_b = other_lower(x, u, t_b, env.a_min)
         u_b = np.maximum(u + env.a_min * t_b, 0.0)
         ok = ok & fallback_clear_of_seen(
             p_b, v_b, zero, 0.0, x_b, u_b, lim.v_max, lim.a_min, env.a_min, cfg.min_gap
         )
     return ok
+
+
+def _clear_before_braking(
+    m: Motion, x: np.ndarray, u: np.ndarray, cfg: PlannerConfig
+) -> np.ndarray:
+    """Until a clearing fallback brakes, it keeps `min_gap` behind a participant braking from
+    `(x, u)` (see the module doc): at its start, and over a hold that brakes harder than the
+    participant, exactly."""
+    lim, env = cfg.ego_limits, cfg.env_limits
+    need = cfg.min_gap + MARGIN
+    shape = np.broadcast_shapes(*(np.shape(z) for z in (m.p, m.v, m.a, x, u)))
+    p, v, a, xb, ub = (np.broadcast_to(z, shape) for z in (m.p, m.v, m.a, x, u))
+    ok = np.array(xb - p >= need, dtype=bool, ndmin=1)
+    soft = ok & np.atleast_1d(a < env.a_min)
+    if m.t_hold > 0.0 and soft.any():
+        ps, vs, as_, xs, us = (np.atleast_1d(z)[soft] for z in (p, v, a, xb, ub))
+        held = ego_fallback_phases(vs, as_, m.t_hold, lim.v_max, lim.a_min)[:2]
+        ok[soft] = (
+            min_gap_profiles((ps, vs, held), (xs, us, other_brake_phases(us, env.a_min))) >= need
+        )
+    return ok.reshape(shape)
 
 
 def crossings_clear(
