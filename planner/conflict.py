@@ -137,18 +137,26 @@ def safe_fallbacks(
     cfg: PlannerConfig,
     *,
     stop_lane: np.ndarray | None = None,
+    lane_before: np.ndarray | None = None,
     offset: float = 0.0,
     before: Callable[[float], np.ndarray] | None = None,
 ) -> np.ndarray:
     """Per state, the index of the first safe fallback (0: stop, k: clear through the k-th
     crossing), or -1 where none is. `stop_lane`, if given, is the stop's lane check computed
-    already (the first level's, over its segment)."""
+    already (the first level's, over its segment); `lane_before` what the motion before the
+    fallbacks must pass of the lane besides (the first level's segment, for the clearing
+    fallbacks, whose own check starts where they start)."""
     out = np.full(np.broadcast_shapes(np.shape(p), np.shape(H)), -1, dtype=np.int64)
     for i, m in enumerate(motions(p, v, a, t_hold, crossings, ego_length, cfg)):
         open_ = out < 0
         if not open_.any():
             break
-        lane = stop_lane if i == 0 and stop_lane is not None else lane_clear(m, bases, H, cfg)
+        if i == 0 and stop_lane is not None:
+            lane = stop_lane
+        else:
+            lane = lane_clear(m, bases, H, cfg)
+            if lane_before is not None:
+                lane = lane & lane_before
         ok = lane & crossings_clear(m, arrivals, crossings, ego_length, cfg.min_gap, offset, before)
         out = np.where(open_ & ok, i, out)
     return out

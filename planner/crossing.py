@@ -15,8 +15,8 @@ lies beyond it are in sight.
 speed up to `v_max`; what the ego knows is the near edge `h` of where one can be:
 `h ← max(h − v_max Δt, seen)` at every observation (`advance_hidden`) — it advances toward the
 zone while unseen, never behind what is seen now. A vehicle that was seen and is not seen now
-(the view shrank) is beyond the view's end and no nearer than it can have come: the edge is
-lowered to it.
+(the view shrank) keeps its own reachable set (`CrossingTracked`): beyond the view's end, no
+nearer than it can have come, no faster than it can have become.
 
 **Fallbacks.** From any state the ego has two ways out of a crossing, and the planner needs one
 of them safe for every crossing at once (`motion_*`): *stop* — hold the acceleration one
@@ -46,6 +46,7 @@ VEHICLE_LENGTH = 4.5  # [m] a crossing vehicle's length when not given
 MAX_CROSSINGS = 8
 D_MAX = 1e4  # [m] the largest distance along a crossing road
 POSITION_SLACK = 1e-3  # [m] as in planner.tracker: the edge keeps this much of the view's end
+SPEED_ROOM = 1e-9  # [m/s] a speed this close to v_max accelerates no more (for a rounding)
 
 
 @dataclass(frozen=True)
@@ -248,17 +249,40 @@ def nearest_reach(d: float, v: float, tau: float, a_max: float, v_cap: float) ->
 
 
 @dataclass(frozen=True, slots=True)
+class CrossingTracked:
+    """A crossing vehicle seen before and hidden now (the view shrank): its front is at `d_min`
+    or beyond and at most at `d_max` (where it was last seen: it never reverses), at a speed of
+    at most `v_max` [m, m/s]; last seen at `t_seen` [s]."""
+
+    id: str
+    d_min: float
+    v_max: float
+    d_max: float
+    t_seen: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "d_min": self.d_min,
+            "v_max": self.v_max,
+            "d_max": self.d_max,
+            "t_seen": self.t_seen,
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class CrossingBelief:
     """What the tracker holds of one crossing: the hidden set's near edge `hidden` [m], the
     speed limit it assumes (`v_max`, widened to every faster speed seen), the seen vehicles
-    that have not left the zone, and what did not fit (`warnings`: `(code, message)`, the
-    codes of `planner.tracker`'s warnings)."""
+    that have not left the zone, the vehicles seen before and hidden now (`tracked`), and what
+    did not fit (`warnings`: `(code, message)`, the codes of `planner.tracker`'s warnings)."""
 
     id: str
     hidden: float
     v_max: float
     vehicles: tuple[CrossingVehicle, ...] = ()
     warnings: tuple[tuple[str, str], ...] = ()
+    tracked: tuple[CrossingTracked, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -266,17 +290,31 @@ class CrossingBelief:
             "hidden": self.hidden,
             "v_max": self.v_max,
             "vehicles": [v.to_dict() for v in self.vehicles],
+            "tracked": [v.to_dict() for v in self.tracked],
         }
 
 
 class CrossingTracker:
-    """The hidden set of one crossing between observations (see the module doc).
+    """The hidden set of one crossing between observations (see the module doc), and the
+    vehicles it saw that are hidden now.
+
+    A vehicle seen at `(d, v)` and not seen since keeps its own reachable set
+    (`CrossingTracked`): it is no nearer than `d_min`, which approaches the zone as fast as it
+    can (accelerating at `a_max` up to the speed limit from its bound `v_max`, which grows as
+    well), is raised to the view's end at every observation that does not show it, and no
+    farther than where it was seen. It leaves the belief when it is seen again, when the view
+    reaches past `d_max` (it showed every place the vehicle could be: it has passed the zone),
+    or when the hidden set's edge reaches `d_min` (the hidden set, at any speed up to the
+    limit, holds it already). Folding it into the hidden set at once would forget its speed: a
+    vehicle waiting behind a corner that hides it again would become one arriving at the speed
+    limit from there, earlier than any plan could have prepared for.
 
     **Guarantee.** If every crossing vehicle moves toward the zone at a speed of at most the
     tracker's `v_max` (the crossing's, widened to every faster speed seen) and accelerates at
     most `a_max`, keeps its id, and perception is perfect up to `seen`, then after every update
     every vehicle on the crossing road that is not seen now and has not passed the zone has its
-    front at `d ≥ hidden`. (`tests/planner/test_crossing.py` checks it over random worlds.)
+    front at `d ≥ hidden`, or is a `tracked` one within its bounds.
+    (`tests/planner/test_crossing.py` checks it over random worlds with views that shrink.)
     """
 
     def __init__(self, crossing: Crossing, a_max: float) -> None:
@@ -286,6 +324,7 @@ class CrossingTracker:
         self.hidden = math.inf
         self.t: float | None = None
         self.last: dict[str, tuple[float, float]] = {}  # id -> (d, v) at self.t
+        self.tracked: dict[str, CrossingTracked] = {}
 
     def update(self, t: float, p_ego: float, obs: CrossingObs | None) -> CrossingBelief:
         c = self.crossing
@@ -305,44 +344,77 @@ class CrossingTracker:
                     )
                 )
                 self.v_cap = veh.v
+        now = {v.id for v in vehicles}
         if self.t is None:
             hidden = seen - POSITION_SLACK
         else:
             dt = t - self.t
             hidden = float(advance_hidden(self.hidden, dt, seen, self.v_cap))
-            now = {v.id for v in vehicles}
-            for vid, (d, v) in self.last.items():
-                if vid in now:
-                    continue
-                # Not seen and not (known to be) past the zone: beyond the view's end, no
-                # nearer than it can have come.
-                near = nearest_reach(d, v, dt, self.a_max, self.v_cap)
-                hidden = min(hidden, max(near, seen - POSITION_SLACK))
+            self._follow(dt, t, seen, now, hidden)
             for veh in vehicles:
-                before = self.last.get(veh.id)
-                if before is None:
-                    if veh.d < self.hidden - self.v_cap * dt - POSITION_SLACK:
-                        notes.append(
-                            (
-                                "unexpected_participant",
-                                f"crossing {c.id}: vehicle {veh.id} appeared at d = {veh.d} m, "
-                                "where nothing could hide",
-                            )
-                        )
-                    continue
-                d0, v0 = before
-                near = nearest_reach(d0, v0, dt, self.a_max, self.v_cap)
-                if veh.d < near - POSITION_SLACK or veh.d > d0 + POSITION_SLACK:
-                    notes.append(
-                        (
-                            "implausible_motion",
-                            f"crossing {c.id}: vehicle {veh.id} seen at d = {veh.d} m, outside "
-                            f"what it could reach from d = {d0} m",
-                        )
-                    )
+                notes += self._check(veh, dt)
+        for vid in now:
+            self.tracked.pop(vid, None)
         self.hidden, self.t = hidden, t
         self.last = {v.id: (v.d, v.v) for v in vehicles}
-        return CrossingBelief(c.id, hidden, self.v_cap, vehicles, tuple(notes))
+        return CrossingBelief(
+            c.id, hidden, self.v_cap, vehicles, tuple(notes), tuple(self.tracked.values())
+        )
+
+    def _follow(self, dt: float, t: float, seen: float, now: set[str], hidden: float) -> None:
+        """Advance the hidden vehicles' bounds by `dt` (those that vanished just now from their
+        last observation), raise them to the view's end `seen`, and drop what has left."""
+        moved: dict[str, CrossingTracked] = {}
+        starts = [
+            CrossingTracked(vid, d, v, d, self.t if self.t is not None else t)
+            for vid, (d, v) in self.last.items()
+            if vid not in now
+        ]
+        for b in [*self.tracked.values(), *starts]:
+            d_min = nearest_reach(b.d_min, b.v_max, dt, self.a_max, self.v_cap)
+            v_up = min(b.v_max + self.a_max * dt, self.v_cap)
+            if b.id in now:  # seen again: kept until its observation is checked against it
+                moved[b.id] = CrossingTracked(b.id, d_min, v_up, b.d_max, b.t_seen)
+                continue
+            d_min = max(d_min, seen - POSITION_SLACK)  # it is beyond the view's end
+            if seen - POSITION_SLACK > b.d_max + POSITION_SLACK:
+                continue  # the view showed every place it could be: it has passed the zone
+            if hidden <= d_min:
+                continue  # the hidden set holds it (any speed up to the limit)
+            moved[b.id] = CrossingTracked(b.id, d_min, v_up, b.d_max, b.t_seen)
+        self.tracked = moved
+
+    def _check(self, veh: CrossingVehicle, dt: float) -> list[tuple[str, str]]:
+        """A seen vehicle against what it could have done since the last observation."""
+        c = self.crossing
+        before = self.last.get(veh.id)
+        if before is not None:
+            d0, v0 = before
+            far_end = d0
+        elif veh.id in self.tracked:  # seen again: within its (just advanced) bounds
+            b = self.tracked[veh.id]
+            d0, v0, far_end = b.d_min, b.v_max, b.d_max
+        else:
+            if veh.d < self.hidden - self.v_cap * dt - POSITION_SLACK:
+                return [
+                    (
+                        "unexpected_participant",
+                        f"crossing {c.id}: vehicle {veh.id} appeared at d = {veh.d} m, "
+                        "where nothing could hide",
+                    )
+                ]
+            return []
+        # (a tracked vehicle's bound is advanced to now already)
+        near = nearest_reach(d0, v0, dt, self.a_max, self.v_cap) if before is not None else d0
+        if veh.d < near - POSITION_SLACK or veh.d > far_end + POSITION_SLACK:
+            return [
+                (
+                    "implausible_motion",
+                    f"crossing {c.id}: vehicle {veh.id} seen at d = {veh.d} m, outside "
+                    f"what it could reach from d = {d0} m",
+                )
+            ]
+        return []
 
 
 # The tree's view of a crossing -----------------------------------------------------------------
@@ -364,6 +436,8 @@ class CrossingWorld:
     d: np.ndarray
     v: np.ndarray
     length: np.ndarray
+    tracked_d: np.ndarray = field(default_factory=lambda: np.zeros(0))  # their d_min [m]
+    tracked_v: np.ndarray = field(default_factory=lambda: np.zeros(0))  # their v_max [m/s]
 
     @classmethod
     def of(cls, crossing: Crossing, belief: CrossingBelief, a_max: float) -> CrossingWorld:
@@ -378,6 +452,8 @@ class CrossingWorld:
             np.array([v.d for v in belief.vehicles], dtype=float),
             np.array([v.v for v in belief.vehicles], dtype=float),
             np.array([v.length for v in belief.vehicles], dtype=float),
+            np.array([b.d_min for b in belief.tracked], dtype=float),
+            np.array([b.v_max for b in belief.tracked], dtype=float),
         )
 
     def windows(self) -> tuple[np.ndarray, np.ndarray]:
@@ -400,6 +476,11 @@ class CrossingWorld:
             out = np.minimum(
                 out, arrival_time(d - v * tau, v, self.v_max, self.a_max, self.width + ln)
             )
+        # Hidden vehicles seen before: from their own bounds now, however the branch goes on
+        # (hope says nothing of them).
+        for d, v in zip(self.tracked_d.tolist(), self.tracked_v.tolist(), strict=True):
+            t_now = arrival_time(d, v, self.v_max, self.a_max, np.inf)
+            out = np.minimum(out, np.maximum(t_now - tau, 0.0))
         return out
 
 
@@ -510,7 +591,7 @@ class Motion:
         p_h = p_a + v_h * (self.t_hold - t_a)
         s = np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold)
         dist, v_acc = self._accel(v_h, s)
-        a_acc = np.where(v_acc < self.v_max, self.a_max, 0.0)
+        a_acc = np.where(v_acc < self.v_max - SPEED_ROOM, self.a_max, 0.0)
         sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
         p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
         v_brk = np.maximum(v_b + self.a_min * sb, 0.0)

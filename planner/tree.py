@@ -451,6 +451,7 @@ def first_level_safe(
         world.ego_length,
         cfg,
         stop_lane=stop_lane,
+        lane_before=segment_clear(T, positions, world, cfg),
         offset=T,
         before=lambda t: positions(np.array([t]))[:, 0],
     )
@@ -667,16 +668,8 @@ def first_level_clear(
     xs, us = world.braking_from_now()
     if xs.size == 0:
         return ok
-    m = max(2, round(T / cfg.dt_out) + 1)
-    tl = np.linspace(0.0, T, m)
-    p = positions(tl)
-    dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
+    ok &= segment_clear(T, positions, world, cfg)
     for x, u in zip(xs, us, strict=True):
-        low = other_lower(np.asarray(x), np.asarray(u), tl, env.a_min) - cfg.min_gap - MARGIN
-        d = low - p
-        chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
-        bracket = p[:, 1:] <= low[:-1]
-        ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
         s = min(T, u / -env.a_min)  # the other's lowest state at T: braking since now
         x_t = x + u * s + 0.5 * env.a_min * s * s
         u_t = max(u + env.a_min * T, 0.0)
@@ -692,6 +685,28 @@ def first_level_clear(
             env.a_min,
             cfg.min_gap,
         )
+    return ok
+
+
+def segment_clear(
+    T: float, positions: Callable[[np.ndarray], np.ndarray], world: World, cfg: PlannerConfig
+) -> np.ndarray:
+    """The first level's own part of first-level safety: over `[0, T]` the motion keeps
+    `min_gap` behind every seen and tracked participant braking from now (sampled every
+    `dt_out` with the sound interval conditions of `first_level_clear`)."""
+    lim, env = cfg.ego_limits, cfg.env_limits
+    xs, us = world.braking_from_now()
+    m = max(2, round(T / cfg.dt_out) + 1)
+    tl = np.linspace(0.0, T, m)
+    p = positions(tl)
+    ok = np.ones(p.shape[0], dtype=bool)
+    dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
+    for x, u in zip(xs, us, strict=True):
+        low = other_lower(np.asarray(x), np.asarray(u), tl, env.a_min) - cfg.min_gap - MARGIN
+        d = low - p
+        chord = np.minimum(d[:, 1:], d[:, :-1]) >= dip
+        bracket = p[:, 1:] <= low[:-1]
+        ok &= (d[:, 0] >= 0.0) & np.all(chord | bracket, axis=1)
     return ok
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
@@ -167,13 +166,6 @@ def test_crossings_clear_matches_the_worst_arrivals(
         assert got
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="defect in planner.tree.first_level_safe: with a clearing fallback the first "
-    "segment itself is never checked against lane participants braking from now (only the "
-    "stop's check, first_level_clear, covers it); sound only while they brake at least as hard "
-    "as the ego (then the gap is concave there), not with env_limits.a_min > ego_limits.a_min",
-)
 def test_first_level_checks_the_first_segment_whichever_fallback_follows() -> None:
     from planner.segments import brake_actions
     from planner.tree import World, first_level_safe

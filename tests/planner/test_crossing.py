@@ -12,7 +12,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -344,9 +343,15 @@ def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
         belief = tracker.update(k * SUB, p_ego, obs)
         assert belief.warnings == ()
         assert belief.v_max == world["v_max"]
-        for vid, (d, _) in state.items():
+        held = {b.id: b for b in belief.tracked}
+        for vid, (d, u) in state.items():
             if d > seen and d >= -(crossing.width + specs[vid]["length"]):
-                assert d >= belief.hidden - 1e-9, (vid, d, belief.hidden)
+                if vid in held:  # seen before: within its own bounds
+                    b = held[vid]
+                    assert b.d_min - 1e-9 <= d <= b.d_max + 1e-9, (vid, d, b)
+                    assert u <= b.v_max + 1e-9, (vid, u, b)
+                else:
+                    assert d >= belief.hidden - 1e-9, (vid, d, belief.hidden)
         assert {v.id for v in belief.vehicles} == {
             v.id for v in shown if v.d >= -(crossing.width + v.length)
         }
@@ -520,12 +525,10 @@ def test_hoped_for_arrival_is_the_earliest_of_every_vehicle(
 # Closed loops ----------------------------------------------------------------------------------
 
 
-SHRINK_REASON = (
-    "defect: a crossing vehicle seen and then hidden by a shrinking view is merged into the "
-    "hidden edge (any speed up to v_max from where it can be now); its speed bound is lost, its "
-    "earliest arrival jumps earlier than the previous first-level check allowed, and no fallback "
-    "is safe at the next cycle although the world kept every assumption"
-)
+# A vehicle seen and then hidden by a view that shrinks once kept no speed bound of its own
+# (it was merged into the hidden edge at once): its earliest arrival jumped earlier than the
+# previous cycle's first-level check allowed, and no fallback was safe at the next cycle. The
+# tracker keeps such a vehicle's own reachable set now (`CrossingTracked`).
 
 
 def shrinking_view_session() -> tuple[Planner, PlanningSession, CrossingView]:
@@ -539,7 +542,6 @@ def shrinking_view_session() -> tuple[Planner, PlanningSession, CrossingView]:
     return planner, PlanningSession(planner), view
 
 
-@pytest.mark.xfail(strict=True, reason=SHRINK_REASON)
 def test_a_vehicle_that_slips_out_of_a_shrinking_view_keeps_a_fallback_safe() -> None:
     planner, session, view = shrinking_view_session()
     waiting = CrossingVehicle("c1", 15.0, 0.0)  # seen, standing 15 m up the crossing road
@@ -561,7 +563,6 @@ def test_a_vehicle_that_slips_out_of_a_shrinking_view_keeps_a_fallback_safe() ->
     assert "unsafe_state" not in {w.code for w in second.warnings}, second.reason
 
 
-@pytest.mark.xfail(strict=True, reason=SHRINK_REASON)
 def test_a_shrinking_view_never_leads_into_a_zone_conflict() -> None:
     """The same corner in a closed loop: the waiting vehicle sets off at 2 s (within the
     limits); the ego, left with no safe fallback at 3 s, brakes into the zone and stands in
