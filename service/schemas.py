@@ -387,6 +387,16 @@ class CrossingVehicleOut(BaseModel):
     length: float
 
 
+class CrossingTrackedOut(BaseModel):
+    id: str
+    d_min: float = Field(
+        description="its front is this far from the zone's near edge or farther [m]"
+    )
+    v_max: float = Field(description="at this speed or slower [m/s]")
+    d_max: float = Field(description="and no farther than where it was last seen [m]")
+    t_seen: float = Field(description="when it was last seen [s]")
+
+
 class CrossingHiddenOut(BaseModel):
     id: str
     hidden: float = Field(
@@ -395,6 +405,9 @@ class CrossingHiddenOut(BaseModel):
     )
     v_max: float = Field(description="the speed limit assumed of it [m/s]")
     vehicles: list[CrossingVehicleOut] = Field(description="seen, not past the zone")
+    tracked: list[CrossingTrackedOut] = Field(
+        [], description="seen before and hidden now (a view that shrank): where each may be"
+    )
 
 
 class HiddenOut(BaseModel):

@@ -54,7 +54,7 @@ from planner import (
     TrackedBound,
     VehicleObs,
 )
-from planner.crossing import CrossingBelief, CrossingObs, CrossingVehicle
+from planner.crossing import CrossingBelief, CrossingObs, CrossingTracked, CrossingVehicle
 from service.convert import PlannerSpec
 from service.errors import InvalidInput, ServiceError, Unavailable
 
@@ -129,6 +129,7 @@ def wire_job(body: tuple[Any, ...], held: OrderedDict[str, Any]) -> tuple[Any, .
                     c.v_max,
                     tuple((v.id, v.d, v.v, v.length) for v in c.vehicles),
                     c.warnings,
+                    tuple((b.id, b.d_min, b.v_max, b.d_max, b.t_seen) for b in c.tracked),
                 )
                 for c in hidden.crossings
             ),
@@ -166,8 +167,15 @@ def _hidden(plain: Any) -> float | Belief | None:
         tuple(TrackedBound(*b) for b in tracked),
         tuple(BeliefWarning(*w) for w in warnings),
         tuple(
-            CrossingBelief(cid, h, v_max, tuple(CrossingVehicle(*v) for v in seen), notes)
-            for cid, h, v_max, seen, notes in crossings
+            CrossingBelief(
+                cid,
+                h,
+                v_max,
+                tuple(CrossingVehicle(*v) for v in seen),
+                notes,
+                tuple(CrossingTracked(*b) for b in held),
+            )
+            for cid, h, v_max, seen, notes, held in crossings
         ),
     )
 
