@@ -179,9 +179,9 @@ def simulate(
     env = scenario.environment  # the world's own limits, whatever the planner assumes
     transport = transport or InprocTransport()
     told = planner_visibility if planner_visibility is not None else scenario.visibility
-    session = transport.open_session(
-        planner, config, told, smoothing, crossings=tuple(c.wire for c in scenario.crossings)
-    )
+    # (a transport of the lane alone, without `crossings`, still drives scenarios without any)
+    extra = {"crossings": tuple(c.wire for c in scenario.crossings)} if scenario.crossings else {}
+    session = transport.open_session(planner, config, told, smoothing, **extra)
     dt = scenario.dt
     steps_per_cycle = round(cfg.t_p / dt)
     n_steps = round(scenario.duration / dt)

@@ -445,7 +445,8 @@ def test_a_crossing_session_outlives_its_killed_worker_and_keeps_its_hidden_sets
         assert got["hidden"] == ref["hidden"] == loc["hidden"]
         assert got["trajectory"] == ref["trajectory"] == loc["trajectory"]
     left = {c["id"]: c for c in after[0]["hidden"]["crossings"]}["left"]
-    assert left["hidden"] == pytest.approx(4.0 - 1e-3)  # c1, lost from view, is just beyond it
+    lost = left["tracked"]  # c1, lost from view, is just beyond it, with its own bounds
+    assert [b["id"] for b in lost] == ["c1"] and lost[0]["d_min"] == pytest.approx(4.0 - 1e-3)
     assert f"planning worker {worker} exited with -9" in log, log
 
 

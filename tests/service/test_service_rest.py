@@ -750,8 +750,11 @@ def test_a_crossing_session_plans_as_an_in_process_one_and_keeps_a_hidden_set_pe
         assert plans[2]["left"]["vehicles"] == [
             {**APPROACH[2]["crossings"][0]["vehicles"][0], "length": 4.5}
         ]
-        # c1 went out of a view that shrank to 4 m: it may be just beyond it
-        assert plans[3]["left"]["hidden"] == pytest.approx(4.0 - POSITION_SLACK)
+        # c1 went out of a view that shrank to 4 m: it may be just beyond it, and it keeps
+        # its own speed bound (it is not merged into the hidden set)
+        lost = plans[3]["left"]["tracked"]
+        assert [b["id"] for b in lost] == ["c1"]
+        assert lost[0]["d_min"] == pytest.approx(4.0 - POSITION_SLACK)
         assert plans[3]["left"]["vehicles"] == []
         # the right road, never seen but as far as its view reaches
         seen = 5.0 + 7.0 * 29.2 / 40.0
@@ -936,5 +939,5 @@ def test_the_openapi_document_shows_the_crossings(http):
     vehicle = schemas["CrossingVehicleIn"]["properties"]
     assert vehicle["v"]["minimum"] == 0.0 and vehicle["length"]["default"] == 4.5
     hidden = schemas["CrossingHiddenOut"]["properties"]
-    assert set(hidden) == {"id", "hidden", "v_max", "vehicles"}
+    assert set(hidden) == {"id", "hidden", "v_max", "vehicles", "tracked"}
     assert "crossings" in schemas["HiddenSetOut"]["properties"]
