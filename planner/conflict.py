@@ -114,13 +114,17 @@ def crossings_clear(
     ok = np.ones(np.shape(motion.p), dtype=bool)
     rest = motion.rest()
     for cw, arr in zip(crossings, arrivals, strict=True):
-        stops = rest <= cw.z_in - gap - MARGIN
+        # Only where the motion does not rest before the zone: is it out by the arrival?
+        ask = ok & ~(rest <= cw.z_in - gap - MARGIN)
+        if not ask.any():
+            continue
         tau = np.asarray(arr, dtype=float) - offset
-        at = np.where(np.isfinite(tau), np.maximum(tau, 0.0), 1e9)
-        pos = motion.position_at(at)
         if before is not None and np.ndim(tau) == 0 and tau < 0.0:
             pos = before(float(arr))
-        ok = ok & (stops | (pos >= cw.z_out + ego_length + MARGIN))
+        else:
+            at = np.where(np.isfinite(tau), np.maximum(tau, 0.0), 1e9)
+            pos = motion.position_at(at)
+        ok = ok & ~(ask & ~(pos >= cw.z_out + ego_length + MARGIN))
     return ok
 
 
@@ -145,18 +149,29 @@ def safe_fallbacks(
     crossing), or -1 where none is. `stop_lane`, if given, is the stop's lane check computed
     already (the first level's, over its segment); `lane_before` what the motion before the
     fallbacks must pass of the lane besides (the first level's segment, for the clearing
-    fallbacks, whose own check starts where they start)."""
-    out = np.full(np.broadcast_shapes(np.shape(p), np.shape(H)), -1, dtype=np.int64)
-    for i, m in enumerate(motions(p, v, a, t_hold, crossings, ego_length, cfg)):
-        open_ = out < 0
-        if not open_.any():
+    fallbacks, whose own check starts where they start). Each fallback is tried only on the
+    states none before it made safe."""
+    shape = np.broadcast_shapes(*(np.shape(z) for z in (p, v, a, H)))
+    flat = lambda z: np.broadcast_to(z, shape).ravel()  # noqa: E731
+    P, V, A, Hf = flat(p), flat(v), flat(a), flat(H)
+    Bf = [(flat(x), flat(u)) for x, u in bases]
+    Af = [arr if np.ndim(arr) == 0 else flat(arr) for arr in arrivals]
+    lim = cfg.ego_limits
+    out = np.full(P.size, -1, dtype=np.int64)
+    targets = [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
+    for i, x in enumerate(targets):
+        idx = np.flatnonzero(out < 0)
+        if not idx.size:
             break
+        m = Motion(P[idx], V[idx], A[idx], t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p)
         if i == 0 and stop_lane is not None:
-            lane = stop_lane
+            lane = flat(stop_lane)[idx]
         else:
-            lane = lane_clear(m, bases, H, cfg)
+            lane = lane_clear(m, [(xb[idx], ub[idx]) for xb, ub in Bf], Hf[idx], cfg)
             if lane_before is not None:
-                lane = lane & lane_before
-        ok = lane & crossings_clear(m, arrivals, crossings, ego_length, cfg.min_gap, offset, before)
-        out = np.where(open_ & ok, i, out)
-    return out
+                lane = lane & flat(lane_before)[idx]
+        sub = [arr if np.ndim(arr) == 0 else arr[idx] for arr in Af]
+        near = None if before is None else (lambda t, b=before, k=idx: b(t).ravel()[k])
+        ok = lane & crossings_clear(m, sub, crossings, ego_length, cfg.min_gap, offset, near)
+        out[idx[ok]] = i
+    return out.reshape(shape)

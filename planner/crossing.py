@@ -235,8 +235,9 @@ def crossing_obs_from_dicts(items: Any) -> tuple[CrossingObs, ...]:
 def advance_hidden(h: Any, dt: Any, seen: Any, v_max: float) -> Any:
     """The hidden set's near edge after `dt` unseen, then a view reaching `seen`: it advances
     toward the zone at `v_max`, and what is seen now is empty (up to `POSITION_SLACK`). The
-    tracker and the tree's hoped-for world both use this, so that a branch's prediction of the
-    edge is what the next cycle's tracker will hold."""
+    tree's hoped-for world advances the edge by the same rule (`planner.tree.hidden_along`,
+    unrolled over a segment's instants), so that a branch's prediction of the edge is what the
+    next cycle's tracker will hold, to rounding."""
     return np.maximum(h - v_max * dt, seen - POSITION_SLACK)
 
 
@@ -528,7 +529,8 @@ class Motion:
 
     Braking begins on the cycle grid so that the plan of the next cycle, one `step` later,
     continues the same motion: one cycle of accelerating (the tree's accelerate action) and
-    the same fallback from there, or the brake action once it is due."""
+    the same fallback from there, or the brake action once it is due. Where the hold ends and
+    braking begins is worked out once, on construction (the checks ask for both many times)."""
 
     p: np.ndarray
     v: np.ndarray
@@ -539,12 +541,32 @@ class Motion:
     a_min: float
     a_max: float
     step: float
+    _hold: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False)
+    _brake: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False)
 
-    def _hold_end(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`(t_a, p_a, v_h)`: how long `a` acts in the hold, where it ends, the speed held."""
+    def __post_init__(self) -> None:
         t_a = hold_time(self.v, self.a, self.t_hold, self.v_max)
         v_h = np.clip(self.v + self.a * t_a, 0.0, self.v_max)
-        return t_a, self.p + t_a * (self.v + 0.5 * self.a * t_a), v_h
+        p_a = self.p + t_a * (self.v + 0.5 * self.a * t_a)
+        # (a frozen dataclass sets its derived fields once, here)
+        object.__setattr__(self, "_hold", (t_a, p_a, v_h))
+        p_h = p_a + v_h * (self.t_hold - t_a)
+        if not math.isfinite(self.x_clear):
+            brake = (np.full_like(p_h, self.t_hold), p_h, v_h)
+        else:
+            need = np.maximum(self.x_clear - p_h, 0.0)
+            vm, am = self.v_max, self.a_max
+            t1 = (vm - v_h) / am
+            d1 = v_h * t1 + 0.5 * am * t1 * t1
+            s = np.where(
+                need <= d1,
+                (np.sqrt(v_h * v_h + 2.0 * am * need) - v_h) / am,
+                t1 + (need - d1) / vm,
+            )
+            s = np.ceil(s / self.step - 1e-9) * self.step
+            dist, v_b = self._accel(v_h, s)
+            brake = (self.t_hold + s, p_h + dist, v_b)
+        object.__setattr__(self, "_brake", brake)
 
     def _accel(self, v_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance and speed after `s` of accelerating at `a_max` up to `v_max` from `v_h`."""
@@ -555,28 +577,15 @@ class Motion:
 
     def brake_start(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(τ_b, p_b, v_b)`: when (after the start), where and how fast braking begins."""
-        t_a, p_a, v_h = self._hold_end()
-        p_h = p_a + v_h * (self.t_hold - t_a)
-        if not math.isfinite(self.x_clear):
-            return np.full_like(p_h, self.t_hold), p_h, v_h
-        need = np.maximum(self.x_clear - p_h, 0.0)
-        vm, am = self.v_max, self.a_max
-        t1 = (vm - v_h) / am
-        d1 = v_h * t1 + 0.5 * am * t1 * t1
-        s = np.where(
-            need <= d1, (np.sqrt(v_h * v_h + 2.0 * am * need) - v_h) / am, t1 + (need - d1) / vm
-        )
-        s = np.ceil(s / self.step - 1e-9) * self.step
-        dist, v_b = self._accel(v_h, s)
-        return self.t_hold + s, p_h + dist, v_b
+        return self._brake
 
     def rest(self) -> np.ndarray:
-        _, p_b, v_b = self.brake_start()
+        _, p_b, v_b = self._brake
         return p_b + v_b * v_b / (-2.0 * self.a_min)
 
     def state_at(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at time `tau` after the start (broadcast against the state arrays)."""
-        t_a, p_a, v_h = self._hold_end()
+        t_a, p_a, v_h = self._hold
         tau = np.asarray(tau, dtype=float)
         s0 = np.minimum(tau, t_a)
         in_a = tau < t_a
@@ -587,7 +596,7 @@ class Motion:
         )
         v_hold = np.where(in_a, self.v + self.a * s0, v_h)
         a_hold = np.where(in_a, self.a, 0.0)
-        t_b, p_b, v_b = self.brake_start()
+        t_b, p_b, v_b = self._brake
         p_h = p_a + v_h * (self.t_hold - t_a)
         s = np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold)
         dist, v_acc = self._accel(v_h, s)
@@ -605,7 +614,21 @@ class Motion:
         )
 
     def position_at(self, tau: np.ndarray) -> np.ndarray:
-        return self.state_at(tau)[0]
+        """The front position at `tau` after the start (`state_at`'s, without the rest)."""
+        t_a, p_a, v_h = self._hold
+        tau = np.asarray(tau, dtype=float)
+        t_b, p_b, v_b = self._brake
+        s0 = np.minimum(tau, t_a)
+        p_hold = np.where(
+            tau <= t_a,
+            self.p + s0 * (self.v + 0.5 * self.a * s0),
+            p_a + v_h * (np.minimum(tau, self.t_hold) - t_a),
+        )
+        p_h = p_a + v_h * (self.t_hold - t_a)
+        dist, _ = self._accel(v_h, np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold))
+        sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
+        p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
+        return np.where(tau < self.t_hold, p_hold, np.where(tau < t_b, p_h + dist, p_brk))
 
 
 def crossing_safe(

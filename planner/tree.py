@@ -27,7 +27,7 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.conflict import safe_fallbacks
-from planner.crossing import EGO_LENGTH, CrossingWorld, advance_hidden, hope_conflict
+from planner.crossing import EGO_LENGTH, POSITION_SLACK, CrossingWorld, hope_conflict
 from planner.reach import (
     MARGIN,
     ego_stop_position,
@@ -501,15 +501,17 @@ def hidden_along(
 ) -> list[np.ndarray]:
     """Each crossing's hidden edge at the planning instants of the rows (`p`: rows × instants)
     in the hoped-for world, where nothing is seen up the crossing roads: advanced from the
-    parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it."""
+    parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it.
+
+    The tracker's recursion `h_k = max(h_{k-1} - v_max Δt_k, seen_k - slack)`
+    (`advance_hidden`) unrolls to `h_k = max(h_parent + v_max start, max_{i ≤ k} (seen_i -
+    slack + v_max t_i)) - v_max t_k`: a running maximum, computed at once for all instants."""
     out = []
     for j, cw in enumerate(world.crossings):
-        h, prev, cols = hc_parent[:, j], start, []
-        for k, t in enumerate(t_abs.tolist()):
-            h = advance_hidden(h, t - prev, cw.view.seen(p[:, k]), cw.v_max)
-            cols.append(h)
-            prev = t
-        out.append(np.stack(cols, axis=1))
+        lifted = cw.view.seen(p) - POSITION_SLACK + cw.v_max * t_abs
+        first = hc_parent[:, j] + cw.v_max * start
+        run = np.maximum(np.maximum.accumulate(lifted, axis=1), first[:, None])
+        out.append(run - cw.v_max * t_abs)
     return out
 
 
