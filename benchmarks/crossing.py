@@ -1,10 +1,11 @@
 """`python -m benchmarks.crossing`: plan time with crossings against the single lane.
 
-Both are measured side by side in one run, at the paper's parameters (Q, B, N, t_p, limits):
+All are measured side by side in one run, at the paper's parameters (Q, B, N, t_p, limits):
 the single lane on the states contingency meets in the paper's two crest scenarios, the
-crossings on the states it meets in the two built-in junctions (two crossing roads, a session's
-belief each). Medians and 99th percentiles of wall-clock time per plan, rounds interleaved so
-that a busy machine weighs on both alike; the ratio is of medians.
+crossings on the states it meets in the two built-in junctions (two crossing roads, a
+session's belief each), and those junction states once more as a road without a junction.
+Medians and 99th percentiles of wall-clock time per plan, rounds interleaved so that a busy
+machine weighs on all alike; the ratio is of medians, to the crest's single lane.
 """
 
 from __future__ import annotations
@@ -42,8 +43,9 @@ def lane_jobs(cfg: PlannerConfig, smoothing: bool) -> list[Job]:
     return jobs
 
 
-def crossing_jobs(cfg: PlannerConfig, smoothing: bool) -> list[Job]:
-    """One plan per cycle of contingency in both junctions, with the session's belief then."""
+def crossing_jobs(cfg: PlannerConfig, smoothing: bool, crossings: bool = True) -> list[Job]:
+    """One plan per cycle of contingency in both junctions, with the session's belief then
+    (without `crossings`: the same states planned as if the road had no junction)."""
     jobs: list[Job] = []
     for name in ("intersection-free", "intersection-hidden"):
         sc = load_scenario(name)
@@ -56,10 +58,15 @@ def crossing_jobs(cfg: PlannerConfig, smoothing: bool) -> list[Job]:
             crossings=crossings_from_dicts([c.wire for c in sc.crossings]),
         )
         session = PlanningSession(planner)
+        lane = Planner(cfg, planner.visibility, "contingency", smoothing=smoothing)
         for c in tr["cycles"]:
             obs: Observation = observation_from_dict(c["observation"])
             belief: Belief = session.observe(obs)
-            jobs.append(functools.partial(planner.plan, obs, belief=belief))
+            if crossings:
+                jobs.append(functools.partial(planner.plan, obs, belief=belief))
+            else:
+                bare = Observation(obs.t, obs.ego, obs.vehicles, obs.fov_end)
+                jobs.append(functools.partial(lane.plan, bare, hidden_lower=belief.lower))
     return jobs
 
 
@@ -76,25 +83,31 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.crossing", description=__doc__)
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args(argv)
-    print(f"{'planner':<26} {'states':>6} {'p50 ms':>8} {'p99 ms':>8} {'× lane':>7}")
+    print(f"{'planner':<34} {'states':>6} {'p50 ms':>8} {'p99 ms':>8} {'× lane':>7}")
     for smoothing in (False, True):
         cfg = PlannerConfig.paper()
         # The junctions' own planner section is v_des = 12; the paper's parameters otherwise.
-        lane, cross = lane_jobs(cfg, smoothing), crossing_jobs(cfg.replace(v_des=12.0), smoothing)
-        timed(lane[:3] + cross[:3])  # warm-up (the smoothing model is built once)
+        town = cfg.replace(v_des=12.0)
+        lane = lane_jobs(cfg, smoothing)
+        bare = crossing_jobs(town, smoothing, crossings=False)
+        cross = crossing_jobs(town, smoothing)
+        timed(lane[:3] + bare[:3] + cross[:3])  # warm-up (the smoothing model is built once)
         t_lane: list[float] = []
+        t_bare: list[float] = []
         t_cross: list[float] = []
         for _ in range(args.rounds):
             t_lane += timed(lane)
+            t_bare += timed(bare)
             t_cross += timed(cross)
         base = float(np.median(t_lane))
         tag = " +smoothing" if smoothing else ""
         for label, ms, n in (
-            ("single lane" + tag, t_lane, len(lane)),
+            ("single lane (crest)" + tag, t_lane, len(lane)),
+            ("junction, no crossings" + tag, t_bare, len(bare)),
             ("two crossings" + tag, t_cross, len(cross)),
         ):
             print(
-                f"{label:<26} {n:>6} {np.median(ms):8.2f} {np.percentile(ms, 99):8.2f} "
+                f"{label:<34} {n:>6} {np.median(ms):8.2f} {np.percentile(ms, 99):8.2f} "
                 f"{np.median(ms) / base:7.2f}"
             )
     print(f"target: two crossings within {TARGET}× the single lane (medians)")

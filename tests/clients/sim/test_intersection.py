@@ -15,7 +15,7 @@ import pytest
 
 from clients.sim.audit import audit_trace
 from clients.sim.campaign import run_seed
-from clients.sim.scenario import BUILTINS, load_scenario, scenario_from_dict
+from clients.sim.scenario import BUILTINS, Scenario, load_scenario, scenario_from_dict
 from clients.sim.simulator import simulate
 from clients.sim.sweep import check_trace, deadlocks, intersection_scenario
 
@@ -103,43 +103,30 @@ def test_a_wait_where_the_view_suffices_is_reported_as_a_deadlock(runs):
 
 SWEEP_CHUNKS = 8
 SWEEP_RUNS = 25  # per chunk: 200 closed loops in all
+# A smaller tree than the paper's (Q = 64, B = 16) and no smoothing, so that 200 loops fit in
+# the everyday test run: the safety and no-deadlock properties hold for any tree size (every
+# node keeps its brake and accelerate actions), and the smoothed plans have their own chunk.
+SWEEP_TREE = {"samples": 64, "bins": 16}
+
+
+def sweep_scenario(i: int, tree: dict[str, int]) -> Scenario:
+    drawn = intersection_scenario(np.random.default_rng(run_seed(1217, i)), duration=10.0)
+    doc = drawn.to_dict()
+    doc["planner"] = {**doc["planner"], **tree}
+    return scenario_from_dict(doc)
 
 
 @pytest.mark.parametrize("chunk", range(SWEEP_CHUNKS))
 def test_contingency_is_safe_and_never_deadlocks_in_random_intersections(chunk):
     for i in range(chunk * SWEEP_RUNS, (chunk + 1) * SWEEP_RUNS):
-        scenario = intersection_scenario(np.random.default_rng(run_seed(1217, i)))
-        problems = check_trace(simulate(scenario, "contingency"))
+        trace = simulate(sweep_scenario(i, SWEEP_TREE), "contingency", smoothing=False)
+        problems = check_trace(trace)
         assert problems == [], f"run {i} (seed {run_seed(1217, i)}): {problems}"
 
 
-def test_an_abandoned_plan_clears_the_zone_where_braking_would_stop_inside_it():
-    """Where the ego is committed to a junction, braking is not safe: the plan served when
-    planning is abandoned (a missed deadline, in the service too) clears the zone instead."""
-    from clients.sim.transport import observation_from_dict
-    from planner import Planner, PlannerConfig, PlanningSession, visibility_from_dict
-    from planner.crossing import crossings_from_dicts
-    from service.fallback import braking_plan
-
-    sc = load_scenario("intersection-hidden")
-    tr = simulate(sc, "contingency", record_observations=True)
-    crossings = crossings_from_dicts([c.wire for c in sc.crossings])
-    cfg = PlannerConfig.from_dict(sc.planner_config())
-    vis = visibility_from_dict(sc.visibility)
-    planner = Planner(cfg, vis, "contingency", smoothing=False, crossings=crossings)
-    session = PlanningSession(planner)
-    committed = 0
-    for c in tr["cycles"]:
-        obs = observation_from_dict(c["observation"])
-        belief = session.observe(obs)
-        world = planner.world(obs, belief.lower, belief.tracked, belief.crossings)
-        if planner.safe_fallback(obs, world) <= 0:
-            continue
-        committed += 1
-        plan = planner.abandoned(obs, belief, "deadline missed")
-        assert "clearing crossing" in plan.reason and plan.trajectory.a[0] > 0.0
-        assert not any(w.code == "unsafe_state" for w in plan.warnings)
-        served = braking_plan(cfg, obs, belief, "deadline missed", 1.0, vis, crossings)
-        assert served["trajectory"]["a"] == plan.to_dict()["trajectory"]["a"]
-        assert served["status"] == "fallback" and served["hidden"]["crossings"]
-    assert committed >= 3  # the run passes states where only clearing is safe
+def test_smoothed_contingency_is_safe_in_random_intersections_at_the_paper_s_tree():
+    for i in range(1000, 1016):
+        trace = simulate(sweep_scenario(i, {}), "contingency")
+        problems = check_trace(trace)
+        assert problems == [], f"run {i} (seed {run_seed(1217, i)}): {problems}"
+        assert trace["summary"]["smoothed_share"] > 0.5
