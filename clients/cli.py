@@ -16,7 +16,7 @@ from typing import Any
 from clients.client.errors import ServiceError
 from clients.sim.errors import ScenarioError, SumoError
 from clients.sim.scenario import BUILTINS, load_scenario
-from clients.sim.summary import HEADER, notes, summary_line
+from clients.sim.summary import HEADER, crossing_line, notes, summary_line
 from planner import ConfigError, HopeplanError, visibility_from_dict
 
 PLANNERS = ("hope_only", "safety_filter", "contingency")
@@ -108,6 +108,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
+    if (line := crossing_line(trace)) is not None:
+        print(line)
     _finish(trace, args, "trace_figure")
     return 0
 
@@ -159,7 +161,7 @@ def cmd_sumo(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     print(HEADER)
     print(summary_line(trace))
-    if (line := sumo.crossing_line(trace)) is not None:
+    if (line := crossing_line(trace)) is not None:
         print(line)
     s = trace["summary"]["sumo"]
     print(

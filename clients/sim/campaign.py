@@ -54,6 +54,7 @@ DETERMINISTIC = (
     "result",
     "problems",
     "collision",
+    "zone_conflict",
     "audit_violations",
     "min_gap",
     "min_a",
@@ -152,6 +153,7 @@ def execute(spec: RunSpec, timeout_s: float | None = None) -> dict[str, Any]:
             result="failed" if problems else "passed",
             problems=problems,
             collision=s["collision"],
+            zone_conflict=s.get("zone_conflict"),  # None: no crossings
             audit_violations=len(audit),
             min_gap=s["min_gap"],
             min_a=s["min_a"],

@@ -22,7 +22,7 @@ from clients.sim.errors import ScenarioError
 
 SHOWN_FAILURES = 20
 COLUMNS = (
-    ("family", "{:<8}"),
+    ("family", "{:<12}"),
     ("planner", "{:<13}"),
     ("runs", "{:>6}"),
     ("passed", "{:>6}"),
@@ -51,9 +51,10 @@ def _fmt(value: float | None, spec: str = "{:.2f}") -> str:
 
 
 def table(rows: list[dict[str, Any]]) -> list[str]:
-    """One line per family × planner: runs, passed, collisions, runs the audit flagged, the
-    smallest gap and acceleration, the median ∫j², mean speed, fallbacks and interventions in
-    all, and plan time (the median of the runs' p50 and the largest of their p99)."""
+    """One line per family × planner: runs, passed, collisions (a zone shared with a crossing
+    vehicle counts as one), runs the audit flagged, the smallest gap and acceleration, the
+    median ∫j², mean speed, fallbacks and interventions in all, and plan time (the median of
+    the runs' p50 and the largest of their p99)."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         groups[(r["family"], r["planner"])].append(r)
@@ -70,7 +71,7 @@ def table(rows: list[dict[str, Any]]) -> list[str]:
             planner,
             str(len(rs)),
             str(sum(r["result"] == "passed" for r in rs)),
-            str(sum(bool(r.get("collision")) for r in ran)),
+            str(sum(bool(r.get("collision")) or bool(r.get("zone_conflict")) for r in ran)),
             str(sum(bool(r.get("audit_violations")) for r in ran)),
             _fmt(min(values("min_gap"), default=None)),
             _fmt(min(values("min_a"), default=None)),

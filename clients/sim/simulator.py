@@ -180,8 +180,11 @@ def simulate(
     transport = transport or InprocTransport()
     told = planner_visibility if planner_visibility is not None else scenario.visibility
     # (a transport of the lane alone, without `crossings`, still drives scenarios without any)
-    extra = {"crossings": tuple(c.wire for c in scenario.crossings)} if scenario.crossings else {}
-    session = transport.open_session(planner, config, told, smoothing, **extra)
+    if scenario.crossings:
+        wire = tuple(c.wire for c in scenario.crossings)
+        session = transport.open_session(planner, config, told, smoothing, crossings=wire)
+    else:
+        session = transport.open_session(planner, config, told, smoothing)
     dt = scenario.dt
     steps_per_cycle = round(cfg.t_p / dt)
     n_steps = round(scenario.duration / dt)

@@ -21,6 +21,20 @@ def summary_line(trace: dict[str, Any]) -> str:
     )
 
 
+def crossing_line(trace: dict[str, Any]) -> str | None:
+    """One line on a run's crossings (when it had any): when the ego left each zone and
+    whether it shared one with crossing traffic."""
+    s = trace["summary"]
+    if "crossed" not in s:
+        return None
+    crossed = ", ".join(
+        f"{cid} {'not crossed' if t is None else f'crossed at {t:.2f} s'}"
+        for cid, t in s["crossed"].items()
+    )
+    conflict = f"at {s['zone_conflict_t']:.2f} s" if s["zone_conflict"] else "none"
+    return f"crossings: {crossed}; zone conflict: {conflict}"
+
+
 def notes(trace: dict[str, Any]) -> list[str]:
     """What a reader of the summary must know besides it: where the planner's assumptions
     differ from the world, and the kinds of warning its plans carried (with their first)."""

@@ -884,20 +884,6 @@ def scenario_crossings(name_or_cfg: str) -> list[dict[str, Any]] | None:
     return data
 
 
-def crossing_line(trace: dict[str, Any]) -> str | None:
-    """One line on a run's crossings (when it had any): when the ego left each zone and
-    whether it shared one with crossing traffic."""
-    s = trace["summary"]
-    if "crossed" not in s:
-        return None
-    crossed = ", ".join(
-        f"{cid} {'not crossed' if t is None else f'crossed at {t:.2f} s'}"
-        for cid, t in s["crossed"].items()
-    )
-    conflict = f"at {s['zone_conflict_t']:.2f} s" if s["zone_conflict"] else "none"
-    return f"crossings: {crossed}; zone conflict: {conflict}"
-
-
 def run_sumo(
     sumocfg: Path,
     ego_id: str,

@@ -134,3 +134,21 @@ def test_bench_runs_the_checkout_s_benchmarks_from_anywhere(tmp_path):
     r = run("bench", "--quick", "--only", "smoothing", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "smoothed plan served in" in r.stdout
+
+
+def test_simulate_a_junction_says_when_the_ego_crossed_and_draws_the_crossings(tmp_path):
+    r = run(
+        "simulate",
+        "intersection-hidden",
+        "--planner",
+        "hope_only",
+        "--out",
+        str(tmp_path / "t.json"),
+        "--plot",
+        str(tmp_path / "t.png"),
+    )
+    assert r.returncode == 0, r.stderr
+    assert "crossings: left not crossed, right not crossed; zone conflict: at 8.52 s" in r.stdout
+    trace = json.loads((tmp_path / "t.json").read_text())
+    assert trace["summary"]["zone_conflict"] and set(trace["crossings"]) == {"left", "right"}
+    assert (tmp_path / "t.png").stat().st_size > 10_000
