@@ -131,7 +131,7 @@ def test_a_failing_run_is_kept_with_a_scenario_that_replays_it(tmp_path, capsys)
     assert failed, "hope_only collided nowhere: the test needs a seed where it does"
     text, bad = rep.report(tmp_path)
     assert bad == len(failed)
-    assert text.index("Not passed:") < text.index("family   planner")
+    assert text.index("Not passed:") < text.index("family       planner")
     first = min(failed, key=lambda r: r["index"])
     replay = next(line for line in text.splitlines() if "replay: hopeplan simulate" in line)
     argv = shlex.split(replay.split("replay: hopeplan ", 1)[1])
@@ -163,7 +163,7 @@ def test_the_command_runs_reports_and_draws(tmp_path, capsys):
     argv = ["sweep", "--runs", "2", "--families", "corner", "--planner", "contingency"]
     assert cli([*argv, "--no-smoothing", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "2 passed, 0 not passed" in printed and "corner   contingency" in printed
+    assert "2 passed, 0 not passed" in printed and "corner       contingency" in printed
     assert (out / "report.png").stat().st_size > 10_000
     assert (out / "report.txt").read_text().startswith(f"campaign {out}: seed 1")
     assert cli(["sweep", "--report", str(out), "--plot", str(tmp_path / "r.png")]) == 0
