@@ -16,7 +16,10 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from clients.sim.scenario import scenario_from_dict
-from clients.sim.simulator import simulate
+from clients.sim.simulator import (
+    advance,  # the simulator's exact step, for the worlds
+    simulate,
+)
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, RangeVisibility
 from planner.conflict import crossings_clear
 from planner.crossing import (
@@ -39,18 +42,6 @@ DT = 1e-3  # [s] the references' grid
 EGO_V_MAX, EGO_A_MIN, EGO_A_MAX = 15.0, -5.0, 3.0
 ENV_A_MIN, ENV_A_MAX = -8.0, 3.0
 EGO_LENGTH = 4.5
-
-
-def advance(p: float, v: float, a: float, dt: float, v_max: float) -> tuple[float, float]:
-    """One exact constant-acceleration step, the speed held in `[0, v_max]`."""
-    v_new = v + a * dt
-    if a < 0 and v_new < 0:
-        s = v / -a
-        return p + v * s + 0.5 * a * s * s, 0.0
-    if a > 0 and v_new > v_max:
-        s = max((v_max - v) / a, 0.0)
-        return p + v * s + 0.5 * a * s * s + v_max * (dt - s), v_max
-    return p + v * dt + 0.5 * a * dt * dt, min(max(v_new, 0.0), v_max)
 
 
 # Motion ---------------------------------------------------------------------------------------
