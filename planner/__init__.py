@@ -1,6 +1,15 @@
 """hopeplan's planner core: pure numerics (numpy; casadi and osqp for smoothing only)."""
 
 from planner.config import ENV_DEFAULT, Limits, PlannerConfig
+from planner.crossing import (
+    Crossing,
+    CrossingBelief,
+    CrossingObs,
+    CrossingVehicle,
+    CrossingView,
+    crossing_obs_from_dicts,
+    crossings_from_dicts,
+)
 from planner.errors import ConfigError, HopeplanError, SmoothingError
 from planner.planners import (
     Plan,
@@ -31,6 +40,11 @@ __all__ = [
     "BeliefWarning",
     "ConfigError",
     "CrestVisibility",
+    "Crossing",
+    "CrossingBelief",
+    "CrossingObs",
+    "CrossingVehicle",
+    "CrossingView",
     "EgoState",
     "HiddenTracker",
     "HopeplanError",
@@ -53,5 +67,7 @@ __all__ = [
     "Visibility",
     "__version__",
     "braking_plan",
+    "crossing_obs_from_dicts",
+    "crossings_from_dicts",
     "visibility_from_dict",
 ]
