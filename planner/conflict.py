@@ -4,7 +4,7 @@ From a state the ego has `1 + K` fallbacks (`planner.crossing.Motion`): stop, or
 through the `k`-th crossing (in the order of their zones). A fallback is safe when it passes
 the ego-lane checks — behind every lane participant braking from its state at the motion's
 start (`bases`) and resting behind the lane's hidden bound `H` — and is safe for every crossing
-(`planner.crossing.crossing_safe`). The tree's prepare and first-level checks, the smoothed
+(`crossings_clear`). The tree's prepare and first-level checks, the smoothed
 plan's re-verification and the plan served when no branch survives all ask this module.
 
 The lane check of the stop fallback is the exact closed form of `planner.reach` (whole trace).
@@ -49,8 +49,16 @@ def motions(
 ) -> list[Motion]:
     """The stop fallback, then one clearing fallback per crossing (nearest zone first)."""
     lim = cfg.ego_limits
-    targets = [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
-    return [Motion(p, v, a, t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p) for x in targets]
+    return [
+        Motion(p, v, a, t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p)
+        for x in targets(crossings, ego_length)
+    ]
+
+
+def targets(crossings: Sequence[CrossingWorld], ego_length: float) -> list[float]:
+    """Where each fallback's front must have reached before it brakes: nowhere (the stop), then
+    the rear past each zone (one clearing fallback per crossing, in the order given)."""
+    return [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
 
 
 def lane_clear(motion: Motion, bases: Bases, H: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
@@ -158,8 +166,7 @@ def safe_fallbacks(
     Af = [arr if np.ndim(arr) == 0 else flat(arr) for arr in arrivals]
     lim = cfg.ego_limits
     out = np.full(P.size, -1, dtype=np.int64)
-    targets = [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
-    for i, x in enumerate(targets):
+    for i, x in enumerate(targets(crossings, ego_length)):
         idx = np.flatnonzero(out < 0)
         if not idx.size:
             break

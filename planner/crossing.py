@@ -22,11 +22,12 @@ nearer than it can have come, no faster than it can have become.
 of them safe for every crossing at once (`motion_*`): *stop* — hold the acceleration one
 cycle, then brake at `a_min` — and *clear through crossing k* — hold one cycle, accelerate at
 `a_max` (to `v_max`) until the rear has left crossing `k`'s zone, then brake. A motion is safe
-for crossing `j` (`crossing_safe`) when it comes to rest with its front `min_gap` before
-`z_in`, or its rear is past `z_out` by the earliest time any crossing vehicle can reach the
-zone (`arrival_time`: a hidden one at `v_max` from `h`, a seen one accelerating at `a_max`
-from its state; one in the zone now, at once). A vehicle may stop anywhere, also in the zone, so
-no later time is safe. Both motions are held to the ego-lane checks as the stop alone was.
+for crossing `j` (`planner.conflict.crossings_clear`) when it comes to rest with its front
+`min_gap` before `z_in`, or its rear is past `z_out` by the earliest time any crossing vehicle
+can reach the zone (`arrival_time`: a hidden one at `v_max` from `h`, a seen one accelerating
+at `a_max` from its state; one in the zone now, at once). A vehicle may stop anywhere, also in
+the zone, so no later time is safe. Both motions are held to the ego-lane checks as the stop
+alone was.
 """
 
 from __future__ import annotations
@@ -211,7 +212,10 @@ def crossing_obs_from_dicts(items: Any) -> tuple[CrossingObs, ...]:
         if not isinstance(item, dict):
             raise ConfigError(where, "must be an object")
         vehicles = []
-        for k, vd in enumerate(item.get("vehicles", [])):
+        listed = item.get("vehicles", [])
+        if not isinstance(listed, list | tuple):
+            raise ConfigError(f"{where}.vehicles", "must be a list of vehicles")
+        for k, vd in enumerate(listed):
             try:
                 vehicles.append(
                     CrossingVehicle(
@@ -629,15 +633,3 @@ class Motion:
         sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
         p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
         return np.where(tau < self.t_hold, p_hold, np.where(tau < t_b, p_h + dist, p_brk))
-
-
-def crossing_safe(
-    motion: Motion, arrival: np.ndarray, cw: CrossingWorld, ego_length: float, gap: float
-) -> np.ndarray:
-    """Whether `motion` is safe for the crossing: it rests `gap` before `z_in`, or its rear has
-    left the zone by the earliest `arrival` of crossing traffic (relative to its start)."""
-    stops = motion.rest() <= cw.z_in - gap - MARGIN
-    clears = motion.position_at(np.where(np.isfinite(arrival), arrival, 1e9)) >= (
-        cw.z_out + ego_length + MARGIN
-    )
-    return stops | clears

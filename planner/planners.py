@@ -357,8 +357,7 @@ class Planner:
         if branch is None:
             clear = status is Status.FALLBACK and self.variant is Variant.CONTINGENCY
             plan, safe = self._fallback(obs, world, nearest, status, reason, t_start, clear)
-            if not safe:
-                notes.append(self._unsafe())
+            notes += plan.warnings if safe else (self._unsafe(),)
             plan.levels = [s.to_dict() for s in result.levels]
             plan.smoothing, plan.tracked, plan.warnings = smoothing, tracked, tuple(notes)
             plan.visibility, plan.ignored = view, obs.ignored
@@ -415,7 +414,17 @@ class Planner:
             )[way]
             reason += f"; clearing crossing {self.crossings[way - 1].id}"
             return motion_plan(cfg, obs, motion, nearest, status, reason, t_start), True
-        return braking_plan(cfg, obs, nearest, status, reason, t_start), way == 0
+        plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
+        if way > 0:  # this planner brakes (the paper's baselines), where clearing was safe
+            plan.warnings = (
+                BeliefWarning(
+                    "unsafe_state",
+                    "braking now at ego_limits.a_min may stop inside the zone of crossing "
+                    f"{self.crossings[way - 1].id} before crossing traffic could be gone: only "
+                    f"clearing it would be safe, and the {self.variant} planner brakes",
+                ),
+            )
+        return plan, way >= 0
 
     def _unsafe(self) -> BeliefWarning:
         return BeliefWarning(
@@ -430,7 +439,8 @@ class Planner:
     def abandoned(self, obs: Observation, belief: Belief, reason: str) -> Plan:
         """The plan served when planning is abandoned (a missed deadline, a failed worker):
         as when no branch survives — the fallback that is safe now, braking or clearing a
-        crossing — from the observation and the belief, in well under a millisecond."""
+        crossing — from the observation and the belief, without a tree (a few numpy steps per
+        crossing and fallback: under a millisecond for a junction of two crossings)."""
         t_start = time.perf_counter()
         beliefs = belief.crossings
         if self.crossings and len(beliefs) != len(self.crossings):
@@ -440,7 +450,7 @@ class Planner:
             obs, world, belief.nearest, Status.FALLBACK, reason, t_start, clear=True
         )
         plan.tracked, plan.ignored, plan.crossings = belief.tracked, obs.ignored, beliefs
-        plan.warnings = belief.warnings + (() if safe else (self._unsafe(),))
+        plan.warnings = belief.warnings + (plan.warnings if safe else (self._unsafe(),))
         return plan
 
     def safe_fallback(self, obs: Observation, world: World) -> int:

@@ -13,6 +13,11 @@ brake action from every kept parent). Checks are pure functions returning boolea
 - first-level safety (level 0): the first segment followed by braking now never touches the
   reachable sets from the current observation (every evolution of the others).
 
+With crossings (`planner.crossing`, docs/PLANNER.md §8) every node also has an accelerate
+action, hope keeps the ego's zone occupancy clear of the seen crossing vehicles, and prepare and
+the first level ask for *some* fallback — stop, or clear a zone — safe at each instant
+(`planner.conflict`).
+
 Pruning keeps the cheapest candidate per bin of end velocity over the range reached at that
 level. The plan is the cheapest leaf's branch.
 """
@@ -395,9 +400,10 @@ def _narrow(
 def check_first_level(
     seg: Segments, world: World, cfg: PlannerConfig, brakes: np.ndarray | None = None
 ) -> np.ndarray:
-    """First segment, then braking now, against every evolution from the current observation.
-    The rows flagged in `brakes` (brake actions: the segment and what follows are one braking
-    from its start) are decided exactly (`braking_clear`)."""
+    """First segment, then braking now — or, with crossings, any fallback (`first_level_safe`)
+    — against every evolution from the current observation. The rows flagged in `brakes`
+    (brake actions: the segment and what follows are one braking from its start) are decided
+    exactly (`braking_clear`)."""
     ok = first_level_safe(
         seg.T,
         lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0],
@@ -406,12 +412,12 @@ def check_first_level(
         cfg,
     )
     if brakes is not None and brakes.any():
-        exact = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
-        if world.crossings:  # braking on, or the segment and then any fallback
+        if world.crossings:  # braking on (exactly, crossings too), or the segment and then
+            # any fallback
             stop = fallback_now(seg.p0[brakes], seg.v0[brakes], world, cfg, stop_only=True)
-            ok[brakes] |= exact & (stop >= 0)
+            ok[brakes] |= stop >= 0
         else:
-            ok[brakes] = exact
+            ok[brakes] = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
     return ok
 
 

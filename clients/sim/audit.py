@@ -15,7 +15,7 @@ densely (1 ms), independently of the planner's closed forms.
 With crossings (docs/PLANNER.md §8), braking now may stop the ego inside a zone; then the
 ego's other way out is to clear it. At every cycle start, some fallback must then be safe:
 braking now, or accelerating at the ego's `a_max` (to `v_max`) until its rear has left one of
-the zones and then braking (with braking begun at once or on the planning cycle's grid) — each
+the zones and then braking — begun on the planning cycle's grid, as the planner serves it — each
 clear of the lane as above, and for every crossing either resting `min_gap` before its zone
 or out of it before the earliest time crossing traffic can reach it: a vehicle seen now
 accelerating at the world's `a_max` to the crossing's `v_max`, one seen
@@ -108,16 +108,15 @@ class _CrossingKnowledge:
 
 
 def _motion(
-    p: float, v: float, lim: dict[str, float], x_clear: float, step: float, quantum: float | None
+    p: float, v: float, lim: dict[str, float], x_clear: float, step: float, quantum: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """`(tau, p)` sampled every `step` of: accelerate at the ego's `a_max` up to its `v_max`
-    until the front reaches `x_clear` (then on to the next multiple of `quantum`, if given),
-    then brake at its `a_min` to rest."""
+    until the front reaches `x_clear`, on to the next multiple of `quantum`, then brake at its
+    `a_min` to rest."""
     a_up, v_max, a_min = lim["a_max"], lim["v_max"], lim["a_min"]
     v = min(v, v_max)
     t_b = _reach_time(x_clear - p, v, a_up, v_max)
-    if quantum is not None:
-        t_b = float(np.ceil(t_b / quantum - 1e-9) * quantum)
+    t_b = float(np.ceil(t_b / quantum - 1e-9) * quantum)
     t1 = (v_max - v) / a_up
 
     def up(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -223,10 +222,10 @@ def audit_trace(trace: dict[str, Any], step: float = 1e-3) -> list[str]:
         if not failed or not crossings:
             problems += failed
             continue
+        grid = cfg["t_p"]
         if not any(
-            not now.problems(*_motion(p, v, lim, kn.z_out + ego_length, step, q), "clearing")
+            not now.problems(*_motion(p, v, lim, kn.z_out + ego_length, step, grid), "clearing")
             for kn in sorted(crossings.values(), key=lambda c: c.z_out)
-            for q in (None, cfg["t_p"])
         ):
             problems += [*failed, f"t={tk:.2f}: and no clearing fallback is safe either"]
     return problems

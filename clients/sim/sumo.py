@@ -618,7 +618,7 @@ class SumoEgo:
             seen = float(c.view.seen(p))
             rows = self.crows[c.id]
             rows["seen"].append(seen)
-            sent = []
+            sent: list[dict[str, Any]] = []
             for vid, d, v, length in on[c.id]:
                 vr = rows["vehicles"].setdefault(
                     vid, {"d": [None] * n, "v": [None] * n, "seen": [False] * n, "length": length}
@@ -637,6 +637,7 @@ class SumoEgo:
                     vr["d"].append(None)
                     vr["v"].append(None)
                     vr["seen"].append(False)
+            sent.sort(key=lambda veh: float(veh["d"]))  # the nearest first, if they are many
             out.append({"id": c.id, "seen": seen, "vehicles": sent[:MAX_SENT]})
         return out
 

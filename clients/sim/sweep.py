@@ -373,28 +373,44 @@ FAMILIES = {
 }
 
 
+def junction_of(trace: dict[str, Any], cid: str) -> list[str]:
+    """The crossings the ego must clear together with `cid`: the run of zones around it with
+    no room to stop between (the next zone begins less than the ego's length plus `min_gap`
+    after one ends), in the order of their zones."""
+    crossings = trace["crossings"]
+    room = trace["ego_length"] + trace["config"]["min_gap"]
+    order = sorted(crossings, key=lambda c: tuple(crossings[c]["zone"]))
+    runs: list[list[str]] = []
+    for c in order:
+        if runs and crossings[c]["zone"][0] - crossings[runs[-1][-1]]["zone"][1] < room:
+            runs[-1].append(c)
+        else:
+            runs.append([c])
+    return next(r for r in runs if cid in r)
+
+
 def clearing_view(trace: dict[str, Any], cid: str) -> bool:
     """Whether, stopped at the stop line of its junction (`min_gap` before the first zone of
-    the run of adjacent zones it belongs to), the ego sees far enough up crossing `cid` to
-    clear it from rest — accelerating at its `a_max` up to `v_max` — before a vehicle at the
-    crossing's `v_max` from the view's end can reach the zone (1 m to spare)."""
+    `junction_of`), the ego sees far enough up every crossing of the junction to clear each
+    from rest — accelerating at its `a_max` up to `v_max` until its rear has left that zone —
+    before a vehicle at that crossing's `v_max` from the view's end can reach it (1 m to
+    spare)."""
     crossings = trace["crossings"]
     cfg = trace["config"]
     lim = cfg["ego_limits"]
-    zones = sorted((c["zone"][0], c["zone"][1]) for c in crossings.values())
-    z_in, z_out = crossings[cid]["zone"]
-    first = z_in
-    for a, b in reversed(zones):  # walk back over adjacent zones
-        if a < first and b >= first - 1e-9:
-            first = a
-    stop = first - cfg["min_gap"]
-    dist = z_out + trace["ego_length"] - stop
+    junction = junction_of(trace, cid)
+    stop = crossings[junction[0]]["zone"][0] - cfg["min_gap"]
     t1 = lim["v_max"] / lim["a_max"]
     d1 = 0.5 * lim["a_max"] * t1 * t1
-    t_clear = np.sqrt(2 * dist / lim["a_max"]) if dist <= d1 else t1 + (dist - d1) / lim["v_max"]
-    xs, ss = zip(*crossings[cid]["visibility"]["points"], strict=True)
-    seen = float(np.interp(stop, xs, ss))
-    return seen >= crossings[cid]["v_max"] * t_clear + 1.0
+    for c in junction:
+        dist = crossings[c]["zone"][1] + trace["ego_length"] - stop
+        t_clear = (
+            np.sqrt(2 * dist / lim["a_max"]) if dist <= d1 else t1 + (dist - d1) / lim["v_max"]
+        )
+        xs, ss = zip(*crossings[c]["visibility"]["points"], strict=True)
+        if float(np.interp(stop, xs, ss)) < crossings[c]["v_max"] * t_clear + 1.0:
+            return False
+    return True
 
 
 def check_trace(trace: dict, audit: list[str] | None = None) -> list[str]:

@@ -21,7 +21,6 @@ from clients.sim.simulator import (
     simulate,
 )
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, RangeVisibility
-from planner.conflict import crossings_clear
 from planner.crossing import (
     POSITION_SLACK,
     Crossing,
@@ -31,12 +30,11 @@ from planner.crossing import (
     CrossingView,
     CrossingWorld,
     Motion,
-    advance_hidden,
     arrival_time,
-    crossing_safe,
     hope_conflict,
 )
 from planner.segments import Segments, feasible, quartic_actions
+from planner.tree import World, hidden_along
 
 DT = 1e-3  # [s] the references' grid
 EGO_V_MAX, EGO_A_MIN, EGO_A_MAX = 15.0, -5.0, 3.0
@@ -365,18 +363,24 @@ def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
 def test_with_nothing_seen_the_tracker_holds_the_tree_prediction(
     view: list[float], gaps: list[float], v_max: float
 ) -> None:
-    """The tree's hoped-for edge (`advance_hidden` from cycle to cycle, nothing seen) is what
-    the tracker holds when nothing is seen."""
+    """The tree's hoped-for edge (`planner.tree.hidden_along`, chained over two levels as the
+    tree chains them, nothing seen) is what the tracker holds when nothing is seen."""
     table = CrossingView(tuple((10.0 * i, s) for i, s in enumerate(view)))
-    tracker = CrossingTracker(Crossing("x", 50.0, 53.5, 7.0, v_max, table), ENV_A_MAX)
-    t, p = 0.0, 0.0
-    h = tracker.update(t, p, None).hidden
-    for g in gaps:
-        t, p = t + g, p + 7.0 * g
-        got = tracker.update(t, p, None).hidden
-        h = float(advance_hidden(h, g, table.seen(p), v_max))
-        assert math.isclose(got, h, rel_tol=1e-12, abs_tol=1e-9)  # `dt` from the clock
-        assert got >= table.seen(p) - POSITION_SLACK - 1e-12
+    crossing = Crossing("x", 50.0, 53.5, 7.0, v_max, table)
+    tracker = CrossingTracker(crossing, ENV_A_MAX)
+    h0 = tracker.update(0.0, 0.0, None).hidden
+    t = np.cumsum(gaps)
+    p = 7.0 * t
+    held = np.array(
+        [tracker.update(float(tk), float(pk), None).hidden for tk, pk in zip(t, p, strict=True)]
+    )
+    cw = CrossingWorld(50.0, 53.5, 7.0, v_max, ENV_A_MAX, table, h0, *([np.zeros(0)] * 3))
+    world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,))
+    first = hidden_along(p[None, :1], t[:1], 0.0, np.array([[h0]]), world)[0]
+    rest = hidden_along(p[None, 1:], t[1:], float(t[0]), first[:, -1:], world)[0]
+    tree = np.concatenate([first[0], rest[0]])
+    assert np.allclose(tree, held, rtol=1e-12, atol=1e-9)
+    assert np.all(held >= table.seen(p) - POSITION_SLACK - 1e-12)
 
 
 # Hope ------------------------------------------------------------------------------------------
@@ -456,29 +460,6 @@ def test_hope_conflict_matches_dense_sampling(
 
 
 # Safety of a motion for one crossing -----------------------------------------------------------
-
-
-@settings(max_examples=60, deadline=None)
-@given(
-    v=speeds,
-    a=accels,
-    t_hold=st.sampled_from([0.0, 0.2]),
-    z_in=st.floats(-5.0, 60.0),
-    clear=st.booleans(),
-    arrival=st.one_of(st.just(0.0), st.just(math.inf), st.floats(0.0, 10.0)),
-)
-def test_crossing_safe_is_the_planner_check_for_one_crossing(
-    v: float, a: float, t_hold: float, z_in: float, clear: bool, arrival: float
-) -> None:
-    cw = CrossingWorld(
-        z_in, z_in + 3.5, 7.0, 14.0, 3.0, CrossingView(((0.0, 0.0),)), 0.0, *([np.zeros(0)] * 3)
-    )
-    x_clear = z_in + 3.5 + EGO_LENGTH + 1e-6 if clear else -math.inf
-    m = motion(0.0, v, a, t_hold, x_clear, 0.2)
-    arr = np.array([arrival])
-    assert crossing_safe(m, arr, cw, EGO_LENGTH, 2.0) == crossings_clear(
-        m, [arr], [cw], EGO_LENGTH, 2.0
-    )
 
 
 @settings(max_examples=60, deadline=None)
