@@ -116,6 +116,14 @@ def test_compare_prints_table_and_writes_figure(tmp_path):
     assert summary["crest-hidden"]["hope_only"]["collision"] is True
     assert summary["crest-hidden"]["contingency"]["collision"] is False
     assert summary["crest-free"]["contingency"]["braking_now_violations"] == 0
+    # then the occluded junction, with its own table, figure and summary
+    junction = [ln for ln in body if ln.startswith("intersection-")]
+    assert len(junction) == 6 and all(("no " in ln or "yes " in ln) for ln in junction)
+    assert (tmp_path / "res" / "intersection.png").stat().st_size > 10_000
+    crossed = json.loads((tmp_path / "res" / "intersection-summary.json").read_text())
+    assert crossed["intersection-hidden"]["hope_only"]["zone_conflict"] is True
+    assert crossed["intersection-hidden"]["contingency"]["zone_conflict"] is False
+    assert crossed["intersection-free"]["contingency"]["braking_now_violations"] == 0
 
 
 def test_url_without_the_rest_transport_is_an_error():
