@@ -138,6 +138,12 @@ class Crossing:
         )
 
 
+def in_zone_order(crossings: tuple[Crossing, ...]) -> tuple[Crossing, ...]:
+    """The crossings in the order of their zones along the path: the order of the clearing
+    fallbacks, and the one planners, trackers and the wire keep."""
+    return tuple(sorted(crossings, key=lambda c: (c.z_out, c.z_in)))
+
+
 def crossings_from_dicts(items: Any) -> tuple[Crossing, ...]:
     """A session's crossings; a bad field is named `crossings.{i}.{field}`."""
     if items is None:
@@ -589,33 +595,20 @@ class Motion:
 
     def state_at(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at time `tau` after the start (broadcast against the state arrays)."""
-        t_a, p_a, v_h = self._hold
+        t_a, _, v_h = self._hold
         tau = np.asarray(tau, dtype=float)
-        s0 = np.minimum(tau, t_a)
+        t_b, _, v_b = self._brake
         in_a = tau < t_a
-        p_hold = np.where(
-            tau <= t_a,
-            self.p + s0 * (self.v + 0.5 * self.a * s0),
-            p_a + v_h * (np.minimum(tau, self.t_hold) - t_a),
-        )
-        v_hold = np.where(in_a, self.v + self.a * s0, v_h)
+        v_hold = np.where(in_a, self.v + self.a * np.minimum(tau, t_a), v_h)
         a_hold = np.where(in_a, self.a, 0.0)
-        t_b, p_b, v_b = self._brake
-        p_h = p_a + v_h * (self.t_hold - t_a)
-        s = np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold)
-        dist, v_acc = self._accel(v_h, s)
+        _, v_acc = self._accel(v_h, np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold))
         a_acc = np.where(v_acc < self.v_max - SPEED_ROOM, self.a_max, 0.0)
         sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
-        p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
         v_brk = np.maximum(v_b + self.a_min * sb, 0.0)
         a_brk = np.where(v_brk > 0.0, self.a_min, 0.0)
         hold, acc = tau < self.t_hold, tau < t_b
         pick = lambda x, y, z: np.where(hold, x, np.where(acc, y, z))  # noqa: E731
-        return (
-            pick(p_hold, p_h + dist, p_brk),
-            pick(v_hold, v_acc, v_brk),
-            pick(a_hold, a_acc, a_brk),
-        )
+        return self.position_at(tau), pick(v_hold, v_acc, v_brk), pick(a_hold, a_acc, a_brk)
 
     def position_at(self, tau: np.ndarray) -> np.ndarray:
         """The front position at `tau` after the start (`state_at`'s, without the rest)."""

@@ -20,12 +20,12 @@ from planner.config import Limits, PlannerConfig
 from planner.conflict import motions
 from planner.crossing import (
     EGO_LENGTH,
-    POSITION_SLACK,
     Crossing,
     CrossingBelief,
     CrossingTracker,
     CrossingWorld,
     Motion,
+    in_zone_order,
 )
 from planner.errors import ConfigError
 from planner.segments import brake_actions
@@ -209,7 +209,7 @@ class Planner:
         self.config = config or PlannerConfig()
         self.visibility = visibility or DEFAULT_VISIBILITY
         # in the order of their zones along the path (the clearing fallbacks' order)
-        self.crossings = tuple(sorted(crossings, key=lambda c: (c.z_out, c.z_in)))
+        self.crossings = in_zone_order(crossings)
         try:
             self.variant = Variant(variant)
         except ValueError:
@@ -259,23 +259,22 @@ class Planner:
         )
 
     def crossing_beliefs(self, obs: Observation) -> tuple[CrossingBelief, ...]:
-        """Without a session: each crossing as this observation shows it (nothing hides where
-        the view reaches now; vehicles past the zone have left)."""
+        """Without a session: each crossing as this observation alone shows it — a tracker's
+        first update (nothing hides where the view reaches now; vehicles past the zone have
+        left; faster speeds widen the limit)."""
         check_crossing_ids(obs, self.crossings)
         given = {c.id: c for c in obs.crossings}
-        out = []
-        for c in self.crossings:
-            seen_now = given.get(c.id)
-            seen = (
-                c.view.seen(obs.ego.p)
-                if seen_now is None or seen_now.seen is None
-                else seen_now.seen
-            )
-            vehicles = () if seen_now is None else seen_now.vehicles
-            inside = tuple(v for v in vehicles if v.d >= -(c.width + v.length))
-            v_max = max([c.v_max, *(v.v for v in inside)])
-            out.append(CrossingBelief(c.id, float(seen) - POSITION_SLACK, v_max, inside))
-        return tuple(out)
+        a_max = self.config.env_limits.a_max
+        return tuple(
+            CrossingTracker(c, a_max).update(obs.t, obs.ego.p, given.get(c.id))
+            for c in self.crossings
+        )
+
+    def _beliefs_of(self, belief: Belief | None, obs: Observation) -> tuple[CrossingBelief, ...]:
+        """The crossings' beliefs to plan with: a session's, else the observation's own."""
+        if belief is not None and len(belief.crossings) == len(self.crossings):
+            return belief.crossings
+        return self.crossing_beliefs(obs) if self.crossings else ()
 
     def plan(
         self, obs: Observation, hidden_lower: float | None = None, belief: Belief | None = None
@@ -286,10 +285,8 @@ class Planner:
         t_start = time.perf_counter()
         tracked: tuple[TrackedBound, ...] = ()
         notes: list[BeliefWarning] = []
-        crossing_beliefs: tuple[CrossingBelief, ...] = ()
         if belief is not None:
             h0, tracked, notes = belief.lower, belief.tracked, list(belief.warnings)
-            crossing_beliefs = belief.crossings
         elif hidden_lower is None:  # a view ending behind the ego leaves nothing seen ahead
             h0 = max(self.fov_end(obs), obs.ego.p)
         else:
@@ -299,8 +296,9 @@ class Planner:
                     "hidden_lower",
                     f"must not lie behind the ego front ({h0} < ego.p = {obs.ego.p})",
                 )
-        if self.crossings and len(crossing_beliefs) != len(self.crossings):
-            crossing_beliefs = self.crossing_beliefs(obs)
+        crossing_beliefs = self._beliefs_of(belief, obs)
+        if belief is None:  # (a session's belief carries them already)
+            notes += [BeliefWarning(*w) for b in crossing_beliefs for w in b.warnings]
         world = self.world(obs, h0, tracked, crossing_beliefs)
         nearest = min([h0, *(b.p_min for b in tracked)])
         cfg, ego = self.config, obs.ego
@@ -442,9 +440,7 @@ class Planner:
         crossing — from the observation and the belief, without a tree (a few numpy steps per
         crossing and fallback: under a millisecond for a junction of two crossings)."""
         t_start = time.perf_counter()
-        beliefs = belief.crossings
-        if self.crossings and len(beliefs) != len(self.crossings):
-            beliefs = self.crossing_beliefs(obs)
+        beliefs = self._beliefs_of(belief, obs)
         world = self.world(obs, belief.lower, belief.tracked, beliefs)
         plan, safe = self._fallback(
             obs, world, belief.nearest, Status.FALLBACK, reason, t_start, clear=True
@@ -505,7 +501,7 @@ class SessionTracker:
         self.env = env
         self.entries = entries
         # in the order of their zones, as the planner keeps them
-        self.crossings = tuple(sorted(crossings, key=lambda c: (c.z_out, c.z_in)))
+        self.crossings = in_zone_order(crossings)
         self.tracker: HiddenTracker | None = None
         self.crossing_trackers = [CrossingTracker(c, env.a_max) for c in self.crossings]
         self.last_t: float | None = None

@@ -16,7 +16,12 @@ from planner import (
     Visibility,
     visibility_from_dict,
 )
-from planner.crossing import Crossing, CrossingBelief, crossing_obs_from_dicts, crossings_from_dicts
+from planner.crossing import (
+    Crossing,
+    CrossingBelief,
+    crossing_obs_from_dicts,
+    crossings_from_dicts,
+)
 from planner.planners import check_crossing_ids
 from planner.state import vehicle
 from service.errors import InvalidInput, from_planner
@@ -43,13 +48,6 @@ class PlannerSpec:
             smoothing=self.smoothing,
             crossings=self.crossings,
         )
-
-    def ordered_crossings(self) -> tuple[Crossing, ...]:
-        """The crossings in the planner's own order (a session's tracker keeps them so, as an
-        in-process session does); no smoothing QP is set up for this."""
-        if not self.crossings:
-            return ()
-        return Planner(self.config, self.visibility, self.variant, False, self.crossings).crossings
 
     def check_crossings(self, obs: Observation, prefix: str = "") -> None:
         """InvalidInput, naming `{prefix}crossings.{i}.id`, for an observation that reports a

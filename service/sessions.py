@@ -51,7 +51,7 @@ class ServiceSession:
         self.deadline_s = deadline_s
         self.entries = entries
         self._session = SessionTracker(
-            spec.visibility, spec.config.env_limits, entries, spec.ordered_crossings()
+            spec.visibility, spec.config.env_limits, entries, spec.crossings
         )
         self._crossings: tuple[CrossingBelief, ...] = ()  # as the last observation left them
         self._lock = threading.Lock()

@@ -24,6 +24,7 @@ import pytest
 from starlette.requests import ClientDisconnect
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner.crossing import in_zone_order
 from planner.visibility import PAPER_CREST
 from service.app import PlanRoutes
 from service.convert import PlannerSpec, planner_spec
@@ -792,7 +793,7 @@ def _crossing_spec(smoothing: bool = False) -> PlannerSpec:
 def test_a_planner_spec_carries_its_crossings_and_the_planner_orders_them():
     spec = _crossing_spec()
     assert [c.id for c in spec.crossings] == ["right", "left"]  # as given
-    assert [c.id for c in spec.ordered_crossings()] == ["left", "right"]  # by zone
+    assert [c.id for c in in_zone_order(spec.crossings)] == ["left", "right"]  # by zone
     assert [c.id for c in spec.build().crossings] == ["left", "right"]
     assert spec.describe()["crossings"] == crossing_cases.CROSSINGS
     plain = planner_spec("contingency", {"levels": 3}, PAPER_CREST.to_dict(), False)
