@@ -152,13 +152,14 @@ def safe_fallbacks(
     lane_before: np.ndarray | None = None,
     offset: float = 0.0,
     before: Callable[[float], np.ndarray] | None = None,
+    stop_only: bool = False,
 ) -> np.ndarray:
     """Per state, the index of the first safe fallback (0: stop, k: clear through the k-th
-    crossing), or -1 where none is. `stop_lane`, if given, is the stop's lane check computed
-    already (the first level's, over its segment); `lane_before` what the motion before the
-    fallbacks must pass of the lane besides (the first level's segment, for the clearing
-    fallbacks, whose own check starts where they start). Each fallback is tried only on the
-    states none before it made safe."""
+    crossing; with `stop_only`, the stop alone is tried), or -1 where none is. `stop_lane`, if
+    given, is the stop's lane check computed already (the first level's, over its segment);
+    `lane_before` what the motion before the fallbacks must pass of the lane besides (the
+    first level's segment, for the clearing fallbacks, whose own check starts where they
+    start). Each fallback is tried only on the states none before it made safe."""
     shape = np.broadcast_shapes(*(np.shape(z) for z in (p, v, a, H)))
     flat = lambda z: np.broadcast_to(z, shape).ravel()  # noqa: E731
     P, V, A, Hf = flat(p), flat(v), flat(a), flat(H)
@@ -166,7 +167,7 @@ def safe_fallbacks(
     Af = [arr if np.ndim(arr) == 0 else flat(arr) for arr in arrivals]
     lim = cfg.ego_limits
     out = np.full(P.size, -1, dtype=np.int64)
-    for i, x in enumerate(targets(crossings, ego_length)):
+    for i, x in enumerate(targets(crossings, ego_length)[: 1 if stop_only else None]):
         idx = np.flatnonzero(out < 0)
         if not idx.size:
             break

@@ -431,9 +431,10 @@ def first_level_safe(
     """First-level safety: the motion over `[0, T]` followed by a fallback is clear of every
     evolution from now — braking (`first_level_clear`), or, with crossings, any fallback of
     `planner.conflict` (the stop's lane check being `first_level_clear`'s)."""
-    stop_lane = first_level_clear(T, positions, end, world, cfg)
     if not world.crossings:
-        return stop_lane
+        return first_level_clear(T, positions, end, world, cfg)
+    during = segment_clear(T, positions, world, cfg)  # the first segment's own part, once
+    stop_lane = first_level_clear(T, positions, end, world, cfg, during)
     pe, ve, ae = end
     env = cfg.env_limits
     xs, us = world.braking_from_now()
@@ -457,7 +458,7 @@ def first_level_safe(
         world.ego_length,
         cfg,
         stop_lane=stop_lane,
-        lane_before=segment_clear(T, positions, world, cfg),
+        lane_before=during,
         offset=T,
         before=lambda t: positions(np.array([t]))[:, 0],
     )
@@ -488,8 +489,9 @@ def fallback_now(
         world.ego_length,
         cfg,
         stop_lane=stop_lane,
+        stop_only=stop_only,
     )
-    return np.where(chosen == 0, 0, -1) if stop_only else chosen
+    return chosen
 
 
 def check_hope_crossings(seg: Segments, start: float, world: World) -> np.ndarray:
@@ -656,6 +658,7 @@ def first_level_clear(
     end: tuple[np.ndarray, np.ndarray, np.ndarray],
     world: World,
     cfg: PlannerConfig,
+    during: np.ndarray | None = None,
 ) -> np.ndarray:
     """First-level safety of any ego motion over `[0, T]` (rows: candidates), given its
     `positions(times)` (`[n, m]`) and its state `end` at `T`; the tree and the smoother share it.
@@ -666,7 +669,8 @@ def first_level_clear(
     bound are both monotone, so `p(t_{i+1}) ≤ x_low(t_i)`; or the samples clear the gap's
     largest possible dip below their chord, `-a_min Δt² / 8` (its second derivative, the
     other's acceleration minus the ego's, is at most `-a_min` for a feasible ego). After `T`
-    the braking trace is checked exactly.
+    the braking trace is checked exactly. `during`: that first part (`segment_clear`), if
+    computed already.
     """
     lim, env = cfg.ego_limits, cfg.env_limits
     pe, ve, ae = end
@@ -676,7 +680,7 @@ def first_level_clear(
     xs, us = world.braking_from_now()
     if xs.size == 0:
         return ok
-    ok &= segment_clear(T, positions, world, cfg)
+    ok &= segment_clear(T, positions, world, cfg) if during is None else during
     for x, u in zip(xs, us, strict=True):
         s = min(T, u / -env.a_min)  # the other's lowest state at T: braking since now
         x_t = x + u * s + 0.5 * env.a_min * s * s
