@@ -281,17 +281,19 @@ class QPBounds:
             (np.maximum(x, g), u, np.where(g > x, sigma, 0.0))
             for x, u in zip(x_tr, v_tr, strict=True)
         ]
+        ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
+        families = [
+            (min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min))), sig)
+            for X, U, sig in lows
+        ]
         # Crossings: at an instant where the reference's stop rests before a zone, the stop
-        # keeps resting there — as behind a participant standing at `z_in` (clearing instead
-        # is left to the re-verification).
+        # keeps resting there — a fixed bound at `z_in`, as the hidden one at `h0` (clearing
+        # instead is left to the re-verification).
         for cw in world.crossings:
             before = stop <= cw.z_in - gap - MARGIN
-            at = np.where(before, cw.z_in, stop + 1e6)
-            lows.append((at, np.zeros_like(ti), np.zeros_like(ti)))
-        ego_ph = ego_fallback_phases(v, a, tp, lim.v_max, lim.a_min)
-        for X, U, sig in lows:
-            gmin = min_gap_profiles((p, v, ego_ph), (X, U, other_brake_phases(U, env.a_min)))
-            f1, f3, fr, fda = _family(gmin - gap - MARGIN, sig, c, tp, brake)
+            families.append((np.where(before, cw.z_in - stop, np.inf), np.zeros_like(ti)))
+        for gmin, sig in families:
+            f1, f3, fr, fda = _family(np.minimum(gmin, 1e9) - gap - MARGIN, sig, c, tp, brake)
             b1, b3, r = np.minimum(b1, f1), np.minimum(b3, f3), np.minimum(r, fr)
             da_lo = np.maximum(da_lo, fda)
         return b1, b3, r, w, da_lo
