@@ -58,7 +58,7 @@ class _Vanished:
             self.t_ref, self.x_ref = t, fov
 
 
-def _reach_time(dist: float, v: float, a: float, cap: float) -> float:
+def reach_time(dist: float, v: float, a: float, cap: float) -> float:
     """How long covering `dist` takes from speed `v`, accelerating at `a` up to `cap`."""
     if dist <= 0.0:
         return 0.0
@@ -72,7 +72,7 @@ def _reach_time(dist: float, v: float, a: float, cap: float) -> float:
 def _arrival(d: float, v: float, v_max: float, a_max: float) -> float:
     """When a crossing vehicle at `(d, v)` can first have its front at the zone: with `a_max`
     up to `max(v_max, v)`."""
-    return _reach_time(d, v, a_max, max(v_max, v))
+    return reach_time(d, v, a_max, max(v_max, v))
 
 
 class _CrossingKnowledge:
@@ -115,7 +115,7 @@ def _motion(
     `a_min` to rest."""
     a_up, v_max, a_min = lim["a_max"], lim["v_max"], lim["a_min"]
     v = min(v, v_max)
-    t_b = _reach_time(x_clear - p, v, a_up, v_max)
+    t_b = reach_time(x_clear - p, v, a_up, v_max)
     t_b = float(np.ceil(t_b / quantum - 1e-9) * quantum)
     t1 = (v_max - v) / a_up
 

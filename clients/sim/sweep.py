@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from clients.sim.audit import KINEMATIC_TOL, audit_trace, kinematic_error
+from clients.sim.audit import KINEMATIC_TOL, audit_trace, kinematic_error, reach_time
 from clients.sim.scenario import Scenario, scenario_from_dict
 from clients.sim.simulator import simulate
 from planner import PlannerConfig, visibility_from_dict
@@ -400,13 +400,9 @@ def clearing_view(trace: dict[str, Any], cid: str) -> bool:
     lim = cfg["ego_limits"]
     junction = junction_of(trace, cid)
     stop = crossings[junction[0]]["zone"][0] - cfg["min_gap"]
-    t1 = lim["v_max"] / lim["a_max"]
-    d1 = 0.5 * lim["a_max"] * t1 * t1
     for c in junction:
         dist = crossings[c]["zone"][1] + trace["ego_length"] - stop
-        t_clear = (
-            np.sqrt(2 * dist / lim["a_max"]) if dist <= d1 else t1 + (dist - d1) / lim["v_max"]
-        )
+        t_clear = reach_time(dist, 0.0, lim["a_max"], lim["v_max"])
         xs, ss = zip(*crossings[c]["visibility"]["points"], strict=True)
         if float(np.interp(stop, xs, ss)) < crossings[c]["v_max"] * t_clear + 1.0:
             return False
