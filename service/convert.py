@@ -18,7 +18,6 @@ from planner import (
 )
 from planner.crossing import (
     Crossing,
-    CrossingBelief,
     crossing_obs_from_dicts,
     crossings_from_dicts,
 )
@@ -56,13 +55,6 @@ class PlannerSpec:
             check_crossing_ids(obs, self.crossings)
         except HopeplanError as exc:
             raise from_planner(exc, prefix) from None
-
-    def crossing_beliefs(self, obs: Observation) -> tuple[CrossingBelief, ...]:
-        """Each crossing as `obs` alone shows it (what a stateless plan plans against)."""
-        if not self.crossings:
-            return ()
-        planner = Planner(self.config, self.visibility, self.variant, False, self.crossings)
-        return planner.crossing_beliefs(obs)
 
     def fov_end(self, obs: Observation, prefix: str = "") -> float:
         """Where the view ends for `obs` [m] (its own `fov_end`, else the model's); without a

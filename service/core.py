@@ -181,14 +181,11 @@ class PlanningService:
 
         def fallback(reason: str) -> bytes:
             elapsed = (time.perf_counter() - start) * 1e3
-            hidden = fallback_hidden
-            if not isinstance(hidden, Belief) and spec.crossings:  # as the plan would show them
-                hidden = Belief(float(hidden), crossings=spec.crossing_beliefs(obs))
             return encode(
                 braking_plan(
                     spec.config,
                     obs,
-                    hidden,
+                    fallback_hidden,
                     f"{reason}; "
                     + ("the fallback safe now" if spec.crossings else "braking at a_min"),
                     elapsed,
