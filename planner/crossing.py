@@ -611,18 +611,17 @@ class Motion:
         return self.position_at(tau), pick(v_hold, v_acc, v_brk), pick(a_hold, a_acc, a_brk)
 
     def position_at(self, tau: np.ndarray) -> np.ndarray:
-        """The front position at `tau` after the start (`state_at`'s, without the rest)."""
-        t_a, p_a, v_h = self._hold
+        """The front position at `tau` after the start (`state_at`'s, without the rest): the
+        start plus what each phase has covered by then, without branches (the hot path of the
+        crossing checks: some 20 000 states a plan)."""
+        t_a, _, v_h = self._hold
         tau = np.asarray(tau, dtype=float)
-        t_b, p_b, v_b = self._brake
+        t_b, _, v_b = self._brake
         s0 = np.minimum(tau, t_a)
-        p_hold = np.where(
-            tau <= t_a,
-            self.p + s0 * (self.v + 0.5 * self.a * s0),
-            p_a + v_h * (np.minimum(tau, self.t_hold) - t_a),
-        )
-        p_h = p_a + v_h * (self.t_hold - t_a)
-        dist, _ = self._accel(v_h, np.clip(tau - self.t_hold, 0.0, t_b - self.t_hold))
+        held = np.minimum(np.maximum(tau, t_a), self.t_hold) - t_a
+        pos = self.p + s0 * (self.v + 0.5 * self.a * s0) + v_h * held
+        if math.isfinite(self.x_clear):  # the stop does not accelerate
+            s = np.minimum(np.maximum(tau - self.t_hold, 0.0), t_b - self.t_hold)
+            pos = pos + self._accel(v_h, s)[0]
         sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
-        p_brk = p_b + v_b * sb + 0.5 * self.a_min * sb * sb
-        return np.where(tau < self.t_hold, p_hold, np.where(tau < t_b, p_h + dist, p_brk))
+        return pos + sb * (v_b + 0.5 * self.a_min * sb)
