@@ -605,7 +605,7 @@ class Motion:
         a_acc = np.where(v_acc < self.v_max - SPEED_ROOM, self.a_max, 0.0)
         sb = np.minimum(np.maximum(tau - t_b, 0.0), v_b / -self.a_min)
         v_brk = np.maximum(v_b + self.a_min * sb, 0.0)
-        a_brk = np.where(v_brk > 0.0, self.a_min, 0.0)
+        a_brk = np.where(tau - t_b < v_b / -self.a_min, self.a_min, 0.0)  # (not v: rounding)
         hold, acc = tau < self.t_hold, tau < t_b
         pick = lambda x, y, z: np.where(hold, x, np.where(acc, y, z))  # noqa: E731
         return self.position_at(tau), pick(v_hold, v_acc, v_brk), pick(a_hold, a_acc, a_brk)
