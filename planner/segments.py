@@ -4,13 +4,17 @@ A segment starts at `(p0, v0)` with acceleration `a0` and follows, for `tau1` se
 
     p(t) = p0 + v0 t + a0 t²/2 + c3 t³ + c4 t⁴,
 
-then holds the velocity it reached (zero acceleration) until the segment's end `T`.
-The kinds of action share this form:
+then holds the velocity it reached (zero acceleration) until the segment's end `T` — or,
+where the batch has a second-phase acceleration `a2 < 0`, decelerates at `a2` to standstill
+and stands. The kinds of action share this form:
 
 - the Werling quartic to an end state `(v_f, a_f = 0)` at time `t_f` (`tau1 = min(t_f, T)`;
   a quartic longer than the segment is cut at `T`);
 - the fallback, braking at `a_min` (`c3 = c4 = 0`, `a0 = a_min`) until standstill;
-- where the ego has crossings to clear, accelerating at `a_max` until `v_max`.
+- where the ego has crossings to clear, accelerating at `a_max` until `v_max`;
+- and, from the second level on, the clearing fallback after its held cycle: accelerating at
+  `a_max` until the cycle at which the front has passed a zone, then braking at `a_min` to rest
+  (`clear_actions`, the one kind with a second phase).
 
 All functions take numpy arrays that broadcast against each other.
 """
@@ -39,7 +43,9 @@ def quartic_coefficients(
 
 @dataclass(slots=True)
 class Segments:
-    """A batch of segments (one row per candidate); all arrays have the same shape."""
+    """A batch of segments (one row per candidate); all arrays have the same shape. `a2`
+    (≤ 0, per row) is the acceleration after `tau1` until standstill; None: 0 for every row,
+    the velocity held (the batches of one lane never have a second phase)."""
 
     p0: np.ndarray
     v0: np.ndarray
@@ -48,6 +54,7 @@ class Segments:
     c4: np.ndarray
     tau1: np.ndarray
     T: float
+    a2: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.p0.shape[0])
@@ -61,6 +68,7 @@ class Segments:
             self.c4[idx],
             self.tau1[idx],
             self.T,
+            None if self.a2 is None else self.a2[idx],
         )
 
     @classmethod
@@ -78,6 +86,9 @@ class Segments:
             join(lambda s: s.c4),
             join(lambda s: s.tau1),
             T,
+            None
+            if all(part.a2 is None for part in parts)
+            else join(lambda s: np.zeros_like(s.p0) if s.a2 is None else s.a2),
         )
 
     @property
@@ -88,10 +99,15 @@ class Segments:
 
     def state_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at segment-local time `t` (shape `[n]` or `[n, m]`), left limits."""
-        p, v_s, s, (a0, c3, c4, tau1) = self._advance(t)
+        p, v, s, (a0, c3, c4, tau1) = self._advance(t)
         # An action of zero length (braking at standstill) applies no acceleration at all.
-        a = (a0 + s * (6 * c3 + s * (12 * c4))) * ((t <= tau1 + 1e-12) & (tau1 > 0))
-        return p, v_s, a
+        first = (t <= tau1 + 1e-12) & (tau1 > 0)
+        a = (a0 + s * (6 * c3 + s * (12 * c4))) * first
+        if self.a2 is not None:  # the second phase, until standstill (left limit there)
+            a2, v_s = self._col(t)(self.a2), self.v1[:, None] if np.ndim(t) == 2 else self.v1
+            stop = self._stop_time(v_s, a2)
+            a = a + a2 * (~first & (t - tau1 <= stop + 1e-12) & (stop > 0))
+        return p, v, a
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
         """`p` at the segment-local times `t` (shape `[m]`, the same for every row): `[n, m]`,
@@ -103,17 +119,34 @@ class Segments:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
         """`(p, v, s, (a0, c3, c4, tau1))` at local times `t` (`[n]` or `[n, m]`), with
         `s = min(t, tau1)` and the coefficients shaped to broadcast against `t`."""
-        col = (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
+        col = self._col(t)
         p0, v0, a0, c3, c4, tau1 = (
             col(x) for x in (self.p0, self.v0, self.a0, self.c3, self.c4, self.tau1)
         )
         s = np.minimum(t, tau1)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
-        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
-        return p, v_s, s, (a0, c3, c4, tau1)
+        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4)))
+        if self.a2 is None:
+            return p + v_s * (t - s), v_s, s, (a0, c3, c4, tau1)
+        a2 = col(self.a2)
+        r = np.minimum(t - s, self._stop_time(v_s, a2))
+        return p + r * (v_s + 0.5 * a2 * r), np.maximum(v_s + a2 * r, 0.0), s, (a0, c3, c4, tau1)
+
+    @staticmethod
+    def _col(t: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """Shapes a per-row array to broadcast against times `t` (`[n]` or `[n, m]`)."""
+        return (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
+
+    @staticmethod
+    def _stop_time(v: np.ndarray, a2: np.ndarray) -> np.ndarray:
+        """How long the second phase lasts from speed `v`: to standstill, or for ever."""
+        brake = a2 < 0
+        return np.where(brake, v / np.where(brake, -a2, 1.0), np.inf)
 
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at the segment's end `T`."""
+        if self.a2 is not None:
+            return self.state_at(np.full(len(self), self.T))
         s, c3, c4, a0, v0 = self.tau1, self.c3, self.c4, self.a0, self.v0
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
         p = self.p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (self.T - s)
@@ -141,10 +174,37 @@ def accel_actions(p0: np.ndarray, v0: np.ndarray, a_max: float, v_max: float, T:
     return Segments(p0, v0, np.full_like(p0, a_max), zeros, zeros, np.minimum(rise, T), T)
 
 
+def clear_actions(
+    p0: np.ndarray,
+    v0: np.ndarray,
+    x_clear: float,
+    a_max: float,
+    a_min: float,
+    step: float,
+    T: float,
+) -> tuple[Segments, np.ndarray]:
+    """Accelerating at `a_max` until the first multiple of `step` at which the front has reached
+    `x_clear`, then braking at `a_min` to rest: the clearing fallback after its held cycle
+    (`planner.crossing.Motion`), as one action, so that a branch can go on as the fallback
+    does. Only for the parents whose braking begins inside the level (otherwise it is the
+    brake or the accelerate action); returns those actions and the parents' indices. One that
+    would pass `v_max` is left to `feasible` to refuse (the fallback would cruise there)."""
+    need = np.maximum(x_clear - p0, 0.0)
+    s = (np.sqrt(v0 * v0 + 2.0 * a_max * need) - v0) / a_max
+    s = np.ceil(s / step - 1e-9) * step
+    rows = np.flatnonzero((s > EPS_T) & (s < T - 1e-9))
+    n = rows.size
+    zeros = np.zeros(n)
+    seg = Segments(
+        p0[rows], v0[rows], np.full(n, a_max), zeros, zeros, s[rows], T, np.full(n, a_min)
+    )
+    return seg, rows
+
+
 def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`(v_lo, v_hi, a_lo, a_hi)` over `(0, T]`, exactly: besides the end, the interior
     extrema of `a` (where the jerk vanishes) and of `v` (where `a` vanishes). The start state
-    is not included (it is the parent's end)."""
+    is not included (it is the parent's end). A second phase only slows down, at `a2`."""
     a0, c3, c4, tau1, v0 = seg.a0, seg.c3, seg.c4, seg.tau1, seg.v0
     # a(t) = a0 + B t + A t² and v(t) = v0 + a0 t + C3 t² + C4 t³ (each factor made once).
     A, B, C3, C4 = 12 * c4, 6 * c3, 3 * c3, 4 * c4
@@ -172,12 +232,12 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         r1 = np.where(quad, np.where(disc >= 0, (-B - sq) / (2 * A), -1.0), lin)
         r2 = np.where(quad & (disc >= 0), (-B + sq) / (2 * A), -1.0)
     v1, v2 = v_at(clamp(r1)), v_at(clamp(r2))
-    return (
-        np.minimum(np.minimum(v1, v2), v_end),
-        np.maximum(np.maximum(v1, v2), v_end),
-        np.minimum(a_star, a_end),
-        np.maximum(a_star, a_end),
-    )
+    v_lo, a_lo = np.minimum(np.minimum(v1, v2), v_end), np.minimum(a_star, a_end)
+    if seg.a2 is not None:
+        braking = (seg.a2 < 0) & (tau1 < seg.T - EPS_T) & (v_end > 0)
+        v_lo = np.minimum(v_lo, seg.end_state()[1])
+        a_lo = np.where(braking, np.minimum(a_lo, seg.a2), a_lo)
+    return v_lo, np.maximum(np.maximum(v1, v2), v_end), a_lo, np.maximum(a_star, a_end)
 
 
 def feasible(
@@ -219,11 +279,20 @@ def cost(
     vel = q[6] / 7
     for n in range(5, -1, -1):
         vel = vel * tau + q[n] / (n + 1)
-    vel = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
     a_end = seg.a0 + 6 * c3 * tau + 12 * c4 * tau**2
     moving = tau > EPS_T
     jumps = np.where(moving, (seg.a0 - a_prev) ** 2, a_prev**2)
-    jumps = jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)
+    if seg.a2 is None:
+        vel = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
+        jumps = jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)
+        return jerk + lambda_v * vel + jumps / dt_jump
+    # The second phase: at `a2` for `r` (to standstill or the end), then standing.
+    a2, k = seg.a2, seg.v1 - v_des
+    r = np.minimum(T - tau, Segments._stop_time(seg.v1, a2))
+    vel = vel * tau + r * (k * k + r * (k * a2 + r * a2 * a2 / 3.0)) + v_des**2 * (T - tau - r)
+    second = tau < T - EPS_T
+    jumps = jumps + np.where(moving & second, (a2 - a_end) ** 2, 0.0)
+    jumps = jumps + np.where(second & (a2 < 0) & (tau + r < T - EPS_T), a2 * a2, 0.0)
     return jerk + lambda_v * vel + jumps / dt_jump
 
 

@@ -1,4 +1,5 @@
-"""Quartic segments, the brake action, exact feasibility and the closed-form cost."""
+"""Quartic segments, the brake and clearing actions, exact feasibility and the closed-form
+cost."""
 
 from __future__ import annotations
 
@@ -7,11 +8,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.crossing import Motion
 from planner.planners import Trajectory
 from planner.segments import (
     Segments,
     brake_actions,
+    clear_actions,
     cost,
+    extrema,
     feasible,
     quartic_actions,
     quartic_coefficients,
@@ -246,6 +250,124 @@ def test_jump_cost_is_the_jerk_integral_of_the_served_samples() -> None:
     a = np.where(t < 0.1 - 1e-9, 1.0, A_MIN)  # one step of Δa = -6
     traj = Trajectory.from_samples(dt, t, np.zeros_like(t), np.zeros_like(t), a)
     assert traj.jerk_cost() == pytest.approx(36.0 / dt)
+
+
+# The clearing action: a second phase that brakes to rest -----------------------------------
+
+STEP, LEVEL = 0.2, 1.2
+
+
+def clear(p0: float, v0: float, x: float) -> tuple[Segments, np.ndarray]:
+    return clear_actions(one(p0), one(v0), x, A_MAX, A_MIN, STEP, LEVEL)
+
+
+clear_args = st.tuples(st.floats(-20.0, 20.0), st.floats(0.0, 14.0), st.floats(0.01, 14.0))
+
+
+@settings(max_examples=80, deadline=None)
+@given(clear_args)
+def test_clear_action_is_the_clearing_fallback_after_its_hold(args) -> None:
+    """Where the action exists (braking begins inside the level), it is the fallback that
+    clears `x` with nothing held, state for state; where it does not, braking would begin at
+    the level's start or after its end."""
+    p0, v0, ahead = args
+    x = p0 + ahead
+    seg, rows = clear(p0, v0, x)
+    m = Motion(one(p0), one(v0), one(0.0), 0.0, x, 1e3, A_MIN, A_MAX, STEP)
+    t_b = float(m.brake_start()[0][0])
+    assert rows.size == (0.0 < t_b < LEVEL - 1e-9)
+    if not rows.size:
+        return
+    assert float(seg.tau1[0]) == pytest.approx(t_b, abs=1e-12)
+    t = np.linspace(0.0, LEVEL, 241)
+    t_rest = t_b + float(m.brake_start()[2][0]) / -A_MIN
+    t = t[(np.abs(t - t_b) > 1e-6) & (np.abs(t - t_rest) > 1e-6)]  # a jumps at both
+    p, v, a = states(seg, t)
+    mp, mv, ma = m.state_at(t[None, :])
+    np.testing.assert_allclose(p, mp[0], atol=1e-9)
+    np.testing.assert_allclose(v, mv[0], atol=1e-9)
+    np.testing.assert_allclose(a, ma[0], atol=1e-12)
+    assert p[-1] <= m.rest()[0] + 1e-9
+
+
+@settings(max_examples=80, deadline=None)
+@given(clear_args, st.one_of(st.just(0.0), st.floats(0.01, 20.0)))
+def test_second_phase_matches_its_stepped_motion_and_its_extrema(args, extra: float) -> None:
+    """State, end state and extrema of a segment that accelerates, then brakes at `a2` to
+    rest within the segment or not, against 0.1 ms steps of its own definition."""
+    p0, v0, _ = args
+    tau = 0.05 + extra / 40.0  # 0.05 … 0.55 s of accelerating
+    T = tau + extra / 8.0  # … then braking, maybe to rest
+    seg = Segments(one(p0), one(v0), one(A_MAX), one(0.0), one(0.0), one(tau), T, one(A_MIN))
+    dt = 1e-4
+    t = np.arange(round(T / dt) + 1) * dt
+    acc = np.where(t < tau, A_MAX, A_MIN)
+    vel = np.maximum(v0 + np.concatenate([[0.0], np.cumsum(acc[:-1] * dt)]), 0.0)
+    # exact per step: constant acceleration within each, clipped at rest
+    pos = p0 + np.concatenate([[0.0], np.cumsum((vel[:-1] + vel[1:]) / 2.0 * dt)])
+    p, v, _ = states(seg, t)
+    np.testing.assert_allclose(v, vel, atol=2e-3)
+    np.testing.assert_allclose(p, pos, atol=2e-3)
+    pe, ve, ae = seg.end_state()
+    p_T, v_T, _ = states(seg, np.array([T]))
+    assert (pe[0], ve[0]) == pytest.approx((p_T[0], v_T[0]), abs=1e-12)
+    if extra == 0.0:  # no second phase within the segment
+        assert ae[0] == A_MAX
+    else:
+        assert ae[0] == (A_MIN if v0 + A_MAX * tau + A_MIN * (T - tau) > 1e-9 else 0.0)
+    v_lo, v_hi, a_lo, a_hi = extrema(seg)
+    assert v_hi[0] == pytest.approx(v0 + A_MAX * tau, abs=1e-12)
+    # (the accelerating phase's least speed is its start, the parent's end: not included)
+    assert v_lo[0] == pytest.approx(vel[t >= tau - dt / 2].min(), abs=2e-3)
+    assert a_lo[0] == (A_MIN if tau + 1e-12 < T else A_MAX) and a_hi[0] == A_MAX
+
+
+def test_clear_action_past_v_max_is_infeasible() -> None:
+    """The fallback would cruise at `v_max`; the action cannot, so it is refused."""
+    seg, rows = clear(0.0, 14.0, 14.0)
+    assert rows.size == 1
+    assert not feasible(seg, V_MAX, A_MIN, A_MAX)[0]
+    assert feasible(seg, 30.0, A_MIN, A_MAX)[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(clear_args, st.floats(0.0, 15.0), st.floats(-5.0, 3.0))
+def test_clear_action_cost_is_its_speed_error_and_three_jumps(args, v_des, a_prev) -> None:
+    """No jerk within its phases; the jumps into accelerating, into braking and out of it
+    at standstill (if reached within the level) cost `Δa² / dt_out` each."""
+    p0, v0, ahead = args
+    seg, rows = clear(p0, v0, p0 + ahead)
+    if not rows.size:
+        return
+    dt, lam = 0.02, 0.7
+    t = np.linspace(0.0, LEVEL, 24001)
+    _, v, _ = states(seg, t)
+    smooth = simpson(lam * (v - v_des) ** 2, t)
+    tau = float(seg.tau1[0])
+    v_b = v0 + A_MAX * tau
+    jumps = (A_MAX - a_prev) ** 2 + (A_MIN - A_MAX) ** 2
+    if tau + v_b / -A_MIN < LEVEL:
+        jumps += A_MIN**2
+    got = float(cost(seg, v_des, lam, one(a_prev), dt)[0])
+    assert got == pytest.approx(smooth + jumps / dt, rel=1e-6)
+
+
+def test_a_batch_with_a_second_phase_leaves_its_other_rows_as_they_were() -> None:
+    """Quartics and brake actions joined with clearing actions: the same states and costs."""
+    quart = quartic_actions(one(3.0), one(8.0), one(0.5), one(12.0), one(1.5), LEVEL)
+    brake = brake_actions(one(3.0), one(8.0), A_MIN, LEVEL)
+    clr, _ = clear(3.0, 8.0, 10.0)
+    both = Segments.concat([quart, brake, clr], LEVEL)
+    assert both.a2 is not None and list(both.a2) == [0.0, 0.0, A_MIN]
+    t = np.linspace(0.0, LEVEL, 13)
+    for i, alone in enumerate((quart, brake)):
+        got = both.take(np.array([i]))
+        for x, y in zip(states(got, t), states(alone, t), strict=True):
+            np.testing.assert_allclose(x, y, atol=1e-12)
+        assert cost(got, 12.0, 1.0, one(0.5), 0.02) == pytest.approx(
+            cost(alone, 12.0, 1.0, one(0.5), 0.02), rel=1e-12
+        )
+        assert np.allclose(extrema(got), extrema(alone), atol=1e-12)
 
 
 # Sampling ------------------------------------------------------------------------------------
