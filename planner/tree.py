@@ -14,9 +14,11 @@ brake action from every kept parent). Checks are pure functions returning boolea
   reachable sets from the current observation (every evolution of the others).
 
 With crossings (`planner.crossing`, docs/PLANNER.md §8) every node also has an accelerate
-action, hope keeps the ego's zone occupancy clear of the seen crossing vehicles, and prepare and
-the first level ask for *some* fallback — stop, or clear a zone — safe at each instant
-(`planner.conflict`).
+action and, from the second level on, one clearing action per crossing (accelerate until the
+cycle at which the rear is out of its zone, then brake: the clearing fallback, so that a branch
+can follow it). Hope keeps the ego's zone occupancy clear of the seen crossing vehicles, and
+prepare and the first level ask for *some* fallback — stop, or clear a zone — safe at each
+instant (`planner.conflict`).
 
 Pruning keeps the cheapest candidate per bin of end velocity over the range reached at that
 level. The plan is the cheapest leaf's branch.
@@ -31,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.config import PlannerConfig
-from planner.conflict import safe_fallbacks
+from planner.conflict import safe_fallbacks, targets
 from planner.crossing import EGO_LENGTH, POSITION_SLACK, CrossingWorld, hope_conflict
 from planner.reach import (
     MARGIN,
@@ -45,6 +47,7 @@ from planner.segments import (
     Segments,
     accel_actions,
     brake_actions,
+    clear_actions,
     cost,
     extrema,
     feasible,
@@ -591,7 +594,14 @@ def check_prepare_crossings(
     if near.size:
         local = planning_instants(start, seg.T, cfg.t_p)
         t_abs = start + local
-        p, v, a = seg.take(near).state_at(np.broadcast_to(local, (near.size, local.size)))
+        sub = seg.take(near)
+        p, v, a = sub.state_at(np.broadcast_to(local, (near.size, local.size)))
+        if sub.a2 is not None:
+            # At the instant a clearing action begins to brake, the branch brakes from then on,
+            # and the fallbacks hold that (the right limit), not the acceleration that ends
+            # there. Elsewhere the two limits agree, or the hold ends where they do.
+            begins = (sub.a2[:, None] < 0) & (np.abs(local - sub.tau1[:, None]) < 1e-9)
+            a = np.where(begins, sub.a2[:, None], a)
         lim = cfg.ego_limits
         rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
         stops = np.ones(near.size, dtype=bool)
@@ -805,12 +815,17 @@ def build_tree(
         quart = quartic_actions(rep(par_p), rep(par_v), rep(par_a), v_f.ravel(), t_f.ravel(), T)
         brake = brake_actions(par_p, par_v, lim.a_min, T)
         parts = [quart, brake]
+        parents = [np.repeat(np.arange(n_par), q), np.arange(n_par)]
         if crossing:  # the clearing fallback's first part
             parts.append(accel_actions(par_p, par_v, lim.a_max, lim.v_max, T))
+            parents.append(np.arange(n_par))
+        if crossing and start > 0.0:  # and all of it after its held cycle, braking included
+            for x in targets(world.crossings, world.ego_length)[1:]:
+                clear, which = clear_actions(par_p, par_v, x, lim.a_max, lim.a_min, cfg.t_p, T)
+                parts.append(clear)
+                parents.append(which)
         seg = Segments.concat(parts, T)
-        parent = np.concatenate(
-            [np.repeat(np.arange(n_par), q), *[np.arange(n_par)] * (len(parts) - 1)]
-        )
+        parent = np.concatenate(parents)
         _, v_hi, _, a_hi = ext = extrema(seg)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)
         if start == 0.0 and not (

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from clients.sim.audit import audit_trace
-from clients.sim.campaign import run_seed
+from clients.sim.campaign import RunSpec, run_seed
 from clients.sim.scenario import BUILTINS, Scenario, load_scenario, scenario_from_dict
 from clients.sim.simulator import simulate
 from clients.sim.sweep import check_trace, deadlocks, intersection_scenario
@@ -130,3 +130,19 @@ def test_smoothed_contingency_is_safe_in_random_intersections_at_the_paper_s_tre
         problems = check_trace(trace)
         assert problems == [], f"run {i} (seed {run_seed(1217, i)}): {problems}"
         assert trace["summary"]["smoothed_share"] > 0.5
+
+
+@pytest.mark.parametrize("index", [3, 24])
+def test_a_lead_braking_hard_past_the_junction_is_followed_as_a_branch(index):
+    """Two runs of a campaign (seed 17) whose lead brakes at -8 m/s² just past the junction
+    while the ego is in it: stopping would rest inside a zone, so the ego must clear the zone
+    and stop behind the lead — the clearing fallback. The tree follows it as a branch (its
+    clearing action), so no cycle falls back, and every check passes. Before the clearing
+    action, both fell back for lack of a branch."""
+    scenario = RunSpec(index, run_seed(17, index), "intersection", "contingency", True).scenario()
+    (lead,) = scenario.to_dict()["vehicles"]
+    assert lead["accel"][-1][1] == -8.0  # the premise: it brakes as hard as the world allows
+    trace = simulate(scenario, "contingency")
+    assert check_trace(trace) == []
+    assert trace["summary"]["fallbacks"] == 0
+    assert all(t is not None for t in trace["summary"]["crossed"].values())
