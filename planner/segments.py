@@ -45,7 +45,9 @@ def quartic_coefficients(
 class Segments:
     """A batch of segments (one row per candidate); all arrays have the same shape. `a2`
     (≤ 0, per row) is the acceleration after `tau1` until standstill; None: 0 for every row,
-    the velocity held (the batches of one lane never have a second phase)."""
+    the velocity held (the batches of one lane never have a second phase). The few rows with
+    a second phase are worked out on their own, after the rest: a level has some 4000 rows and
+    at most two per parent brake in a second phase."""
 
     p0: np.ndarray
     v0: np.ndarray
@@ -68,7 +70,7 @@ class Segments:
             self.c4[idx],
             self.tau1[idx],
             self.T,
-            None if self.a2 is None else self.a2[idx],
+            None if self.a2 is None else _some(self.a2[idx]),
         )
 
     @classmethod
@@ -88,8 +90,14 @@ class Segments:
             T,
             None
             if all(part.a2 is None for part in parts)
-            else join(lambda s: np.zeros_like(s.p0) if s.a2 is None else s.a2),
+            else _some(join(lambda s: np.zeros_like(s.p0) if s.a2 is None else s.a2)),
         )
+
+    def _second(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows with a second phase, and the batch's `a2` (zeros where there is none)."""
+        if self.a2 is None:
+            return np.zeros(0, dtype=np.int64), np.zeros(len(self))
+        return np.flatnonzero(self.a2), self.a2
 
     @property
     def v1(self) -> np.ndarray:
@@ -103,10 +111,13 @@ class Segments:
         # An action of zero length (braking at standstill) applies no acceleration at all.
         first = (t <= tau1 + 1e-12) & (tau1 > 0)
         a = (a0 + s * (6 * c3 + s * (12 * c4))) * first
-        if self.a2 is not None:  # the second phase, until standstill (left limit there)
-            a2, v_s = self._col(t)(self.a2), self.v1[:, None] if np.ndim(t) == 2 else self.v1
-            stop = self._stop_time(v_s, a2)
-            a = a + a2 * (~first & (t - tau1 <= stop + 1e-12) & (stop > 0))
+        rows, a2_all = self._second()
+        if rows.size:  # the second phase, until standstill (left limit there)
+            col = self._col(t)
+            a2, v1, t1 = (col(x[rows]) for x in (a2_all, self.v1, self.tau1))
+            tr = t[rows]
+            stop = v1 / -a2
+            a[rows] += a2 * (~first[rows] & (tr - t1 <= stop + 1e-12) & (stop > 0))
         return p, v, a
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
@@ -125,33 +136,36 @@ class Segments:
         )
         s = np.minimum(t, tau1)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
-        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4)))
-        if self.a2 is None:
-            return p + v_s * (t - s), v_s, s, (a0, c3, c4, tau1)
-        a2 = col(self.a2)
-        r = np.minimum(t - s, self._stop_time(v_s, a2))
-        return p + r * (v_s + 0.5 * a2 * r), np.maximum(v_s + a2 * r, 0.0), s, (a0, c3, c4, tau1)
+        p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
+        rows, a2_all = self._second()
+        if rows.size:  # braking at a2 after tau1, to rest, instead of holding the velocity
+            a2, tr = col(a2_all[rows]), t[rows]
+            v1, s1 = v_s[rows], s[rows]
+            r = np.minimum(tr - s1, v1 / -a2)
+            p[rows] += r * (0.5 * a2 * r) - v1 * (tr - s1 - r)
+            v_s[rows] = np.maximum(v1 + a2 * r, 0.0)
+        return p, v_s, s, (a0, c3, c4, tau1)
 
     @staticmethod
     def _col(t: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """Shapes a per-row array to broadcast against times `t` (`[n]` or `[n, m]`)."""
         return (lambda x: x[:, None]) if np.ndim(t) == 2 else (lambda x: x)
 
-    @staticmethod
-    def _stop_time(v: np.ndarray, a2: np.ndarray) -> np.ndarray:
-        """How long the second phase lasts from speed `v`: to standstill, or for ever."""
-        brake = a2 < 0
-        return np.where(brake, v / np.where(brake, -a2, 1.0), np.inf)
-
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at the segment's end `T`."""
-        if self.a2 is not None:
-            return self.state_at(np.full(len(self), self.T))
         s, c3, c4, a0, v0 = self.tau1, self.c3, self.c4, self.a0, self.v0
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
         p = self.p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (self.T - s)
         a = (a0 + s * (6 * c3 + s * (12 * c4))) * (s >= self.T - EPS_T)
+        rows, _ = self._second()
+        if rows.size:
+            p[rows], v_s[rows], a[rows] = self.take(rows).state_at(np.full(rows.size, self.T))
         return p, v_s, a
+
+
+def _some(a2: np.ndarray) -> np.ndarray | None:
+    """A batch's second-phase accelerations, or None where no row has one."""
+    return a2 if a2.any() else None
 
 
 def quartic_actions(
@@ -233,10 +247,11 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         r2 = np.where(quad & (disc >= 0), (-B + sq) / (2 * A), -1.0)
     v1, v2 = v_at(clamp(r1)), v_at(clamp(r2))
     v_lo, a_lo = np.minimum(np.minimum(v1, v2), v_end), np.minimum(a_star, a_end)
-    if seg.a2 is not None:
-        braking = (seg.a2 < 0) & (tau1 < seg.T - EPS_T) & (v_end > 0)
-        v_lo = np.minimum(v_lo, seg.end_state()[1])
-        a_lo = np.where(braking, np.minimum(a_lo, seg.a2), a_lo)
+    rows, a2_all = seg._second()
+    if rows.size:  # they end slower, and brake at a2 if they still move after tau1
+        v_lo[rows] = np.minimum(v_lo[rows], seg.take(rows).end_state()[1])
+        braking = (tau1[rows] < seg.T - EPS_T) & (v_end[rows] > 0)
+        a_lo[rows] = np.where(braking, np.minimum(a_lo[rows], a2_all[rows]), a_lo[rows])
     return v_lo, np.maximum(np.maximum(v1, v2), v_end), a_lo, np.maximum(a_star, a_end)
 
 
@@ -282,18 +297,26 @@ def cost(
     a_end = seg.a0 + 6 * c3 * tau + 12 * c4 * tau**2
     moving = tau > EPS_T
     jumps = np.where(moving, (seg.a0 - a_prev) ** 2, a_prev**2)
-    if seg.a2 is None:
-        vel = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
-        jumps = jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)
-        return jerk + lambda_v * vel + jumps / dt_jump
-    # The second phase: at `a2` for `r` (to standstill or the end), then standing.
-    a2, k = seg.a2, seg.v1 - v_des
-    r = np.minimum(T - tau, Segments._stop_time(seg.v1, a2))
-    vel = vel * tau + r * (k * k + r * (k * a2 + r * a2 * a2 / 3.0)) + v_des**2 * (T - tau - r)
-    second = tau < T - EPS_T
-    jumps = jumps + np.where(moving & second, (a2 - a_end) ** 2, 0.0)
-    jumps = jumps + np.where(second & (a2 < 0) & (tau + r < T - EPS_T), a2 * a2, 0.0)
-    return jerk + lambda_v * vel + jumps / dt_jump
+    hold = vel * tau + (seg.v1 - v_des) ** 2 * (T - tau)
+    out = (
+        jerk
+        + lambda_v * hold
+        + (jumps + np.where(moving & (tau < T - EPS_T), a_end**2, 0.0)) / dt_jump
+    )
+    rows, a2_all = seg._second()
+    if rows.size:
+        # The second phase instead of the hold: at `a2` for `r` (to rest or the end), then
+        # standing; jumps into it and, at rest, out of it.
+        a2, k, tr, v1 = a2_all[rows], seg.v1[rows] - v_des, tau[rows], seg.v1[rows]
+        r = np.minimum(T - tr, v1 / -a2)
+        brake = r * (k * k + r * (k * a2 + r * a2 * a2 / 3.0)) + v_des**2 * (T - tr - r)
+        second = tr < T - EPS_T
+        jump = np.where(moving[rows] & second, (a2 - a_end[rows]) ** 2, 0.0)
+        jump = jump + np.where(second & (tr + r < T - EPS_T), a2 * a2, 0.0)
+        out[rows] = (
+            jerk[rows] + lambda_v * (vel[rows] * tr + brake) + (jumps[rows] + jump) / dt_jump
+        )
+    return out
 
 
 def sample_targets(
