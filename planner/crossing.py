@@ -40,13 +40,13 @@ import numpy as np
 
 from planner.errors import ConfigError
 from planner.errors import checked_number as _num
+from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import MARGIN, hold_time
 
 EGO_LENGTH = 4.5  # [m] the ego's length when the observation does not give one
 VEHICLE_LENGTH = 4.5  # [m] a crossing vehicle's length when not given
 MAX_CROSSINGS = 8
 D_MAX = 1e4  # [m] the largest distance along a crossing road
-POSITION_SLACK = 1e-3  # [m] as in planner.tracker: the edge keeps this much of the view's end
 SPEED_ROOM = 1e-9  # [m/s] a speed this close to v_max accelerates no more (for a rounding)
 
 
@@ -359,11 +359,14 @@ class CrossingTracker:
         if self.t is None:
             hidden = seen - POSITION_SLACK
         else:
+            # What may have happened since, over the time elapsed: the stamps' difference, and
+            # each stamp may be off by TIME_SLACK (as in planner.tracker).
             dt = t - self.t
-            hidden = float(advance_hidden(self.hidden, dt, seen, self.v_cap))
-            self._follow(dt, t, seen, now, hidden)
+            grow = dt + 2.0 * TIME_SLACK if dt > 0 else 0.0
+            hidden = float(advance_hidden(self.hidden, grow, seen, self.v_cap))
+            self._follow(grow, t, seen, now, hidden)
             for veh in vehicles:
-                notes += self._check(veh, dt)
+                notes += self._check(veh, grow)
         for vid in now:
             self.tracked.pop(vid, None)
         self.hidden, self.t = hidden, t

@@ -66,12 +66,10 @@ from typing import Any
 from planner.config import Limits
 from planner.crossing import CrossingBelief
 from planner.errors import ConfigError
+from planner.margins import POSITION_SLACK, SPEED_SLACK, TIME_SLACK
 
 INF = math.inf
 MAX_INTERVALS = 64
-POSITION_SLACK = 1e-3  # [m] see the module doc
-TIME_SLACK = 1e-3  # [s] a time stamp may be off by this much
-SPEED_SLACK = 1e-6  # [m/s] rounding allowed in consistency checks of observed speeds
 
 
 @dataclass(frozen=True, slots=True)

@@ -225,7 +225,7 @@ def crossing_prepare_failure(
     ti = prepare_instants(cfg)
     p, v, a = (x[None, :] for x in prof.state_at(ti))
     g = view_bounds(p[0], vis)[None, :]
-    hc = hidden_along(p, ti, 0.0, np.array([[cw.h0 for cw in world.crossings]]), world)
+    hc = hidden_along(p, ti, 0.0, np.array([[cw.h0 for cw in world.crossings]]), world, cfg.t_p)
     ok = prepare_safe(p, v, a, ti, g, hc, world, cfg)[0]
     if not ok.all():
         return f"prepare (crossing) fails at t = {ti[np.argmin(ok)]:.2f} s"

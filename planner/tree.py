@@ -34,7 +34,8 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.conflict import safe_fallbacks, targets
-from planner.crossing import EGO_LENGTH, POSITION_SLACK, CrossingWorld, hope_conflict
+from planner.crossing import EGO_LENGTH, CrossingWorld, hope_conflict
+from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import (
     MARGIN,
     ego_stop_position,
@@ -508,21 +509,30 @@ def check_hope_crossings(seg: Segments, start: float, world: World) -> np.ndarra
 
 
 def hidden_along(
-    p: np.ndarray, t_abs: np.ndarray, start: float, hc_parent: np.ndarray, world: World
+    p: np.ndarray,
+    t_abs: np.ndarray,
+    start: float,
+    hc_parent: np.ndarray,
+    world: World,
+    t_p: float,
 ) -> list[np.ndarray]:
     """Each crossing's hidden edge at the planning instants of the rows (`p`: rows × instants)
     in the hoped-for world, where nothing is seen up the crossing roads: advanced from the
-    parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it.
+    parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it,
+    observing once every cycle `t_p`.
 
-    The tracker's recursion `h_k = max(h_{k-1} - v_max Δt_k, seen_k - slack)`
-    (`advance_hidden`) unrolls to `h_k = max(h_parent + v_max start, max_{i ≤ k} (seen_i -
-    slack + v_max t_i)) - v_max t_k`: a running maximum, computed at once for all instants."""
+    The tracker's recursion `h_k = max(h_{k-1} - v_max (Δt + 2 TIME_SLACK), seen_k - slack)`
+    (`CrossingTracker.update`) unrolls, with `τ = t (1 + 2 TIME_SLACK / t_p)` the time it
+    allows for by the k-th cycle, to `h_k = max(h_parent + v_max τ_start, max_{i ≤ k} (seen_i -
+    slack + v_max τ_i)) - v_max τ_k`: a running maximum, computed at once for all instants."""
+    stretch = 1.0 + 2.0 * TIME_SLACK / t_p
+    tau, tau_start = t_abs * stretch, start * stretch
     out = []
     for j, cw in enumerate(world.crossings):
-        lifted = cw.view.seen(p) - POSITION_SLACK + cw.v_max * t_abs
-        first = hc_parent[:, j] + cw.v_max * start
+        lifted = cw.view.seen(p) - POSITION_SLACK + cw.v_max * tau
+        first = hc_parent[:, j] + cw.v_max * tau_start
         run = np.maximum(np.maximum.accumulate(lifted, axis=1), first[:, None])
-        out.append(run - cw.v_max * t_abs)
+        out.append(run - cw.v_max * tau)
     return out
 
 
@@ -613,7 +623,7 @@ def check_prepare_crossings(
         if rows.size:
             p, v, a = p[keep], v[keep], a[keep]
             g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
-            hc = hidden_along(p, t_abs, start, hc_parent[rows], world)
+            hc = hidden_along(p, t_abs, start, hc_parent[rows], world, cfg.t_p)
             ok[rows] = np.all(prepare_safe(p, v, a, t_abs, g, hc, world, cfg), axis=1)
             g_end[rows] = g[:, -1]
     idx = np.flatnonzero(far)
@@ -631,7 +641,7 @@ def hidden_end(
     their planning instants from the parents' (`hidden_along`)."""
     local = planning_instants(start, seg.T, cfg.t_p)
     p = seg.position_at(local)
-    hc = hidden_along(p, start + local, start, hc_parent, world)
+    hc = hidden_along(p, start + local, start, hc_parent, world, cfg.t_p)
     return np.stack([h[:, -1] for h in hc], axis=1)
 
 

@@ -22,7 +22,6 @@ from clients.sim.simulator import (
 )
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, RangeVisibility
 from planner.crossing import (
-    POSITION_SLACK,
     Crossing,
     CrossingObs,
     CrossingTracker,
@@ -33,6 +32,7 @@ from planner.crossing import (
     arrival_time,
     hope_conflict,
 )
+from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.segments import Segments, feasible, quartic_actions
 from planner.tree import World, hidden_along
 
@@ -267,6 +267,9 @@ def worlds(draw: st.DrawFn) -> dict[str, Any]:
     n_obs = draw(st.integers(2, 25))
     gaps = draw(st.lists(st.integers(1, 100), min_size=n_obs, max_size=n_obs))  # in SUB
     moves = draw(st.lists(st.floats(0.0, 15.0), min_size=n_obs, max_size=n_obs))
+    # each observation's time stamp off by up to TIME_SLACK either way
+    jitter = st.one_of(st.sampled_from([-1.0, 0.0, 1.0]), st.floats(-1.0, 1.0))
+    stamps = [TIME_SLACK * x for x in draw(st.lists(jitter, min_size=n_obs, max_size=n_obs))]
     vehicles = []
     for i in range(draw(st.integers(0, 4))):
         d0 = draw(st.one_of(st.floats(-15.0, 60.0), st.floats(60.0, 400.0)))
@@ -292,6 +295,7 @@ def worlds(draw: st.DrawFn) -> dict[str, Any]:
         "width": width,
         "gaps": gaps,
         "moves": moves,
+        "stamps": stamps,
         "vehicles": vehicles,
         "explicit_seen": draw(st.booleans()),
         "none_when_empty": draw(st.booleans()),
@@ -310,14 +314,15 @@ def command(cmds: list[tuple[int, float]], k: int) -> float:
 @given(world=worlds())
 def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
     """After every update every vehicle not seen now and not past the zone has `d ≥ hidden`,
-    and a world within the assumptions raises no warning."""
+    and a world within the assumptions raises no warning — also with every time stamp off by
+    up to `TIME_SLACK`."""
     view = CrossingView(world["view"])
     crossing = Crossing("x", 50.0, 53.5, world["width"], world["v_max"], view)
     tracker = CrossingTracker(crossing, ENV_A_MAX)
     state = {v["id"]: (v["d"], v["v"]) for v in world["vehicles"]}
     specs = {v["id"]: v for v in world["vehicles"]}
     k, p_ego = 0, 0.0
-    for gap, move in zip(world["gaps"], world["moves"], strict=True):
+    for gap, move, off in zip(world["gaps"], world["moves"], world["stamps"], strict=True):
         seen = float(view.seen(p_ego))
         shown = [
             CrossingVehicle(vid, d, u, specs[vid]["length"])
@@ -329,7 +334,7 @@ def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
         )
         if not shown and world["none_when_empty"]:
             obs = None
-        belief = tracker.update(k * SUB, p_ego, obs)
+        belief = tracker.update(k * SUB + off, p_ego, obs)
         assert belief.warnings == ()
         assert belief.v_max == world["v_max"]
         held = {b.id: b for b in belief.tracked}
@@ -357,30 +362,36 @@ def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
 @settings(max_examples=60, deadline=None)
 @given(
     view=st.lists(st.floats(0.0, 150.0), min_size=1, max_size=5),
-    gaps=st.lists(st.floats(0.01, 2.0), min_size=1, max_size=12),
+    cycles=st.integers(1, 12),
+    t_p=st.sampled_from([0.1, 0.2, 0.5]),
     v_max=st.sampled_from([5.0, 14.0]),
 )
 def test_with_nothing_seen_the_tracker_holds_the_tree_prediction(
-    view: list[float], gaps: list[float], v_max: float
+    view: list[float], cycles: int, t_p: float, v_max: float
 ) -> None:
     """The tree's hoped-for edge (`planner.tree.hidden_along`, chained over two levels as the
-    tree chains them, nothing seen) is what the tracker holds when nothing is seen."""
+    tree chains them, nothing seen) is what the tracker holds when nothing is seen and it
+    observes once every cycle, its allowance for stamps off by `TIME_SLACK` included."""
     table = CrossingView(tuple((10.0 * i, s) for i, s in enumerate(view)))
     crossing = Crossing("x", 50.0, 53.5, 7.0, v_max, table)
     tracker = CrossingTracker(crossing, ENV_A_MAX)
     h0 = tracker.update(0.0, 0.0, None).hidden
-    t = np.cumsum(gaps)
+    t = t_p * np.arange(1, cycles + 1)
     p = 7.0 * t
     held = np.array(
         [tracker.update(float(tk), float(pk), None).hidden for tk, pk in zip(t, p, strict=True)]
     )
     cw = CrossingWorld(50.0, 53.5, 7.0, v_max, ENV_A_MAX, table, h0, *([np.zeros(0)] * 3))
     world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,))
-    first = hidden_along(p[None, :1], t[:1], 0.0, np.array([[h0]]), world)[0]
-    rest = hidden_along(p[None, 1:], t[1:], float(t[0]), first[:, -1:], world)[0]
+    first = hidden_along(p[None, :1], t[:1], 0.0, np.array([[h0]]), world, t_p)[0]
+    rest = hidden_along(p[None, 1:], t[1:], float(t[0]), first[:, -1:], world, t_p)[0]
     tree = np.concatenate([first[0], rest[0]])
     assert np.allclose(tree, held, rtol=1e-12, atol=1e-9)
     assert np.all(held >= table.seen(p) - POSITION_SLACK - 1e-12)
+    # the allowance: each cycle the edge comes nearer by v_max (t_p + 2 TIME_SLACK)
+    before = np.concatenate([[h0], held[:-1]])
+    step = np.maximum(before - v_max * (t_p + 2 * TIME_SLACK), table.seen(p) - POSITION_SLACK)
+    assert np.allclose(held, step, rtol=1e-12, atol=1e-9)
 
 
 # Hope ------------------------------------------------------------------------------------------

@@ -11,10 +11,9 @@ from hypothesis import strategies as st
 
 from planner.config import ENV_DEFAULT, Limits
 from planner.errors import ConfigError
+from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.tracker import (
     MAX_INTERVALS,
-    POSITION_SLACK,
-    TIME_SLACK,
     HiddenTracker,
     brake_lower,
     reach_upper,

@@ -16,7 +16,7 @@ import planner
 from clients.client.errors import ServiceError
 from clients.client.rest import RestClient
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, VehicleObs
-from planner.tracker import POSITION_SLACK
+from planner.margins import POSITION_SLACK
 from planner.visibility import PAPER_CREST
 from tests.service import crossing_cases
 from tests.service.crossing_cases import APPROACH, CROSSINGS, crossing_obs

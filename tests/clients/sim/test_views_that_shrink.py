@@ -21,7 +21,7 @@ from clients.sim.simulator import Traffic, simulate
 from clients.sim.sweep import FAMILIES, check_trace
 from clients.sim.transport import InprocSession, InprocTransport, observation_from_dict
 from planner import Belief, Planner, PlannerConfig, PlanningSession, visibility_from_dict
-from planner.tracker import POSITION_SLACK
+from planner.margins import POSITION_SLACK
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 
