@@ -481,11 +481,14 @@ class CrossingWorld:
             )
         return t_a, t_b
 
-    def arrival(self, tau: Any, h: Any) -> Any:
+    def arrival(self, tau: Any, h: Any, t_p: float | None = None) -> Any:
         """The earliest time after relative time `tau` (array) that any crossing vehicle of the
         hoped-for world can reach the zone: the hidden edge `h` (same shape) at `v_max`, the
-        seen ones from their constant-speed prediction at `tau`, accelerating."""
+        seen ones from their constant-speed prediction at `tau`, accelerating, the tracked ones
+        from their bounds as the tracker will advance them by then (observing once a cycle
+        `t_p`, if given, it allows `2 TIME_SLACK` more a cycle)."""
         out = np.maximum(h, 0.0) / self.v_max
+        grown = tau if t_p is None else np.asarray(tau) * (1.0 + 2.0 * TIME_SLACK / t_p)
         for d, v, ln in zip(self.d.tolist(), self.v.tolist(), self.length.tolist(), strict=True):
             out = np.minimum(
                 out, arrival_time(d - v * tau, v, self.v_max, self.a_max, self.width + ln)
@@ -494,7 +497,7 @@ class CrossingWorld:
         # (hope says nothing of them).
         for d, v in zip(self.tracked_d.tolist(), self.tracked_v.tolist(), strict=True):
             t_now = arrival_time(d, v, self.v_max, self.a_max, np.inf)
-            out = np.minimum(out, np.maximum(t_now - tau, 0.0))
+            out = np.minimum(out, np.maximum(t_now - grown, 0.0))
         return out
 
 

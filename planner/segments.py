@@ -200,13 +200,15 @@ def clear_actions(
     """Accelerating at `a_max` until the first multiple of `step` at which the front has reached
     `x_clear`, then braking at `a_min` to rest: the clearing fallback after its held cycle
     (`planner.crossing.Motion`), as one action, so that a branch can go on as the fallback
-    does. Only for the parents whose braking begins inside the level (otherwise it is the
-    brake or the accelerate action); returns those actions and the parents' indices. One that
-    would pass `v_max` is left to `feasible` to refuse (the fallback would cruise there)."""
+    does. Only for the parents whose braking begins inside the level or at its end (braking at
+    once is the brake action; at the end, the action accelerates throughout, and says that
+    braking is due: prepare's hold there is braking). Returns those actions and the parents'
+    indices. One that would pass `v_max` is left to `feasible` to refuse (the fallback would
+    cruise there)."""
     need = np.maximum(x_clear - p0, 0.0)
     s = (np.sqrt(v0 * v0 + 2.0 * a_max * need) - v0) / a_max
     s = np.ceil(s / step - 1e-9) * step
-    rows = np.flatnonzero((s > EPS_T) & (s < T - 1e-9))
+    rows = np.flatnonzero((s > EPS_T) & (s < T + 1e-9))
     n = rows.size
     zeros = np.zeros(n)
     seg = Segments(
@@ -305,17 +307,20 @@ def cost(
     )
     rows, a2_all = seg._second()
     if rows.size:
-        # The second phase instead of the hold: at `a2` for `r` (to rest or the end), then
-        # standing; jumps into it and, at rest, out of it.
-        a2, k, tr, v1 = a2_all[rows], seg.v1[rows] - v_des, tau[rows], seg.v1[rows]
+        # The second phase instead of the hold, where the row still moves at `tau1`: at `a2`
+        # for `r` (to rest or the end), then standing; jumps into it (from the start, if the
+        # first phase has no length) and, at rest, out of it.
+        a2, tr, v1 = a2_all[rows], tau[rows], seg.v1[rows]
+        k, mv = v1 - v_des, moving[rows]
         r = np.minimum(T - tr, v1 / -a2)
         brake = r * (k * k + r * (k * a2 + r * a2 * a2 / 3.0)) + v_des**2 * (T - tr - r)
         second = tr < T - EPS_T
-        jump = np.where(moving[rows] & second, (a2 - a_end[rows]) ** 2, 0.0)
-        jump = jump + np.where(second & (tr + r < T - EPS_T), a2 * a2, 0.0)
-        out[rows] = (
-            jerk[rows] + lambda_v * (vel[rows] * tr + brake) + (jumps[rows] + jump) / dt_jump
-        )
+        active = second & (v1 > 0.0)
+        a_in = np.where(active, a2, 0.0)  # what follows the first phase
+        jump = np.where(mv, (seg.a0[rows] - a_prev[rows]) ** 2, (a_in - a_prev[rows]) ** 2)
+        jump = jump + np.where(mv & second, (a_in - a_end[rows]) ** 2, 0.0)
+        jump = jump + np.where(active & (tr + r < T - EPS_T), a2 * a2, 0.0)
+        out[rows] = jerk[rows] + lambda_v * (vel[rows] * tr + brake) + jump / dt_jump
     return out
 
 

@@ -557,7 +557,7 @@ def prepare_safe(
     ]
     x_tr, v_tr = world.tracked_at(t_abs, env.a_min)
     bases += [(np.maximum(x, g), u) for x, u in zip(x_tr, v_tr, strict=True)]
-    arrivals = [cw.arrival(t_abs, h) for cw, h in zip(world.crossings, hc, strict=True)]
+    arrivals = [cw.arrival(t_abs, h, cfg.t_p) for cw, h in zip(world.crossings, hc, strict=True)]
     chosen = safe_fallbacks(
         p,
         v,
@@ -606,15 +606,18 @@ def check_prepare_crossings(
         t_abs = start + local
         sub = seg.take(near)
         p, v, a = sub.state_at(np.broadcast_to(local, (near.size, local.size)))
+        clearing = np.zeros(near.size, dtype=bool)
         if sub.a2 is not None:
-            # At the instant a clearing action begins to brake, the branch brakes from then on,
-            # and the fallbacks hold that (the right limit), not the acceleration that ends
-            # there. Elsewhere the two limits agree, or the hold ends where they do.
-            begins = (sub.a2[:, None] < 0) & (np.abs(local - sub.tau1[:, None]) < 1e-9)
+            # At the instant a clearing action begins to brake (or, at the level's end, is due
+            # to), the branch brakes from then on, and the fallbacks hold that (the right
+            # limit), not the acceleration that ends there. Elsewhere the two limits agree, or
+            # the hold ends where they do. These rows are decided here, where `a` is that.
+            clearing = sub.a2 < 0
+            begins = clearing[:, None] & (np.abs(local - sub.tau1[:, None]) < 1e-9)
             a = np.where(begins, sub.a2[:, None], a)
         lim = cfg.ego_limits
         rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-        stops = np.ones(near.size, dtype=bool)
+        stops = ~clearing
         for cw in world.crossings:
             stops &= np.all((rest <= cw.z_in - gap - MARGIN) | (p - L >= cw.z_out + MARGIN), 1)
         far[near[stops]] = True

@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -21,6 +22,7 @@ from clients.sim.simulator import (
     simulate,
 )
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, RangeVisibility
+from planner.conflict import targets
 from planner.crossing import (
     Crossing,
     CrossingObs,
@@ -33,8 +35,9 @@ from planner.crossing import (
     hope_conflict,
 )
 from planner.margins import POSITION_SLACK, TIME_SLACK
-from planner.segments import Segments, feasible, quartic_actions
-from planner.tree import World, hidden_along
+from planner.reach import MARGIN, ego_stop_position
+from planner.segments import Segments, clear_actions, extrema, feasible, quartic_actions
+from planner.tree import World, check_prepare_crossings, hidden_along
 
 DT = 1e-3  # [s] the references' grid
 EGO_V_MAX, EGO_A_MIN, EGO_A_MAX = 15.0, -5.0, 3.0
@@ -523,6 +526,52 @@ def shrinking_view_session() -> tuple[Planner, PlanningSession, CrossingView]:
         PlannerConfig(v_des=12.0), RangeVisibility(150.0), smoothing=False, crossings=(crossing,)
     )
     return planner, PlanningSession(planner), view
+
+
+@pytest.mark.parametrize("cycles", [1, 2, 3, 6])  # 6: braking is due at the level's end
+@pytest.mark.parametrize("room", [0.5, -0.5])
+def test_prepare_holds_a_clearing_action_s_braking_from_the_instant_it_begins(
+    cycles: int, room: float
+) -> None:
+    """A clearing action at the second level (1.2 s) that brakes after `cycles` cycles, with a
+    standing lead between where braking at once from there rests and where holding `a_max` one
+    more cycle first would: prepare passes it, as the branch brakes from that instant (and the
+    next cycle's tree can). With the lead nearer than braking at once rests (`room` < 0), it
+    fails."""
+    cfg = PlannerConfig()
+    lim = cfg.ego_limits
+    view = CrossingView(((0.0, 1e3),))  # nothing hidden up the road: the lead decides
+    zeros = np.zeros(0)
+    cw = CrossingWorld(50.0, 53.5, 7.0, 14.0, ENV_A_MAX, view, 1e3, zeros, zeros, zeros)
+    x_clear = targets((cw,), 4.5)[1]
+    v0, s = 8.0, cycles * cfg.t_p
+    p0 = x_clear - (v0 * (s - 0.5 * cfg.t_p) + 0.5 * lim.a_max * (s - 0.5 * cfg.t_p) ** 2)
+    seg, rows = clear_actions(
+        np.array([p0]), np.array([v0]), x_clear, lim.a_max, lim.a_min, cfg.t_p, 1.2
+    )
+    assert rows.size == 1 and float(seg.tau1[0]) == pytest.approx(s)
+    pb, vb = p0 + v0 * s + 0.5 * lim.a_max * s * s, v0 + lim.a_max * s
+    now = pb + vb * vb / (-2.0 * lim.a_min)
+    held = float(
+        ego_stop_position(
+            np.array([pb]), np.array([vb]), np.array([lim.a_max]), cfg.t_p, lim.v_max, lim.a_min
+        )[0]
+    )
+    assert held > now + 1.0
+    lead = now + room + cfg.min_gap + MARGIN  # the lead's rear
+    world = World(np.array([lead]), np.array([0.0]), math.inf, crossings=(cw,))
+    _, v_hi, _, a_hi = extrema(seg)
+    ok, _ = check_prepare_crossings(
+        seg,
+        0.2,
+        np.array([-np.inf]),
+        np.array([[1e3]]),
+        world,
+        cfg,
+        RangeVisibility(500.0),
+        (v_hi, a_hi),
+    )
+    assert bool(ok[0]) == (room > 0)
 
 
 def test_a_vehicle_that_slips_out_of_a_shrinking_view_keeps_a_fallback_safe() -> None:

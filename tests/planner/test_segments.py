@@ -275,7 +275,7 @@ def test_clear_action_is_the_clearing_fallback_after_its_hold(args) -> None:
     seg, rows = clear(p0, v0, x)
     m = Motion(one(p0), one(v0), one(0.0), 0.0, x, 1e3, A_MIN, A_MAX, STEP)
     t_b = float(m.brake_start()[0][0])
-    assert rows.size == (0.0 < t_b < LEVEL - 1e-9)
+    assert rows.size == (0.0 < t_b < LEVEL + 1e-9)  # braking due at the end: it accelerates
     if not rows.size:
         return
     assert float(seg.tau1[0]) == pytest.approx(t_b, abs=1e-12)
@@ -345,29 +345,81 @@ def test_clear_action_cost_is_its_speed_error_and_three_jumps(args, v_des, a_pre
     smooth = simpson(lam * (v - v_des) ** 2, t)
     tau = float(seg.tau1[0])
     v_b = v0 + A_MAX * tau
-    jumps = (A_MAX - a_prev) ** 2 + (A_MIN - A_MAX) ** 2
+    jumps = (A_MAX - a_prev) ** 2
+    if tau < LEVEL - 1e-9:  # (braking due at the level's end falls to the next level)
+        jumps += (A_MIN - A_MAX) ** 2
     if tau + v_b / -A_MIN < LEVEL:
         jumps += A_MIN**2
     got = float(cost(seg, v_des, lam, one(a_prev), dt)[0])
     assert got == pytest.approx(smooth + jumps / dt, rel=1e-6)
 
 
-def test_a_batch_with_a_second_phase_leaves_its_other_rows_as_they_were() -> None:
-    """Quartics and brake actions joined with clearing actions: the same states and costs."""
-    quart = quartic_actions(one(3.0), one(8.0), one(0.5), one(12.0), one(1.5), LEVEL)
-    brake = brake_actions(one(3.0), one(8.0), A_MIN, LEVEL)
-    clr, _ = clear(3.0, 8.0, 10.0)
-    both = Segments.concat([quart, brake, clr], LEVEL)
-    assert both.a2 is not None and list(both.a2) == [0.0, 0.0, A_MIN]
-    t = np.linspace(0.0, LEVEL, 13)
-    for i, alone in enumerate((quart, brake)):
-        got = both.take(np.array([i]))
-        for x, y in zip(states(got, t), states(alone, t), strict=True):
-            np.testing.assert_allclose(x, y, atol=1e-12)
-        assert cost(got, 12.0, 1.0, one(0.5), 0.02) == pytest.approx(
-            cost(alone, 12.0, 1.0, one(0.5), 0.02), rel=1e-12
-        )
-        assert np.allclose(extrema(got), extrema(alone), atol=1e-12)
+def test_rows_of_a_mixed_batch_are_as_each_row_alone() -> None:
+    """Quartics, brake actions and clearing actions braking at different times, interleaved in
+    one batch (the second phase is worked out on its own rows): every row's states (at times of
+    its own and at shared ones), end state, extrema and cost are those of the row alone."""
+    rng = np.random.default_rng(7)
+    p0, v0 = rng.uniform(0.0, 20.0, 6), rng.uniform(2.0, 12.0, 6)
+    parts = [
+        quartic_actions(
+            p0, v0, rng.uniform(-2.0, 2.0, 6), rng.uniform(0, 15, 6), rng.uniform(0.2, 3, 6), LEVEL
+        ),
+        clear_actions(p0, v0, 25.0, A_MAX, A_MIN, STEP, LEVEL)[0],
+        brake_actions(p0, v0, A_MIN, LEVEL),
+        clear_actions(p0, v0, 32.0, A_MAX, A_MIN, STEP, LEVEL)[0],
+        # slow and close: at rest before the level ends
+        clear_actions(
+            20.5 - rng.uniform(0.1, 0.5, 6),
+            rng.uniform(0.2, 1.5, 6),
+            20.5,
+            A_MAX,
+            A_MIN,
+            STEP,
+            LEVEL,
+        )[0],
+    ]
+    batch = Segments.concat(parts, LEVEL)
+    alone = [part.take(np.array([i])) for part in parts for i in range(len(part))]
+    assert batch.a2 is not None and len(batch) == len(alone)
+    assert len({float(t) for t in batch.tau1[batch.a2 < 0]}) > 2  # braking at different times
+    stops = batch.tau1 + batch.v1 / -A_MIN
+    assert np.any((batch.a2 < 0) & (stops < LEVEL - 0.2))  # and some at rest within the level
+    own = np.linspace(0.0, LEVEL, 7)[None, :] + rng.uniform(0.0, 0.15, (len(batch), 7))
+    shared = np.linspace(0.0, LEVEL, 25)
+    a_prev = rng.uniform(-5.0, 3.0, len(batch))
+    got = (batch.state_at(own), batch.position_at(shared), batch.end_state(), extrema(batch))
+    cost_batch = cost(batch, 12.0, 0.7, a_prev, 0.02)
+    for i, row in enumerate(alone):
+        mine = [x[0] for x in row.state_at(own[i : i + 1])]
+        np.testing.assert_allclose([x[i] for x in got[0]], mine, atol=1e-12)
+        np.testing.assert_allclose(got[1][i], row.position_at(shared)[0], atol=1e-12)
+        np.testing.assert_allclose([x[i] for x in got[2]], np.ravel(row.end_state()), atol=1e-12)
+        np.testing.assert_allclose([x[i] for x in got[3]], np.ravel(extrema(row)), atol=1e-12)
+        assert cost_batch[i] == pytest.approx(cost(row, 12.0, 0.7, a_prev[i : i + 1], 0.02)[0])
+
+
+def test_a_second_phase_from_standstill_or_from_the_start() -> None:
+    """Edge rows: one already at rest where its second phase would begin is a row without one
+    (states and cost); one whose first phase has no length brakes from the start, as the brake
+    action does (states and cost, its jump into braking included)."""
+    T = LEVEL
+    z = one(0.0)
+    stopped = Segments(one(1.0), one(5.0), one(A_MIN), z, z, one(1.0), T, one(A_MIN))
+    plain = brake_actions(one(1.0), one(5.0), A_MIN, T)  # at rest at 1.0 s, then standing
+    t = np.linspace(0.0, T, 61)
+    for x, y in zip(states(stopped, t), states(plain, t), strict=True):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    assert cost(stopped, 12.0, 1.0, one(1.0), 0.02) == pytest.approx(
+        cost(plain, 12.0, 1.0, one(1.0), 0.02)
+    )
+    at_once = Segments(one(1.0), one(5.0), one(0.0), z, z, z, T, one(A_MIN))
+    brake = brake_actions(one(1.0), one(5.0), A_MIN, T)
+    t = t[np.abs(t - 1.0) > 1e-6]  # (each reaches rest at 1.0 s: its left limit there)
+    for x, y in zip(states(at_once, t), states(brake, t), strict=True):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    assert cost(at_once, 12.0, 1.0, one(2.0), 0.02) == pytest.approx(
+        cost(brake, 12.0, 1.0, one(2.0), 0.02)
+    )
 
 
 # Sampling ------------------------------------------------------------------------------------
