@@ -17,6 +17,7 @@ what this machine gives per core with N cores busy, so that Ray's own share of t
 be told from the machine's. On a shared machine the rates of whole rounds drift by ±15 %, so
 the ratios are also given round by round (each round runs the three backends back to back,
 in an order that alternates) and their median is the figure: a drift between rounds cancels.
+The last line gives the ratio over whole rounds, start and tail included, for comparison.
 `busy` is the share of the cores' time the runs themselves took (their `seconds` over wall
 time × cores): below 1 where a core waited for work (start of a round, its tail, Ray's
 scheduling); `s a run` above local's where runs themselves ran slower (the machine, or Ray's
@@ -48,6 +49,7 @@ Backend = Callable[[Sequence[cmp.RunSpec], float | None], Iterator[dict[str, Any
 @dataclass(frozen=True, slots=True)
 class Round:
     rate: float  # steady throughput per core [runs/s], while every core has a run to do
+    whole: float  # the round's throughput per core [runs/s], start and tail included
     run_s: float  # the mean time a run took [s]
     busy: float  # the runs' own time over wall time × cores
     rows: dict
@@ -67,11 +69,14 @@ def round_of(backend: Backend, campaign: cmp.Campaign, cores: int) -> Round:
         rows = cmp.run_campaign(campaign, Path(tmp), timed, progress=False)
     # From the first row to the one after which fewer runs remain than there are cores: the
     # cores all had work throughout, as in a campaign far longer than a round.
+    if len(rows) <= cores:
+        raise SystemExit(f"a round of {len(rows)} runs on {cores} cores has no steady state")
     last = len(rows) - cores
     steady = last / (arrivals[last] - arrivals[0])
     work = sum(r["seconds"] for r in rows)
     return Round(
         steady / cores,
+        len(rows) / ((arrivals[-1] - start) * cores),
         work / len(rows),
         work / ((arrivals[-1] - start) * cores),
         {(r["index"], r["planner"]): r for r in rows},
@@ -154,6 +159,11 @@ def main() -> None:
     print(f"ray per core / local per core, median of rounds: {ratios(names[1], names[0])}")
     print(f"ray per core / pool per core, median of rounds: {ratios(names[1], names[2])}")
     print(f"pool per core / local per core (the machine): {ratios(names[2], names[0])}")
+    whole = [x.whole / y.whole for x, y in zip(got[names[1]], got[names[0]], strict=True)]
+    print(
+        "ray / local per core over whole rounds, start and tail included: "
+        f"{statistics.median(whole):.3f} (rounds: {' '.join(f'{r:.2f}' for r in whole)})"
+    )
     print(f"rows equal on every seed-fixed column: {same}/{total}")
 
 
