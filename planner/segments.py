@@ -94,9 +94,9 @@ class Segments:
         )
 
     def _second(self) -> tuple[np.ndarray, np.ndarray]:
-        """The rows with a second phase, and the batch's `a2` (zeros where there is none)."""
+        """The rows with a second phase, and the batch's `a2` (empty where there is none)."""
         if self.a2 is None:
-            return np.zeros(0, dtype=np.int64), np.zeros(len(self))
+            return np.zeros(0, dtype=np.int64), np.zeros(0)  # (indexed by no rows)
         return np.flatnonzero(self.a2), self.a2
 
     @property
@@ -118,6 +118,27 @@ class Segments:
             tr = t[rows]
             stop = v1 / -a2
             a[rows] += a2 * (~first[rows] & (tr - t1 <= stop + 1e-12) & (stop > 0))
+        return p, v, a
+
+    def held_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`state_at`, but with the acceleration a fallback from each time holds for its cycle:
+        the left limit, except where a second phase begins (or is due, at `T`) — there the
+        segment brakes from then on, and so does the fallback (the right limit). Prepare reads
+        its instants with this."""
+        return self._held(t, *self.state_at(t))
+
+    def held_end(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`end_state` with `held_at`'s acceleration."""
+        return self._held(np.full(len(self), self.T), *self.end_state())
+
+    def _held(
+        self, t: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rows, a2_all = self._second()
+        if rows.size:
+            col = self._col(t)
+            begins = np.abs(t[rows] - col(self.tau1[rows])) < 1e-9
+            a[rows] = np.where(begins, col(a2_all[rows]), a[rows])
         return p, v, a
 
     def position_at(self, t: np.ndarray) -> np.ndarray:

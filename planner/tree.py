@@ -317,7 +317,7 @@ def check_prepare(
     gap = cfg.min_gap + MARGIN
     local = planning_instants(start, seg.T, cfg.t_p)
     m = local.size
-    pe, ve, ae = seg.end_state()
+    pe, ve, ae = seg.held_end()  # (the acceleration the fallback holds: see `held_at`)
     # The ego never reverses, so with a monotone view the farthest one is from the segment's
     # end.
     monotone = vis.monotone
@@ -350,7 +350,7 @@ def check_prepare(
     rows = np.flatnonzero(ok & ~sure)
     if rows.size == 0:
         return ok, g_end
-    p, v, a = seg.take(rows).state_at(np.broadcast_to(local, (rows.size, m)))
+    p, v, a = seg.take(rows).held_at(np.broadcast_to(local, (rows.size, m)))
     g_rows = (
         g[rows]
         if g is not None
@@ -604,20 +604,11 @@ def check_prepare_crossings(
     if near.size:
         local = planning_instants(start, seg.T, cfg.t_p)
         t_abs = start + local
-        sub = seg.take(near)
-        p, v, a = sub.state_at(np.broadcast_to(local, (near.size, local.size)))
-        clearing = np.zeros(near.size, dtype=bool)
-        if sub.a2 is not None:
-            # At the instant a clearing action begins to brake (or, at the level's end, is due
-            # to), the branch brakes from then on, and the fallbacks hold that (the right
-            # limit), not the acceleration that ends there. Elsewhere the two limits agree, or
-            # the hold ends where they do. These rows are decided here, where `a` is that.
-            clearing = sub.a2 < 0
-            begins = clearing[:, None] & (np.abs(local - sub.tau1[:, None]) < 1e-9)
-            a = np.where(begins, sub.a2[:, None], a)
+        # (the acceleration each fallback holds: braking where a clearing action brakes)
+        p, v, a = seg.take(near).held_at(np.broadcast_to(local, (near.size, local.size)))
         lim = cfg.ego_limits
         rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-        stops = ~clearing
+        stops = np.ones(near.size, dtype=bool)
         for cw in world.crossings:
             stops &= np.all((rest <= cw.z_in - gap - MARGIN) | (p - L >= cw.z_out + MARGIN), 1)
         far[near[stops]] = True
