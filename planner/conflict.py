@@ -38,21 +38,20 @@ from planner.reach import (
 Bases = Sequence[tuple[np.ndarray, np.ndarray]]
 
 
-def motions(
+def fallback_motion(
     p: np.ndarray,
     v: np.ndarray,
     a: np.ndarray,
     t_hold: float,
+    way: int,
     crossings: Sequence[CrossingWorld],
     ego_length: float,
     cfg: PlannerConfig,
-) -> list[Motion]:
-    """The stop fallback, then one clearing fallback per crossing (nearest zone first)."""
+) -> Motion:
+    """Fallback `way`: 0 the stop, k clearing through the k-th crossing (nearest zone first)."""
     lim = cfg.ego_limits
-    return [
-        Motion(p, v, a, t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p)
-        for x in targets(crossings, ego_length)
-    ]
+    x = targets(crossings, ego_length)[way]
+    return Motion(p, v, a, t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p)
 
 
 def targets(crossings: Sequence[CrossingWorld], ego_length: float) -> list[float]:
@@ -165,13 +164,12 @@ def safe_fallbacks(
     P, V, A, Hf = flat(p), flat(v), flat(a), flat(H)
     Bf = [(flat(x), flat(u)) for x, u in bases]
     Af = [arr if np.ndim(arr) == 0 else flat(arr) for arr in arrivals]
-    lim = cfg.ego_limits
     out = np.full(P.size, -1, dtype=np.int64)
-    for i, x in enumerate(targets(crossings, ego_length)[: 1 if stop_only else None]):
+    for i in range(1 if stop_only else 1 + len(crossings)):
         idx = np.flatnonzero(out < 0)
         if not idx.size:
             break
-        m = Motion(P[idx], V[idx], A[idx], t_hold, x, lim.v_max, lim.a_min, lim.a_max, cfg.t_p)
+        m = fallback_motion(P[idx], V[idx], A[idx], t_hold, i, crossings, ego_length, cfg)
         if i == 0 and stop_lane is not None:
             lane = flat(stop_lane)[idx]
         else:

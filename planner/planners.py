@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from planner.config import Limits, PlannerConfig
-from planner.conflict import motions
+from planner.conflict import fallback_motion
 from planner.crossing import (
     EGO_LENGTH,
     Crossing,
@@ -401,15 +401,16 @@ class Planner:
         cfg, ego = self.config, obs.ego
         way = self.safe_fallback(obs, world)
         if way > 0 and clear:
-            motion = motions(
+            motion = fallback_motion(
                 np.array([ego.p]),
                 np.array([min(ego.v, cfg.ego_limits.v_max)]),
                 np.zeros(1),
                 0.0,
+                way,
                 world.crossings,
                 world.ego_length,
                 cfg,
-            )[way]
+            )
             reason += f"; clearing crossing {self.crossings[way - 1].id}"
             return motion_plan(cfg, obs, motion, nearest, status, reason, t_start), True
         plan = braking_plan(cfg, obs, nearest, status, reason, t_start)
