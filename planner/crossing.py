@@ -33,7 +33,7 @@ alone was.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -272,13 +272,7 @@ class CrossingTracked:
     t_seen: float
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "id": self.id,
-            "d_min": self.d_min,
-            "v_max": self.v_max,
-            "d_max": self.d_max,
-            "t_seen": self.t_seen,
-        }
+        return asdict(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -364,7 +358,7 @@ class CrossingTracker:
             dt = t - self.t
             grow = dt + 2.0 * TIME_SLACK if dt > 0 else 0.0
             hidden = float(advance_hidden(self.hidden, grow, seen, self.v_cap))
-            self._follow(grow, t, seen, now, hidden)
+            self._follow(grow, self.t, seen, now, hidden)
             for veh in vehicles:
                 notes += self._check(veh, grow)
         for vid in now:
@@ -375,12 +369,12 @@ class CrossingTracker:
             c.id, hidden, self.v_cap, vehicles, tuple(notes), tuple(self.tracked.values())
         )
 
-    def _follow(self, dt: float, t: float, seen: float, now: set[str], hidden: float) -> None:
+    def _follow(self, dt: float, t_last: float, seen: float, now: set[str], hidden: float) -> None:
         """Advance the hidden vehicles' bounds by `dt` (those that vanished just now from their
-        last observation), raise them to the view's end `seen`, and drop what has left."""
+        observation at `t_last`), raise them to the view's end `seen`, and drop what has left."""
         moved: dict[str, CrossingTracked] = {}
         starts = [
-            CrossingTracked(vid, d, v, d, self.t if self.t is not None else t)
+            CrossingTracked(vid, d, v, d, t_last)
             for vid, (d, v) in self.last.items()
             if vid not in now
         ]
