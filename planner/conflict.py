@@ -57,7 +57,7 @@ def fallback_motion(
 def targets(crossings: Sequence[CrossingWorld], ego_length: float) -> list[float]:
     """Where each fallback's front must have reached before it brakes: nowhere (the stop), then
     the rear past each zone (one clearing fallback per crossing, in the order given)."""
-    return [-np.inf, *(cw.z_out + ego_length + MARGIN for cw in crossings)]
+    return [-np.inf, *(cw.exit(ego_length) for cw in crossings)]
 
 
 def lane_clear(motion: Motion, bases: Bases, H: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
@@ -122,7 +122,7 @@ def crossings_clear(
     rest = motion.rest()
     for cw, arr in zip(crossings, arrivals, strict=True):
         # Only where the motion does not rest before the zone: is it out by the arrival?
-        ask = ok & ~(rest <= cw.z_in - gap - MARGIN)
+        ask = ok & (rest > cw.stop_line(gap))
         if not ask.any():
             continue
         tau = np.asarray(arr, dtype=float) - offset
@@ -131,7 +131,7 @@ def crossings_clear(
         else:
             at = np.where(np.isfinite(tau), np.maximum(tau, 0.0), 1e9)
             pos = motion.position_at(at)
-        ok = ok & ~(ask & ~(pos >= cw.z_out + ego_length + MARGIN))
+        ok = ok & (~ask | (pos >= cw.exit(ego_length)))
     return ok
 
 

@@ -464,6 +464,15 @@ class CrossingWorld:
             np.array([b.v_max for b in belief.tracked], dtype=float),
         )
 
+    def stop_line(self, gap: float) -> float:
+        """The farthest the ego's front may come to rest and still rest `gap` before the zone
+        (the one rule of the fallbacks, the tree's shortcuts and the QP's bounds)."""
+        return self.z_in - gap - MARGIN
+
+    def exit(self, ego_length: float) -> float:
+        """Where the ego's front is once its rear has left the zone: the clearing target."""
+        return self.z_out + ego_length + MARGIN
+
     def windows(self) -> tuple[np.ndarray, np.ndarray]:
         """Each seen vehicle's zone occupancy `[t_a, t_b]` at constant speed (relative to the
         root; empty, `t_a > t_b`, if it never occupies the zone)."""

@@ -597,7 +597,7 @@ def check_prepare_crossings(
     top = stop_bound(seg.end_state()[0], v_top, a_top, cfg) + MARGIN
     far = np.ones(n, dtype=bool)
     for cw in world.crossings:
-        far &= (top <= cw.z_in - gap - MARGIN) | (seg.p0 - L >= cw.z_out + MARGIN)
+        far &= (top <= cw.stop_line(gap)) | (seg.p0 >= cw.exit(L))
     g_end = np.full(n, -np.inf)
     ok = np.zeros(n, dtype=bool)
     near = np.flatnonzero(~far)
@@ -610,7 +610,7 @@ def check_prepare_crossings(
         rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
         stops = np.ones(near.size, dtype=bool)
         for cw in world.crossings:
-            stops &= np.all((rest <= cw.z_in - gap - MARGIN) | (p - L >= cw.z_out + MARGIN), 1)
+            stops &= np.all((rest <= cw.stop_line(gap)) | (p >= cw.exit(L)), 1)
         far[near[stops]] = True
         keep = ~stops
         rows = near[keep]

@@ -185,8 +185,8 @@ class QPBounds:
             rest = pe + ve * ve / (2 * brake)
             slack = world.h0 - gap - MARGIN - rest
             for cw in world.crossings:  # where braking then rests before a zone, it stays so
-                if rest <= cw.z_in - gap - MARGIN:
-                    slack = min(slack, cw.z_in - gap - MARGIN - rest)
+                if rest <= cw.stop_line(gap):
+                    slack = min(slack, cw.stop_line(gap) - rest)
             for x, uu in zip(xs.tolist(), us.tolist(), strict=True):
                 s_ = min(T0, uu / -env.a_min)
                 x_t = x + uu * s_ + 0.5 * env.a_min * s_ * s_
@@ -290,7 +290,7 @@ class QPBounds:
         # keeps resting there — a fixed bound at `z_in`, as the hidden one at `h0` (clearing
         # instead is left to the re-verification).
         for cw in world.crossings:
-            before = stop <= cw.z_in - gap - MARGIN
+            before = stop <= cw.stop_line(gap)
             families.append((np.where(before, cw.z_in - stop, np.inf), np.zeros_like(ti)))
         for gmin, sig in families:
             f1, f3, fr, fda = _family(np.minimum(gmin, 1e9) - gap - MARGIN, sig, c, tp, brake)
