@@ -28,6 +28,19 @@ from clients.sim.sweep import check_trace
 pytest.importorskip("libsumo", reason="the SUMO bridge needs the 'sumo' extra")
 
 ROOT = Path(__file__).resolve().parents[3]
+
+
+def hopeplan(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """The command line, run from the checkout as a user would."""
+    return subprocess.run(
+        [sys.executable, "-m", "clients.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=timeout,
+    )
+
+
 CFG, _VIS = scenario_files("junction")
 assert _VIS is not None
 VIS: Path = _VIS
@@ -222,24 +235,8 @@ def test_band_overlap_is_the_parallelogram_of_two_straight_lanes():
 
 def test_the_command_drives_the_junction_and_writes_the_trace_and_the_figure(tmp_path):
     out, png = tmp_path / "t.json", tmp_path / "run.png"
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "clients.cli",
-            "sumo",
-            "junction",
-            "--planner",
-            "hope_only",
-            "--out",
-            str(out),
-            "--plot",
-            str(png),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
+    done = hopeplan(
+        "sumo", "junction", "--planner", "hope_only", "--out", str(out), "--plot", str(png)
     )
     assert done.returncode == 0, done.stderr
     assert "crossings: left not crossed, right not crossed; zone conflict: at 12." in done.stdout
@@ -265,22 +262,8 @@ def test_the_command_drives_the_junction_and_writes_the_trace_and_the_figure(tmp
     ],
 )
 def test_a_bad_crossing_is_one_line_naming_it(crossings, needle):
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "clients.cli",
-            "sumo",
-            "junction",
-            "--until",
-            "4.5",
-            "--crossings",
-            json.dumps(crossings),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
+    done = hopeplan(
+        "sumo", "junction", "--until", "4.5", "--crossings", json.dumps(crossings), timeout=120
     )
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
