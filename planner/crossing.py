@@ -509,13 +509,16 @@ def arrival_time(d: Any, v: float, v_max: float, a_max: float, extent: float) ->
     accelerating at `a_max` up to `max(v_max, v)`: 0 if it is in the zone already, never
     (inf) once past it (`d < -extent`)."""
     d = np.asarray(d, dtype=float)
-    cap = max(v_max, v)
-    t1 = (cap - v) / a_max
-    d1 = v * t1 + 0.5 * a_max * t1 * t1
-    dp = np.maximum(d, 0.0)
-    accel = (np.sqrt(v * v + 2.0 * a_max * dp) - v) / a_max
-    out = np.where(dp <= d1, accel, t1 + (dp - d1) / cap)
+    out = time_to_cover(np.maximum(d, 0.0), v, a_max, max(v_max, v))
     return np.where(d < -extent, np.inf, out)
+
+
+def time_to_cover(d: Any, v: Any, a_max: float, v_cap: float) -> Any:
+    """How long covering the distance `d ≥ 0` takes from the speed `v ≤ v_cap`, accelerating
+    at `a_max` up to `v_cap` (crossing vehicles to the zone, the ego to a clearing target)."""
+    t1 = (v_cap - v) / a_max
+    d1 = v * t1 + 0.5 * a_max * t1 * t1
+    return np.where(d <= d1, (np.sqrt(v * v + 2.0 * a_max * d) - v) / a_max, t1 + (d - d1) / v_cap)
 
 
 def hope_conflict(
@@ -573,15 +576,7 @@ class Motion:
         if not math.isfinite(self.x_clear):
             brake = (np.full_like(p_h, self.t_hold), p_h, v_h)
         else:
-            need = np.maximum(self.x_clear - p_h, 0.0)
-            vm, am = self.v_max, self.a_max
-            t1 = (vm - v_h) / am
-            d1 = v_h * t1 + 0.5 * am * t1 * t1
-            s = np.where(
-                need <= d1,
-                (np.sqrt(v_h * v_h + 2.0 * am * need) - v_h) / am,
-                t1 + (need - d1) / vm,
-            )
+            s = time_to_cover(np.maximum(self.x_clear - p_h, 0.0), v_h, self.a_max, self.v_max)
             s = np.ceil(s / self.step - 1e-9) * self.step
             dist, v_b = self._accel(v_h, s)
             brake = (self.t_hold + s, p_h + dist, v_b)
