@@ -503,6 +503,31 @@ class CrossingWorld:
             out = np.minimum(out, np.maximum(t_now - grown, 0.0))
         return out
 
+    def arrival_floor(self, h: np.ndarray, start: float, T: float, t_p: float) -> np.ndarray:
+        """A lower bound on the absolute time `t + arrival(t)` over every planning instant `t`
+        of `(start, start + T]`, for branches whose hidden edge is `h` (rows) at `start`, in
+        the hoped-for world (the edges `planner.tree.hidden_along` advances, observing once a
+        cycle `t_p`). The earliest arrival only recedes as a branch goes on, up to the time
+        allowance:
+
+        - the hidden edge advances at most `v_max` per second allowed for, so
+          `t + h(t) / v_max ≥ start + h / v_max - (stretch - 1) (t - start)`;
+        - a seen vehicle keeps its speed, and the earliest arrival from a later point of its
+          own path is no earlier than from the start's;
+        - a tracked one arrives `max(t_now - t stretch, 0)` after `t`, no earlier than
+          `t_now - (stretch - 1) t`.
+
+        (`1e-9` s less, for rounding.)"""
+        slack = 2.0 * TIME_SLACK / t_p  # the stretch, less 1
+        out = start + np.asarray(h, dtype=float) / self.v_max - slack * T
+        for d, v, ln in zip(self.d.tolist(), self.v.tolist(), self.length.tolist(), strict=True):
+            first = arrival_time(d - v * start, v, self.v_max, self.a_max, self.width + ln)
+            out = np.minimum(out, start + float(first))
+        for d, v in zip(self.tracked_d.tolist(), self.tracked_v.tolist(), strict=True):
+            t_now = float(arrival_time(d, v, self.v_max, self.a_max, np.inf))
+            out = np.minimum(out, t_now - slack * (start + T))
+        return out - 1e-9
+
 
 def arrival_time(d: Any, v: float, v_max: float, a_max: float, extent: float) -> Any:
     """The earliest time a crossing vehicle at `(d, v)` can have its front at the zone,

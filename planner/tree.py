@@ -29,12 +29,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from planner.config import PlannerConfig
 from planner.conflict import safe_fallbacks, targets
-from planner.crossing import EGO_LENGTH, CrossingWorld, hope_conflict
+from planner.crossing import EGO_LENGTH, CrossingWorld, hope_conflict, time_to_cover
 from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import (
     MARGIN,
@@ -280,6 +281,7 @@ def check_prepare(
     cfg: PlannerConfig,
     vis: Visibility,
     peaks: tuple[np.ndarray, np.ndarray] | None = None,
+    top: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Prepare at every planning instant of the segment (`seg` feasible); returns
     `(ok, g at the end)`.
@@ -288,7 +290,7 @@ def check_prepare(
     the root: the view now is in the belief already); in the hoped-for world nothing was seen
     up to there, so an instant's hidden bound is `h = max(h0, g)` and a tracked participant is
     at least at `g` too. `peaks` are the segments' highest speed and acceleration (`extrema`),
-    if known.
+    if known, and `top` their `stop_bound` (`MARGIN` included), if known.
 
     The fallback's stop position grows with the position, speed and acceleration it starts
     from, so the one from the segment's end position, highest speed and highest acceleration
@@ -335,7 +337,8 @@ def check_prepare(
     # The bounds get `MARGIN` of room, so that (computed in another order of floating-point
     # operations) they decide as the instant-by-instant evaluation would.
     v_top, a_top = peak_state(seg, v_hi, a_hi)
-    top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
+    if top is None:
+        top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
     sure = top <= (h_end if vis.range_nonincreasing else np.maximum(g_parent, world.h0)) - gap
     t_end = start + local[-1]
@@ -581,51 +584,132 @@ def check_prepare_crossings(
     world: World,
     cfg: PlannerConfig,
     vis: Visibility,
-    peaks: tuple[np.ndarray, np.ndarray],
+    ext: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Prepare with crossings (`hc_parent`: the parents' crossing edges, rows × crossings);
-    returns `(ok, g at the end)`.
+    """Prepare with crossings (`hc_parent`: the parents' crossing edges, rows × crossings;
+    `ext`: the segments' `extrema`); returns `(ok, g at the end)`.
 
-    A row whose stop fallback rests `min_gap` before every zone it has not left, from every
-    instant, needs nothing of the crossings: `check_prepare` decides it. That is settled by
-    the segment's bound on the stop (`stop_bound`) for most rows, instant by instant for the
-    rest. The others are checked instant by instant (`prepare_safe`)."""
-    n = len(seg)
-    gap = cfg.min_gap + MARGIN
-    L = world.ego_length
-    v_top, a_top = peak_state(seg, *peaks)
-    top = stop_bound(seg.end_state()[0], v_top, a_top, cfg) + MARGIN
-    far = np.ones(n, dtype=bool)
+    From a state some fallback is safe (`prepare_safe`) exactly when the stop passes the lane's
+    checks and some fallback passes the crossings' (and its own lane checks): a clearing
+    fallback is never behind the stop (the same hold, then `a_max` instead of `a_min`), so it
+    passes the lane's checks only where the stop does. The stop's lane checks at every instant
+    are `check_prepare`'s. The crossings' are settled by bounds (`crossings_sure`) for most
+    rows at once, over their whole segment, then for most of the other rows' states one by
+    one; what is left is checked exactly (`prepare_safe`)."""
+    v_lo, v_hi, a_lo, a_hi = ext
+    top = stop_bound(seg.end_state()[0], *peak_state(seg, v_hi, a_hi), cfg) + MARGIN
+    ok, g_end = check_prepare(seg, start, g_parent, world, cfg, vis, (v_hi, a_hi), top)
+    # Most rows stop before every zone or start past it: the lane's checks decide them.
+    gap, L = cfg.min_gap + MARGIN, world.ego_length
+    near = np.zeros(len(seg), dtype=bool)
     for cw in world.crossings:
-        far &= (top <= cw.stop_line(gap)) | (seg.p0 >= cw.exit(L))
-    g_end = np.full(n, -np.inf)
-    ok = np.zeros(n, dtype=bool)
-    near = np.flatnonzero(~far)
-    if near.size:
-        local = planning_instants(start, seg.T, cfg.t_p)
-        t_abs = start + local
-        # (the acceleration each fallback holds: braking where a clearing action brakes)
-        p, v, a = seg.take(near).held_at(np.broadcast_to(local, (near.size, local.size)))
-        lim = cfg.ego_limits
-        rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-        stops = np.ones(near.size, dtype=bool)
-        for cw in world.crossings:
-            stops &= np.all((rest <= cw.stop_line(gap)) | (p >= cw.exit(L)), 1)
-        far[near[stops]] = True
-        keep = ~stops
-        rows = near[keep]
-        if rows.size:
-            p, v, a = p[keep], v[keep], a[keep]
-            g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
-            hc = hidden_along(p, t_abs, start, hc_parent[rows], world, cfg.t_p)
-            ok[rows] = np.all(prepare_safe(p, v, a, t_abs, g, hc, world, cfg), axis=1)
-            g_end[rows] = g[:, -1]
-    idx = np.flatnonzero(far)
-    if idx.size:
-        ok[idx], g_end[idx] = check_prepare(
-            seg.take(idx), start, g_parent[idx], world, cfg, vis, (peaks[0][idx], peaks[1][idx])
-        )
+        near |= (top > cw.stop_line(gap)) & (seg.p0 < cw.exit(L))
+    rows = np.flatnonzero(ok & near)
+    if rows.size == 0:
+        return ok, g_end
+    lim = cfg.ego_limits
+    H = np.maximum(g_parent[rows], world.h0)  # (the lane's hidden bound never falls below)
+    floors = [
+        cw.arrival_floor(hc_parent[rows, j], start, seg.T, cfg.t_p)
+        for j, cw in enumerate(world.crossings)
+    ]
+    # The segment as one state: no nearer than its start, at its end time, holding at least
+    # its least speed and acceleration (0 after a quartic, a second phase's braking), resting
+    # no nearer than braking from its start and no farther than its stop bound.
+    sub = seg.take(rows)
+    held = np.minimum(a_lo[rows], 0.0)
+    if sub.a2 is not None:
+        held = np.minimum(held, sub.a2)
+    whole = crossings_sure(
+        sub.p0,
+        np.maximum(v_lo[rows] + held * cfg.t_p, 0.0),
+        sub.p0 + sub.v0 * sub.v0 / (-2.0 * lim.a_min),
+        top[rows],
+        start + seg.T,
+        floors,
+        H,
+        world,
+        cfg,
+    )
+    left = np.flatnonzero(~whole)
+    if left.size == 0:
+        return ok, g_end
+    rows, H, floors = rows[left], H[left, None], [f[left, None] for f in floors]
+    local = planning_instants(start, seg.T, cfg.t_p)
+    t_abs = start + local
+    # (the acceleration each fallback holds: braking where a clearing action brakes)
+    p, v, a = sub.take(left).held_at(np.broadcast_to(local, (rows.size, local.size)))
+    rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
+    v_held = np.maximum(v + np.minimum(a, 0.0) * cfg.t_p, 0.0)
+    open_ = ~crossings_sure(p, v_held, rest, rest, t_abs, floors, H, world, cfg)
+    rows_open = np.flatnonzero(open_.any(axis=1))
+    if rows_open.size == 0:
+        return ok, g_end
+    rows, p, v, a, open_ = (
+        rows[rows_open],
+        p[rows_open],
+        v[rows_open],
+        a[rows_open],
+        open_[rows_open],
+    )
+    g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
+    hc = hidden_along(p, t_abs, start, hc_parent[rows], world, cfg.t_p)
+    t_open = np.broadcast_to(t_abs, p.shape)[open_]
+    safe = prepare_safe(
+        p[open_], v[open_], a[open_], t_open, g[open_], [h[open_] for h in hc], world, cfg
+    )
+    # a row passes where every one of its open states does
+    failed = np.zeros(p.shape, dtype=bool)
+    failed[open_] = ~safe
+    ok[rows] = ~failed.any(axis=1)
     return ok, g_end
+
+
+def crossings_sure(
+    p: np.ndarray,
+    v_held: np.ndarray,
+    rest_lo: np.ndarray,
+    rest_hi: np.ndarray,
+    t: Any,
+    floors: list[np.ndarray],
+    H: np.ndarray,
+    world: World,
+    cfg: PlannerConfig,
+) -> np.ndarray:
+    """Where, by bounds, one fallback passes every crossing's checks from a state (or from
+    every state of a segment: arrays broadcast together): the stop (whose lane checks
+    `check_prepare` makes), or clearing through every zone (the last crossing's clearing
+    fallback), its lane checks included. A state is described by bounds: at `p` or beyond, at
+    time `t` or before, its speed after the one-cycle hold `v_held` or more, its stop resting
+    in `[rest_lo, rest_hi]`; the earliest arrival at each zone no earlier than `floors`
+    (`CrossingWorld.arrival_floor`, absolute), the lane's hidden bound at `H` or beyond.
+
+    - **The stop**, for each zone: it rests before it (`rest_hi` before the `stop_line`), the
+      state is past it, or it rests past it (`rest_lo`) before anyone can arrive: the stop
+      lasts at most `t_p + v_max / -a_min`.
+    - **Clearing**: after the hold it accelerates at `a_max` until past the last exit, so it
+      reaches each exit by `t + t_p + time_to_cover(exit - p, v_held)`, which must not pass the
+      zone's floor. It begins to brake within a cycle after the last exit (or after the hold,
+      where the stop does), so it rests at most at `max(rest_hi, last exit + v_max t_p)` plus
+      braking from `v_max`: `min_gap` behind `H`. With seen or tracked participants on the
+      lane this bound is not tried (the exact check is)."""
+    lim = cfg.ego_limits
+    gap, L = cfg.min_gap + MARGIN, world.ego_length
+    stop_lasts = cfg.t_p + lim.v_max / -lim.a_min
+    stop = np.ones(np.broadcast_shapes(np.shape(p), np.shape(t)), dtype=bool)
+    for cw, floor in zip(world.crossings, floors, strict=True):
+        exit_ = cw.exit(L)
+        past = (rest_lo >= exit_ + MARGIN) & (floor - t >= stop_lasts)
+        stop &= (rest_hi <= cw.stop_line(gap)) | (p >= exit_) | past
+    if world.x.size or world.tracked_x.size:
+        return stop
+    last = world.crossings[-1].exit(L)
+    rests = np.maximum(rest_hi, last + lim.v_max * cfg.t_p) + lim.v_max**2 / (-2.0 * lim.a_min)
+    clear = rests + MARGIN <= H - gap
+    for cw, floor in zip(world.crossings, floors, strict=True):
+        ahead = np.maximum(cw.exit(L) - p, 0.0)
+        clear &= t + cfg.t_p + time_to_cover(ahead, v_held, lim.a_max, lim.v_max) <= floor
+    return stop | clear
 
 
 def hidden_end(
@@ -830,7 +914,7 @@ def build_tree(
                 parents.append(which)
         seg = Segments.concat(parts, T)
         parent = np.concatenate(parents)
-        _, v_hi, _, a_hi = ext = extrema(seg)
+        v_lo, v_hi, a_lo, a_hi = ext = extrema(seg)
         ok = feasible(seg, lim.v_max, lim.a_min, lim.a_max, ext=ext)
         if start == 0.0 and not (
             lim.a_min - 1e-9 <= a0 <= lim.a_max + 1e-9 and -1e-9 <= v0 <= lim.v_max + 1e-9
@@ -849,7 +933,6 @@ def build_tree(
         g_end = np.full(len(seg), -np.inf)
         if checks.prepare:
             rows = np.flatnonzero(ok)
-            peaks = (v_hi[rows], a_hi[rows])
             if crossing:
                 ok_p, g_rows = check_prepare_crossings(
                     seg.take(rows),
@@ -859,11 +942,17 @@ def build_tree(
                     world,
                     cfg,
                     vis,
-                    peaks,
+                    (v_lo[rows], v_hi[rows], a_lo[rows], a_hi[rows]),
                 )
             else:
                 ok_p, g_rows = check_prepare(
-                    seg.take(rows), start, par_g[parent[rows]], world, cfg, vis, peaks
+                    seg.take(rows),
+                    start,
+                    par_g[parent[rows]],
+                    world,
+                    cfg,
+                    vis,
+                    (v_hi[rows], a_hi[rows]),
                 )
             ok[rows] = ok_p
             g_end[rows] = g_rows

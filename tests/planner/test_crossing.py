@@ -560,7 +560,6 @@ def test_prepare_holds_a_clearing_action_s_braking_from_the_instant_it_begins(
     assert held > now + 1.0
     lead = now + room + cfg.min_gap + MARGIN  # the lead's rear
     world = World(np.array([lead]), np.array([0.0]), math.inf, crossings=(cw,))
-    _, v_hi, _, a_hi = extrema(seg)
     ok, _ = check_prepare_crossings(
         seg,
         0.2,
@@ -569,7 +568,7 @@ def test_prepare_holds_a_clearing_action_s_braking_from_the_instant_it_begins(
         world,
         cfg,
         RangeVisibility(500.0),
-        (v_hi, a_hi),
+        extrema(seg),
     )
     assert bool(ok[0]) == (room > 0)
 
