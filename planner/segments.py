@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -115,9 +116,7 @@ class Segments:
         if rows.size:  # the second phase, until standstill (left limit there)
             col = self._col(t)
             a2, v1, t1 = (col(x[rows]) for x in (a2_all, self.v1, self.tau1))
-            tr = t[rows]
-            stop = v1 / -a2
-            a[rows] += a2 * (~first[rows] & (tr - t1 <= stop + 1e-12) & (stop > 0))
+            a[rows] += a2 * _braking(t[rows], t1, v1, a2, first[rows])
         return p, v, a
 
     def held_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -160,11 +159,8 @@ class Segments:
         p = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (t - s)
         rows, a2_all = self._second()
         if rows.size:  # braking at a2 after tau1, to rest, instead of holding the velocity
-            a2, tr = col(a2_all[rows]), t[rows]
-            v1, s1 = v_s[rows], s[rows]
-            r = np.minimum(tr - s1, v1 / -a2)
-            p[rows] += r * (0.5 * a2 * r) - v1 * (tr - s1 - r)
-            v_s[rows] = np.maximum(v1 + a2 * r, 0.0)
+            dp, v_s[rows] = _second_phase(v_s[rows], col(a2_all[rows]), t[rows] - s[rows])
+            p[rows] += dp
         return p, v_s, s, (a0, c3, c4, tau1)
 
     @staticmethod
@@ -174,14 +170,35 @@ class Segments:
 
     def end_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(p, v, a)` at the segment's end `T`."""
-        s, c3, c4, a0, v0 = self.tau1, self.c3, self.c4, self.a0, self.v0
+        c3, c4, a0, v0 = self.c3, self.c4, self.a0, self.v0
+        s = np.minimum(self.tau1, self.T)  # (a clearing action may end a rounding past T)
         v_s = v0 + s * (a0 + s * (3 * c3 + s * (4 * c4)))
         p = self.p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * c4))) + v_s * (self.T - s)
-        a = (a0 + s * (6 * c3 + s * (12 * c4))) * (s >= self.T - EPS_T)
-        rows, _ = self._second()
-        if rows.size:
-            p[rows], v_s[rows], a[rows] = self.take(rows).state_at(np.full(rows.size, self.T))
+        quartic = a0 + s * (6 * c3 + s * (12 * c4))
+        a = quartic * (s >= self.T - EPS_T)
+        rows, a2_all = self._second()
+        if rows.size:  # (`state_at`'s numbers at T, for these rows alone)
+            a2, t1 = a2_all[rows], self.tau1[rows]
+            dp, v_end = _second_phase(v_s[rows], a2, self.T - s[rows])
+            p[rows] += dp
+            first = (t1 + 1e-12 >= self.T) & (t1 > 0)
+            braking = _braking(self.T, t1, self.take(rows).v1, a2, first)
+            v_s[rows], a[rows] = v_end, quartic[rows] * first + a2 * braking
         return p, v_s, a
+
+
+def _second_phase(v1: np.ndarray, a2: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Braking at `a2` (to rest) for `dt` after `tau1` from the speed `v1` reached there: what
+    it takes off the position that holding `v1` would reach, and the speed."""
+    r = np.minimum(dt, v1 / -a2)
+    return r * (0.5 * a2 * r) - v1 * (dt - r), np.maximum(v1 + a2 * r, 0.0)
+
+
+def _braking(t: Any, t1: np.ndarray, v1: np.ndarray, a2: np.ndarray, first: np.ndarray) -> Any:
+    """Where a second phase brakes at time `t` (its left limit): after the first phase, until
+    it stands (`v1` at `t1`, braking at `a2`)."""
+    stop = v1 / -a2
+    return ~first & (t - t1 <= stop + 1e-12) & (stop > 0)
 
 
 def _some(a2: np.ndarray) -> np.ndarray | None:

@@ -389,6 +389,11 @@ def test_rows_of_a_mixed_batch_are_as_each_row_alone() -> None:
     a_prev = rng.uniform(-5.0, 3.0, len(batch))
     got = (batch.state_at(own), batch.position_at(shared), batch.end_state(), extrema(batch))
     cost_batch = cost(batch, 12.0, 0.7, a_prev, 0.02)
+    # a second phase's end state is `state_at`'s at T, to the bit
+    second = np.flatnonzero(batch.a2)
+    at_T = batch.state_at(np.full(len(batch), LEVEL))
+    for x_end, x_at in zip(got[2], at_T, strict=True):
+        np.testing.assert_array_equal(x_end[second], x_at[second])
     for i, row in enumerate(alone):
         mine = [x[0] for x in row.state_at(own[i : i + 1])]
         np.testing.assert_allclose([x[i] for x in got[0]], mine, atol=1e-12)
