@@ -281,16 +281,15 @@ def check_prepare(
     cfg: PlannerConfig,
     vis: Visibility,
     peaks: tuple[np.ndarray, np.ndarray] | None = None,
-    top: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Prepare at every planning instant of the segment (`seg` feasible); returns
-    `(ok, g at the end)`.
+    `(ok, g at the end)` (`prepare_lane`'s first two).
 
     `g_parent` is the farthest view end the branch has had by the segment's start (`-inf` at
     the root: the view now is in the belief already); in the hoped-for world nothing was seen
     up to there, so an instant's hidden bound is `h = max(h0, g)` and a tracked participant is
     at least at `g` too. `peaks` are the segments' highest speed and acceleration (`extrema`),
-    if known, and `top` their `stop_bound` (`MARGIN` included), if known.
+    if known.
 
     The fallback's stop position grows with the position, speed and acceleration it starts
     from, so the one from the segment's end position, highest speed and highest acceleration
@@ -315,6 +314,21 @@ def check_prepare(
     nearer of the two. A tracked participant is never lower than where it can be at the
     segment's start.
     """
+    ok, g_end, _ = prepare_lane(seg, start, g_parent, world, cfg, vis, peaks)
+    return ok, g_end
+
+
+def prepare_lane(
+    seg: Segments,
+    start: float,
+    g_parent: np.ndarray,
+    world: World,
+    cfg: PlannerConfig,
+    vis: Visibility,
+    peaks: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`check_prepare`, and the segments' `stop_bound` (with `MARGIN`), which the crossings'
+    prepare uses as well: `(ok, g at the end, stop bound)`."""
     lim, env = cfg.ego_limits, cfg.env_limits
     gap = cfg.min_gap + MARGIN
     local = planning_instants(start, seg.T, cfg.t_p)
@@ -337,8 +351,7 @@ def check_prepare(
     # The bounds get `MARGIN` of room, so that (computed in another order of floating-point
     # operations) they decide as the instant-by-instant evaluation would.
     v_top, a_top = peak_state(seg, v_hi, a_hi)
-    if top is None:
-        top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
+    top = stop_bound(pe, v_top, a_top, cfg) + MARGIN
     ok = stop_end - MARGIN <= h_end - gap
     sure = top <= (h_end if vis.range_nonincreasing else np.maximum(g_parent, world.h0)) - gap
     t_end = start + local[-1]
@@ -352,7 +365,7 @@ def check_prepare(
         sure &= top <= x_start - gap
     rows = np.flatnonzero(ok & ~sure)
     if rows.size == 0:
-        return ok, g_end
+        return ok, g_end, top
     p, v, a = seg.take(rows).held_at(np.broadcast_to(local, (rows.size, m)))
     g_rows = (
         g[rows]
@@ -372,7 +385,7 @@ def check_prepare(
     for x, u in zip(x_tr, v_tr, strict=True):  # braking since now, raised to the branch's view
         _narrow(full, p, v, a, np.maximum(x, g_rows), u, cfg)
     ok[rows] = full
-    return ok, g_end
+    return ok, g_end, top
 
 
 def _narrow(
@@ -419,10 +432,12 @@ def check_first_level(
         cfg,
     )
     if brakes is not None and brakes.any():
-        if world.crossings:  # braking on (exactly, crossings too), or the segment and then
-            # any fallback
-            stop = fallback_now(seg.p0[brakes], seg.v0[brakes], world, cfg, stop_only=True)
-            ok[brakes] |= stop >= 0
+        if world.crossings:  # the segment and then any fallback, or braking on (exactly,
+            # crossings too), asked only where the first did not pass
+            on = np.flatnonzero(brakes & ~ok)
+            if on.size:
+                stop = fallback_now(seg.p0[on], seg.v0[on], world, cfg, stop_only=True)
+                ok[on] = stop >= 0
         else:
             ok[brakes] = braking_clear(seg.p0[brakes], seg.v0[brakes], world, cfg)
     return ok
@@ -597,8 +612,7 @@ def check_prepare_crossings(
     rows at once, over their whole segment, then for most of the other rows' states one by
     one; what is left is checked exactly (`prepare_safe`)."""
     v_lo, v_hi, a_lo, a_hi = ext
-    top = stop_bound(seg.end_state()[0], *peak_state(seg, v_hi, a_hi), cfg) + MARGIN
-    ok, g_end = check_prepare(seg, start, g_parent, world, cfg, vis, (v_hi, a_hi), top)
+    ok, g_end, top = prepare_lane(seg, start, g_parent, world, cfg, vis, (v_hi, a_hi))
     # Most rows stop before every zone or start past it: the lane's checks decide them.
     gap, L = cfg.min_gap + MARGIN, world.ego_length
     near = np.zeros(len(seg), dtype=bool)
@@ -808,6 +822,8 @@ def segment_clear(
     xs, us = world.braking_from_now()
     m = max(2, round(T / cfg.dt_out) + 1)
     tl = np.linspace(0.0, T, m)
+    if xs.size == 0:  # (nobody to keep behind: only the rows are counted)
+        return np.ones(positions(tl[:1]).shape[0], dtype=bool)
     p = positions(tl)
     ok = np.ones(p.shape[0], dtype=bool)
     dip = -lim.a_min * (tl[1] - tl[0]) ** 2 / 8.0
@@ -886,6 +902,7 @@ def build_tree(
     stats: list[LevelStats] = []
     t_max = cfg.horizon
     chain: int | None = 0  # the parent that braked at every level so far (see `keep_chain`)
+    last_start = cfg.level_starts[-1]
     for start, T in zip(cfg.level_starts, cfg.level_durations, strict=True):
         n_par = par_p.size
         v_f, t_f = sample_targets(
@@ -926,7 +943,7 @@ def build_tree(
         index = np.arange(len(seg))
         is_brake = (index >= n_par * q) & (index < n_par * (q + 1))  # after the quartics
         ok[rows] = check_hope(seg.take(rows), start, world, cfg, is_brake[rows])
-        if crossing:
+        if any(cw.d.size for cw in world.crossings):  # (hope sees no one else there)
             rows = np.flatnonzero(ok)
             ok[rows] = check_hope_crossings(seg.take(rows), start, world)
         n_hope = int(ok.sum())
@@ -973,7 +990,8 @@ def build_tree(
             return TreeResult(None, stats)
         history.append((valid.take(keep), parent[rows[keep]]))
         par_p, par_v, par_a = p_end[keep], v_end[keep], a_end[keep]
-        if crossing and checks.prepare:  # the kept branches' crossing edges, for their children
+        # the kept branches' crossing edges, for their children (the last level has none)
+        if crossing and checks.prepare and start != last_start:
             par_hc = hidden_end(valid.take(keep), start, par_hc[parent[rows[keep]]], world, cfg)
         par_cost, par_g = cum[keep], g_end[rows[keep]]
     best = int(np.argmin(par_cost))
