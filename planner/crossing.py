@@ -567,6 +567,17 @@ def hope_conflict(
 # The fallback motions ------------------------------------------------------------------------
 
 
+def held(
+    p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Holding `a` for `t_hold` from `(p, v)`, the speed kept in `[0, v_max]`: how long the
+    acceleration lasts (`hold_time`), where that leaves the front and the speed from then on,
+    `(t_a, p_a, v_h)`; the hold ends at `p_a + v_h (t_hold - t_a)`."""
+    t_a = hold_time(v, a, t_hold, v_max)
+    v_h = np.clip(v + a * t_a, 0.0, v_max)
+    return t_a, p + t_a * (v + 0.5 * a * t_a), v_h
+
+
 @dataclass(frozen=True, slots=True)
 class Motion:
     """A fallback from `(p, v, a)` (arrays): hold `a` for `t_hold` (speed kept in
@@ -592,9 +603,7 @@ class Motion:
     _brake: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        t_a = hold_time(self.v, self.a, self.t_hold, self.v_max)
-        v_h = np.clip(self.v + self.a * t_a, 0.0, self.v_max)
-        p_a = self.p + t_a * (self.v + 0.5 * self.a * t_a)
+        t_a, p_a, v_h = held(self.p, self.v, self.a, self.t_hold, self.v_max)
         # (a frozen dataclass sets its derived fields once, here)
         object.__setattr__(self, "_hold", (t_a, p_a, v_h))
         p_h = p_a + v_h * (self.t_hold - t_a)

@@ -35,7 +35,7 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.conflict import safe_fallbacks, targets
-from planner.crossing import EGO_LENGTH, CrossingWorld, hope_conflict, time_to_cover
+from planner.crossing import EGO_LENGTH, CrossingWorld, held, hope_conflict, time_to_cover
 from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import (
     MARGIN,
@@ -631,12 +631,12 @@ def check_prepare_crossings(
     # its least speed and acceleration (0 after a quartic, a second phase's braking), resting
     # no nearer than braking from its start and no farther than its stop bound.
     sub = seg.take(rows)
-    held = np.minimum(a_lo[rows], 0.0)
+    a_held = np.minimum(a_lo[rows], 0.0)
     if sub.a2 is not None:
-        held = np.minimum(held, sub.a2)
+        a_held = np.minimum(a_held, sub.a2)
     whole = crossings_sure(
         sub.p0,
-        np.maximum(v_lo[rows] + held * cfg.t_p, 0.0),
+        np.maximum(v_lo[rows] + a_held * cfg.t_p, 0.0),
         sub.p0 + sub.v0 * sub.v0 / (-2.0 * lim.a_min),
         top[rows],
         start + seg.T,
@@ -656,26 +656,31 @@ def check_prepare_crossings(
     rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
     v_held = np.maximum(v + np.minimum(a, 0.0) * cfg.t_p, 0.0)
     open_ = ~crossings_sure(p, v_held, rest, rest, t_abs, floors, H, world, cfg)
-    rows_open = np.flatnonzero(open_.any(axis=1))
-    if rows_open.size == 0:
+    some = np.flatnonzero(open_.any(axis=1))
+    if some.size == 0:
         return ok, g_end
-    rows, p, v, a, open_ = (
-        rows[rows_open],
-        p[rows_open],
-        v[rows_open],
-        a[rows_open],
-        open_[rows_open],
-    )
+    rows, open_ = rows[some], open_[some]
+    p, v, a, rest, v_held = p[some], v[some], a[some], rest[some], v_held[some]
+    # With each open state's own earliest arrivals, most are settled: by the same bounds, or
+    # as surely failing.
     g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
     hc = hidden_along(p, t_abs, start, hc_parent[rows], world, cfg.t_p)
-    t_open = np.broadcast_to(t_abs, p.shape)[open_]
-    safe = prepare_safe(
-        p[open_], v[open_], a[open_], t_open, g[open_], [h[open_] for h in hc], world, cfg
+    arrivals = [cw.arrival(t_abs, h, cfg.t_p) for cw, h in zip(world.crossings, hc, strict=True)]
+    H = np.maximum(g, world.h0)
+    open_ &= ~crossings_sure(
+        p, v_held, rest, rest, t_abs, [t_abs + x for x in arrivals], H, world, cfg
     )
-    # a row passes where every one of its open states does
-    failed = np.zeros(p.shape, dtype=bool)
-    failed[open_] = ~safe
-    ok[rows] = ~failed.any(axis=1)
+    failed = (open_ & crossings_fail(p, v, a, rest, arrivals, world, cfg)).any(axis=1)
+    open_[failed] = False
+    if open_.any():  # the exact check, for what is left
+        t_open = np.broadcast_to(t_abs, p.shape)[open_]
+        safe = prepare_safe(
+            p[open_], v[open_], a[open_], t_open, g[open_], [h[open_] for h in hc], world, cfg
+        )
+        unsafe = np.zeros(p.shape, dtype=bool)
+        unsafe[open_] = ~safe
+        failed |= unsafe.any(axis=1)
+    ok[rows] = ~failed
     return ok, g_end
 
 
@@ -724,6 +729,33 @@ def crossings_sure(
         ahead = np.maximum(cw.exit(L) - p, 0.0)
         clear &= t + cfg.t_p + time_to_cover(ahead, v_held, lim.a_max, lim.v_max) <= floor
     return stop | clear
+
+
+def crossings_fail(
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    rest: np.ndarray,
+    arrivals: list[np.ndarray],
+    world: World,
+    cfg: PlannerConfig,
+) -> np.ndarray:
+    """States from which surely no fallback passes the crossings' checks, given each zone's
+    earliest arrival after the state (`arrivals`) and where the stop rests (`rest`): the stop
+    rests past a zone's stop line and short of its exit; and no clearing fallback is out of the
+    first zone by its arrival (each holds for `t_p`, then accelerates at `a_max` at the most,
+    until past the first exit and beyond). What is within `1e-6` (m, s) of either is left to
+    the exact check."""
+    lim = cfg.ego_limits
+    gap, L, room = cfg.min_gap + MARGIN, world.ego_length, 1e-6
+    stop = np.zeros(np.shape(p), dtype=bool)
+    for cw in world.crossings:
+        stop |= (rest > cw.stop_line(gap) + room) & (rest < cw.exit(L) - room)
+    t_a, p_a, v_h = held(p, v, a, cfg.t_p, lim.v_max)
+    p_h = p_a + v_h * (cfg.t_p - t_a)
+    first = world.crossings[0].exit(L)
+    out = cfg.t_p + time_to_cover(np.maximum(first - p_h, 0.0), v_h, lim.a_max, lim.v_max)
+    return stop & (p_h < first - room) & (out > arrivals[0] + room)
 
 
 def hidden_end(

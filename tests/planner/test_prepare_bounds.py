@@ -34,6 +34,7 @@ from planner.segments import (
 from planner.tree import (
     World,
     check_prepare_crossings,
+    crossings_fail,
     crossings_sure,
     hidden_along,
     planning_instants,
@@ -303,3 +304,79 @@ def test_crossings_sure_passes_no_state_the_exact_check_fails(
     exact = prepare_safe(one(p), one(v), one(a), t, one(-math.inf), hc, world, CFG)[0]
     if sure and stop_lane:
         assert exact
+
+
+@settings(max_examples=600, deadline=None)
+@given(
+    p=st.floats(0.0, 60.0),
+    v=st.floats(0.0, 15.0),
+    a=st.floats(-5.0, 3.0),
+    where=st.one_of(
+        st.floats(-5.0, 40.0),
+        st.tuples(st.sampled_from(["exit", "line"]), st.floats(-1.5, 1.5)),
+    ),
+    late=st.floats(-0.5, 1.0),
+    two=st.booleans(),
+)
+def test_crossings_fail_fails_no_state_the_exact_check_passes(
+    p: float, v: float, a: float, where: Any, late: float, two: bool
+) -> None:
+    """One state, the zones ahead anywhere, or with the last exit or the first stop line
+    within 1.5 m of where the stop rests, the earliest arrival `late` seconds after the
+    clearing fallback is out of the first zone (exactly, from its hold), near that edge on
+    either side. Where `crossings_fail` says no fallback can pass, the exact check finds
+    none."""
+    one = lambda x: np.array([float(x)])  # noqa: E731
+    rest = float(ego_stop(p, v, a)[0])
+    extent = 7.0 if two else 3.5
+    if isinstance(where, tuple):  # the last exit, or the first stop line, this far past it
+        kind, d = where
+        z = rest + d - p + (-4.5 - extent if kind == "exit" else CFG.min_gap)
+    else:
+        z = where
+    view = CrossingView(((0.0, 0.0),))
+    zones = [(p + z, p + z + 3.5)] + ([(p + z + 3.5, p + z + 7.0)] if two else [])
+    probe = CrossingWorld(*zones[0], 7.0, 14.0, ENV_A_MAX, view, 0.0, *([np.zeros(0)] * 3))
+    clearing = fallback_motion(one(p), one(v), one(a), CFG.t_p, 1, (probe,), 4.5, CFG)
+    # when its front reaches the first exit, on a 1 ms grid
+    tau = np.arange(0.0, 30.0, 1e-3)
+    reached = clearing.position_at(tau) >= probe.exit(4.5)
+    assume(reached.any())
+    out = float(tau[np.argmax(reached)])
+    cws = [
+        CrossingWorld(
+            z_in,
+            z_out,
+            7.0,
+            14.0,
+            ENV_A_MAX,
+            view,
+            14.0 * max(out + late, 0.0),
+            *([np.zeros(0)] * 3),
+        )
+        for z_in, z_out in zones
+    ]
+    world = World(np.zeros(0), np.zeros(0), math.inf, crossings=tuple(cws), ego_length=4.5)
+    t = np.zeros(1)
+    hc = [one(cw.h0) for cw in cws]
+    arrivals = [cw.arrival(t, h, CFG.t_p) for cw, h in zip(cws, hc, strict=True)]
+    fail = crossings_fail(one(p), one(v), one(a), one(rest), arrivals, world, CFG)[0]
+    exact = prepare_safe(one(p), one(v), one(a), t, one(-math.inf), hc, world, CFG)[0]
+    if fail:
+        assert not exact
+
+
+def test_crossings_fail_names_a_state_with_no_way_out() -> None:
+    """At 12 m/s, 15 m before a zone: the stop rests in it, and someone can be there in half a
+    second, before any clearing fallback is out."""
+    one = lambda x: np.array([float(x)])  # noqa: E731
+    cw = CrossingWorld(
+        15.0, 18.5, 7.0, 14.0, ENV_A_MAX, CrossingView(((0.0, 0.0),)), 7.0, *([np.zeros(0)] * 3)
+    )
+    world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,), ego_length=4.5)
+    t, hc = np.zeros(1), [one(cw.h0)]
+    rest = ego_stop(0.0, 12.0, 0.0)
+    assert cw.stop_line(CFG.min_gap) < rest[0] < cw.exit(4.5)
+    arrivals = [cw.arrival(t, hc[0], CFG.t_p)]
+    assert crossings_fail(one(0.0), one(12.0), one(0.0), rest, arrivals, world, CFG)[0]
+    assert not prepare_safe(one(0.0), one(12.0), one(0.0), t, one(-math.inf), hc, world, CFG)[0]
