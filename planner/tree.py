@@ -468,23 +468,36 @@ def first_level_safe(
         for x, u in zip(xs.tolist(), us.tolist(), strict=True)
     ]
     arrivals = [cw.arrival(0.0, cw.h0) for cw in world.crossings]
-    chosen = safe_fallbacks(
-        pe,
-        ve,
-        ae,
-        0.0,
-        bases,
-        np.full_like(pe, world.h0),
-        arrivals,
-        world.crossings,
-        world.ego_length,
-        cfg,
-        stop_lane=stop_lane,
-        lane_before=during,
-        offset=T,
-        before=lambda t: positions(np.array([t]))[:, 0],
-    )
-    return chosen >= 0
+    H = np.full_like(pe, world.h0)
+    ok = np.zeros(pe.shape, dtype=bool)
+    if min(float(x) for x in arrivals) >= T:  # no one can arrive during the segment: the
+        # bounds settle most rows (braking or accelerating at once from its end, which they
+        # allow for)
+        lim = cfg.ego_limits
+        rest = pe + ve * ve / (-2.0 * lim.a_min)
+        v_held = np.maximum(ve + np.minimum(ae, 0.0) * cfg.t_p, 0.0)
+        sure = crossings_sure(pe, v_held, rest, rest, T, arrivals, H, world, cfg)
+        ok = stop_lane & sure
+    rows = np.flatnonzero(~ok)
+    if rows.size:
+        chosen = safe_fallbacks(
+            pe[rows],
+            ve[rows],
+            ae[rows],
+            0.0,
+            [(x[rows] if np.ndim(x) else x, u[rows] if np.ndim(u) else u) for x, u in bases],
+            H[rows],
+            arrivals,
+            world.crossings,
+            world.ego_length,
+            cfg,
+            stop_lane=stop_lane[rows],
+            lane_before=during[rows],
+            offset=T,
+            before=lambda t: positions(np.array([t]))[rows, 0],
+        )
+        ok[rows] = chosen >= 0
+    return ok
 
 
 def fallback_now(
@@ -533,11 +546,12 @@ def hidden_along(
     hc_parent: np.ndarray,
     world: World,
     t_p: float,
+    end_only: bool = False,
 ) -> list[np.ndarray]:
     """Each crossing's hidden edge at the planning instants of the rows (`p`: rows × instants)
     in the hoped-for world, where nothing is seen up the crossing roads: advanced from the
     parent's edges at `start` (`hc_parent`: rows × crossings) as the tracker will advance it,
-    observing once every cycle `t_p`.
+    observing once every cycle `t_p`. With `end_only`, at the last instant alone (rows).
 
     The tracker's recursion `h_k = max(h_{k-1} - v_max (Δt + 2 TIME_SLACK), seen_k - slack)`
     (`CrossingTracker.update`) unrolls, with `τ = t (1 + 2 TIME_SLACK / t_p)` the time it
@@ -549,8 +563,11 @@ def hidden_along(
     for j, cw in enumerate(world.crossings):
         lifted = cw.view.seen(p) - POSITION_SLACK + cw.v_max * tau
         first = hc_parent[:, j] + cw.v_max * tau_start
-        run = np.maximum(np.maximum.accumulate(lifted, axis=1), first[:, None])
-        out.append(run - cw.v_max * tau)
+        if end_only:
+            out.append(np.maximum(lifted.max(axis=1), first) - cw.v_max * tau[-1])
+        else:
+            run = np.maximum(np.maximum.accumulate(lifted, axis=1), first[:, None])
+            out.append(run - cw.v_max * tau)
     return out
 
 
@@ -765,8 +782,8 @@ def hidden_end(
     their planning instants from the parents' (`hidden_along`)."""
     local = planning_instants(start, seg.T, cfg.t_p)
     p = seg.position_at(local)
-    hc = hidden_along(p, start + local, start, hc_parent, world, cfg.t_p)
-    return np.stack([h[:, -1] for h in hc], axis=1)
+    hc = hidden_along(p, start + local, start, hc_parent, world, cfg.t_p, end_only=True)
+    return np.stack(hc, axis=1)
 
 
 def braking_clear(p: np.ndarray, v: np.ndarray, world: World, cfg: PlannerConfig) -> np.ndarray:

@@ -18,9 +18,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planner import PlannerConfig, RangeVisibility
-from planner.conflict import fallback_motion, lane_clear
+from planner.conflict import fallback_motion, lane_clear, safe_fallbacks
 from planner.crossing import CrossingView, CrossingWorld
-from planner.reach import ego_stop_position
+from planner.reach import ego_stop_position, other_lower
 from planner.segments import (
     Segments,
     accel_actions,
@@ -36,9 +36,12 @@ from planner.tree import (
     check_prepare_crossings,
     crossings_fail,
     crossings_sure,
+    first_level_clear,
+    first_level_safe,
     hidden_along,
     planning_instants,
     prepare_safe,
+    segment_clear,
     targets,
 )
 
@@ -380,3 +383,61 @@ def test_crossings_fail_names_a_state_with_no_way_out() -> None:
     arrivals = [cw.arrival(t, hc[0], CFG.t_p)]
     assert crossings_fail(one(0.0), one(12.0), one(0.0), rest, arrivals, world, CFG)[0]
     assert not prepare_safe(one(0.0), one(12.0), one(0.0), t, one(-math.inf), hc, world, CFG)[0]
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lv=levels(), p0=st.floats(0.0, 90.0), v0=st.floats(0.0, 15.0), a0=st.floats(-5.0, 3.0))
+def test_the_first_level_s_bounds_decide_as_its_fallbacks_do(
+    lv: dict[str, Any], p0: float, v0: float, a0: float
+) -> None:
+    """First-level safety with crossings: where the bounds settle a candidate (no one can
+    arrive during its segment), it is what trying every fallback from its end says."""
+    world, lim, T = lv["world"], CFG.ego_limits, CFG.level_durations[0]
+    v_f, t_f = sample_targets(
+        np.array([v0]),
+        np.array([a0]),
+        24,
+        12.0,
+        lim.v_max,
+        lim.a_min,
+        lim.a_max,
+        t_min=CFG.t_p,
+        t_max=CFG.horizon,
+    )
+    one = lambda x: np.full(24, x)  # noqa: E731
+    seg = quartic_actions(one(p0), one(v0), one(a0), v_f.ravel(), t_f.ravel(), T)
+    seg = seg.take(np.flatnonzero(feasible(seg, lim.v_max, lim.a_min, lim.a_max)))
+    assume(len(seg) > 0)
+    positions = lambda tl: seg.state_at(np.broadcast_to(tl, (len(seg), tl.size)))[0]  # noqa: E731
+    end = seg.end_state()
+    got = first_level_safe(T, positions, end, world, CFG)
+    # the definition: the first stop's lane checks, or any fallback, from the segment's end
+    during = segment_clear(T, positions, world, CFG)
+    stop_lane = first_level_clear(T, positions, end, world, CFG, during)
+    env = CFG.env_limits
+    xs, us = world.braking_from_now()
+    bases = [
+        (
+            other_lower(np.asarray(x), np.asarray(u), np.asarray(T), env.a_min),
+            np.maximum(u + env.a_min * T, 0.0),
+        )
+        for x, u in zip(xs.tolist(), us.tolist(), strict=True)
+    ]
+    want = (
+        safe_fallbacks(
+            *end,
+            0.0,
+            bases,
+            np.full_like(end[0], world.h0),
+            [cw.arrival(0.0, cw.h0) for cw in world.crossings],
+            world.crossings,
+            4.5,
+            CFG,
+            stop_lane=stop_lane,
+            lane_before=during,
+            offset=T,
+            before=lambda t: positions(np.array([t]))[:, 0],
+        )
+        >= 0
+    )
+    assert np.array_equal(got, want)
