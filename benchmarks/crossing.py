@@ -4,8 +4,9 @@ All are measured side by side in one run, at the paper's parameters (Q, B, N, t_
 the single lane on the states contingency meets in the paper's two crest scenarios, the
 crossings on the states it meets in the two built-in junctions (two crossing roads, a
 session's belief each), and those junction states once more as a road without a junction.
-Medians and 99th percentiles of wall-clock time per plan, rounds interleaved so that a busy
-machine weighs on all alike; the ratio is of medians, to the crest's single lane.
+Medians and 99th percentiles of wall-clock time per plan, the three timed plan by plan in
+turn so that a busy machine weighs on all alike; the ratio is of medians, to the crest's single
+lane.
 """
 
 from __future__ import annotations
@@ -79,6 +80,18 @@ def timed(jobs: list[Job]) -> list[float]:
     return out
 
 
+def interleaved(groups: list[list[Job]]) -> list[list[float]]:
+    """Each group's plans once, timed plan by plan in turn across the groups (the shorter
+    ones from the start again), so that a moment of load on a shared machine weighs on all
+    of them alike; their times per group."""
+    out: list[list[float]] = [[] for _ in groups]
+    for i in range(max(len(g) for g in groups)):
+        for k, group in enumerate(groups):
+            if i < len(group):
+                out[k] += timed([group[i]])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.crossing", description=__doc__)
     ap.add_argument("--rounds", type=int, default=3)
@@ -96,9 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         t_bare: list[float] = []
         t_cross: list[float] = []
         for _ in range(args.rounds):
-            t_lane += timed(lane)
-            t_bare += timed(bare)
-            t_cross += timed(cross)
+            a, b, c = interleaved([lane, bare, cross])
+            t_lane, t_bare, t_cross = t_lane + a, t_bare + b, t_cross + c
         base = float(np.median(t_lane))
         tag = " +smoothing" if smoothing else ""
         for label, ms, n in (
