@@ -281,9 +281,10 @@ def check_prepare(
     cfg: PlannerConfig,
     vis: Visibility,
     peaks: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Prepare at every planning instant of the segment (`seg` feasible); returns
-    `(ok, g at the end)` (`prepare_lane`'s first two).
+    `(ok, g at the end, top)`, `top` the segments' `stop_bound` (with `MARGIN`), which the
+    crossings' prepare uses as well.
 
     `g_parent` is the farthest view end the branch has had by the segment's start (`-inf` at
     the root: the view now is in the belief already); in the hoped-for world nothing was seen
@@ -314,21 +315,6 @@ def check_prepare(
     nearer of the two. A tracked participant is never lower than where it can be at the
     segment's start.
     """
-    ok, g_end, _ = prepare_lane(seg, start, g_parent, world, cfg, vis, peaks)
-    return ok, g_end
-
-
-def prepare_lane(
-    seg: Segments,
-    start: float,
-    g_parent: np.ndarray,
-    world: World,
-    cfg: PlannerConfig,
-    vis: Visibility,
-    peaks: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`check_prepare`, and the segments' `stop_bound` (with `MARGIN`), which the crossings'
-    prepare uses as well: `(ok, g at the end, stop bound)`."""
     lim, env = cfg.ego_limits, cfg.env_limits
     gap = cfg.min_gap + MARGIN
     local = planning_instants(start, seg.T, cfg.t_p)
@@ -458,15 +444,7 @@ def first_level_safe(
     during = segment_clear(T, positions, world, cfg)  # the first segment's own part, once
     stop_lane = first_level_clear(T, positions, end, world, cfg, during)
     pe, ve, ae = end
-    env = cfg.env_limits
-    xs, us = world.braking_from_now()
-    bases = [
-        (
-            other_lower(np.asarray(x), np.asarray(u), np.asarray(T), env.a_min),
-            np.maximum(u + env.a_min * T, 0.0),
-        )
-        for x, u in zip(xs.tolist(), us.tolist(), strict=True)
-    ]
+    bases = braking_at(T, world, cfg)
     arrivals = [cw.arrival(0.0, cw.h0) for cw in world.crossings]
     H = np.full_like(pe, world.h0)
     ok = np.zeros(pe.shape, dtype=bool)
@@ -498,6 +476,20 @@ def first_level_safe(
         )
         ok[rows] = chosen >= 0
     return ok
+
+
+def braking_at(T: float, world: World, cfg: PlannerConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every seen and tracked participant braking since now, at `T`: the lane's bases of the
+    fallbacks after the first level (`planner.conflict`)."""
+    env = cfg.env_limits
+    xs, us = world.braking_from_now()
+    return [
+        (
+            other_lower(np.asarray(x), np.asarray(u), np.asarray(T), env.a_min),
+            np.maximum(u + env.a_min * T, 0.0),
+        )
+        for x, u in zip(xs.tolist(), us.tolist(), strict=True)
+    ]
 
 
 def fallback_now(
@@ -629,7 +621,7 @@ def check_prepare_crossings(
     rows at once, over their whole segment, then for most of the other rows' states one by
     one; what is left is checked exactly (`prepare_safe`)."""
     v_lo, v_hi, a_lo, a_hi = ext
-    ok, g_end, top = prepare_lane(seg, start, g_parent, world, cfg, vis, (v_hi, a_hi))
+    ok, g_end, top = check_prepare(seg, start, g_parent, world, cfg, vis, (v_hi, a_hi))
     # Most rows stop before every zone or start past it: the lane's checks decide them.
     gap, L = cfg.min_gap + MARGIN, world.ego_length
     near = np.zeros(len(seg), dtype=bool)
@@ -1011,7 +1003,7 @@ def build_tree(
                     (v_lo[rows], v_hi[rows], a_lo[rows], a_hi[rows]),
                 )
             else:
-                ok_p, g_rows = check_prepare(
+                ok_p, g_rows, _ = check_prepare(
                     seg.take(rows),
                     start,
                     par_g[parent[rows]],

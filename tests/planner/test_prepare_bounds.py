@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from planner import PlannerConfig, RangeVisibility
 from planner.conflict import fallback_motion, lane_clear, safe_fallbacks
 from planner.crossing import CrossingView, CrossingWorld
-from planner.reach import ego_stop_position, other_lower
+from planner.reach import ego_stop_position
 from planner.segments import (
     Segments,
     accel_actions,
@@ -33,6 +33,7 @@ from planner.segments import (
 )
 from planner.tree import (
     World,
+    braking_at,
     check_prepare_crossings,
     crossings_fail,
     crossings_sure,
@@ -414,15 +415,7 @@ def test_the_first_level_s_bounds_decide_as_its_fallbacks_do(
     # the definition: the first stop's lane checks, or any fallback, from the segment's end
     during = segment_clear(T, positions, world, CFG)
     stop_lane = first_level_clear(T, positions, end, world, CFG, during)
-    env = CFG.env_limits
-    xs, us = world.braking_from_now()
-    bases = [
-        (
-            other_lower(np.asarray(x), np.asarray(u), np.asarray(T), env.a_min),
-            np.maximum(u + env.a_min * T, 0.0),
-        )
-        for x, u in zip(xs.tolist(), us.tolist(), strict=True)
-    ]
+    bases = braking_at(T, world, CFG)
     want = (
         safe_fallbacks(
             *end,

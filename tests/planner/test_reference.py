@@ -495,7 +495,7 @@ def test_fast_prepare_check_decides_like_the_reference(vis, cfg) -> None:
             np.array([u for _, u in tracked]),
         )
         g_parent = np.full(len(segs), fov + h_extra)
-        ok, g_end = check_prepare(segs, start, g_parent, world, cfg, vis)
+        ok, g_end, _ = check_prepare(segs, start, g_parent, world, cfg, vis)
         local = planning_instants(start, segs.T, cfg.t_p)
         g_seen = np.maximum(np.max(vis.fov_end(segs.position_at(local)), axis=1), g_parent)
         assert np.all(g_end <= g_seen)

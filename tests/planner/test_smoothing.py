@@ -164,7 +164,7 @@ def test_prepare_and_first_level_agree_with_the_tree_on_constant_speed(v):
             np.array([dur]),
             dur,
         )
-        ok, h = check_prepare(seg, start, h, world, CFG, PAPER_CREST)
+        ok, h, _ = check_prepare(seg, start, h, world, CFG, PAPER_CREST)
         tree_ok &= bool(ok[0])
         if start == 0.0:
             first = bool(check_first_level(seg, world, CFG)[0])
