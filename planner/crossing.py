@@ -538,6 +538,13 @@ def arrival_time(d: Any, v: float, v_max: float, a_max: float, extent: float) ->
     return np.where(d < -extent, np.inf, out)
 
 
+def accelerated(v: Any, s: Any, a_max: float, v_cap: float) -> tuple[Any, Any]:
+    """Distance and speed after `s ≥ 0` of accelerating at `a_max` up to `v_cap` from the
+    speed `v ≤ v_cap` (`time_to_cover`'s inverse)."""
+    s1 = np.minimum(s, (v_cap - v) / a_max)
+    return v * s1 + 0.5 * a_max * s1 * s1 + v_cap * (s - s1), np.minimum(v + a_max * s, v_cap)
+
+
 def time_to_cover(d: Any, v: Any, a_max: float, v_cap: float) -> Any:
     """How long covering the distance `d ≥ 0` takes from the speed `v ≤ v_cap`, accelerating
     at `a_max` up to `v_cap` (crossing vehicles to the zone, the ego to a clearing target)."""
@@ -618,10 +625,7 @@ class Motion:
 
     def _accel(self, v_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance and speed after `s` of accelerating at `a_max` up to `v_max` from `v_h`."""
-        s1 = np.minimum(s, (self.v_max - v_h) / self.a_max)
-        return v_h * s1 + 0.5 * self.a_max * s1 * s1 + self.v_max * (s - s1), np.minimum(
-            v_h + self.a_max * s, self.v_max
-        )
+        return accelerated(v_h, s, self.a_max, self.v_max)
 
     def brake_start(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`(τ_b, p_b, v_b)`: when (after the start), where and how fast braking begins."""

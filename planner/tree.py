@@ -35,7 +35,14 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.conflict import safe_fallbacks, targets
-from planner.crossing import EGO_LENGTH, CrossingWorld, held, hope_conflict, time_to_cover
+from planner.crossing import (
+    EGO_LENGTH,
+    CrossingWorld,
+    accelerated,
+    held,
+    hope_conflict,
+    time_to_cover,
+)
 from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import (
     MARGIN,
@@ -715,12 +722,13 @@ def crossings_sure(
     - **The stop**, for each zone: it rests before it (`rest_hi` before the `stop_line`), the
       state is past it, or it rests past it (`rest_lo`) before anyone can arrive: the stop
       lasts at most `t_p + v_max / -a_min`.
-    - **Clearing**: after the hold it accelerates at `a_max` until past the last exit, so it
-      reaches each exit by `t + t_p + time_to_cover(exit - p, v_held)`, which must not pass the
-      zone's floor. It begins to brake within a cycle after the last exit (or after the hold,
-      where the stop does), so it rests at most at `max(rest_hi, last exit + v_max t_p)` plus
-      braking from `v_max`: `min_gap` behind `H`. With seen or tracked participants on the
-      lane this bound is not tried (the exact check is)."""
+    - **Clearing**: after the hold it accelerates at `a_max` until past the last exit, so by
+      each zone's floor it has covered at least what accelerating from `v_held` covers from
+      `t + t_p` on, which must reach the exit. It begins to brake within a cycle after the
+      last exit (or after the hold, where the stop does), so it rests at most at
+      `max(rest_hi, last exit + v_max t_p)` plus braking from `v_max`: `min_gap` behind `H`.
+      With seen or tracked participants on the lane this bound is not tried (the exact check
+      is)."""
     lim = cfg.ego_limits
     gap, L = cfg.min_gap + MARGIN, world.ego_length
     stop_lasts = cfg.t_p + lim.v_max / -lim.a_min
@@ -735,8 +743,9 @@ def crossings_sure(
     rests = np.maximum(rest_hi, last + lim.v_max * cfg.t_p) + lim.v_max**2 / (-2.0 * lim.a_min)
     clear = rests + MARGIN <= H - gap
     for cw, floor in zip(world.crossings, floors, strict=True):
-        ahead = np.maximum(cw.exit(L) - p, 0.0)
-        clear &= t + cfg.t_p + time_to_cover(ahead, v_held, lim.a_max, lim.v_max) <= floor
+        # (out by the floor: what it covers until then, after the hold, reaches the exit)
+        until = np.maximum(floor - t - cfg.t_p, 0.0)
+        clear &= p + accelerated(v_held, until, lim.a_max, lim.v_max)[0] >= cw.exit(L)
     return stop | clear
 
 
