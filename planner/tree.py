@@ -644,15 +644,16 @@ def check_prepare_crossings(
         for j, cw in enumerate(world.crossings)
     ]
     # The segment as one state: no nearer than its start, at its end time, holding at least
-    # its least speed and acceleration (0 after a quartic, a second phase's braking), resting
-    # no nearer than braking from its start and no farther than its stop bound.
+    # its least speed and acceleration (its start's included: `extrema` leaves it out; 0 after
+    # a quartic; a second phase's braking), resting no nearer than braking from its start and
+    # no farther than its stop bound.
     sub = seg.take(rows)
-    a_held = np.minimum(a_lo[rows], 0.0)
+    a_held = np.minimum(np.minimum(a_lo[rows], sub.a0), 0.0)
     if sub.a2 is not None:
         a_held = np.minimum(a_held, sub.a2)
     whole = crossings_sure(
         sub.p0,
-        np.maximum(v_lo[rows] + a_held * cfg.t_p, 0.0),
+        np.maximum(np.minimum(v_lo[rows], sub.v0) + a_held * cfg.t_p, 0.0),
         sub.p0 + sub.v0 * sub.v0 / (-2.0 * lim.a_min),
         top[rows],
         start + seg.T,
@@ -677,14 +678,14 @@ def check_prepare_crossings(
         return ok, g_end
     rows, open_ = rows[some], open_[some]
     p, v, a, rest, v_held = p[some], v[some], a[some], rest[some], v_held[some]
-    # With each open state's own earliest arrivals, most are settled: by the same bounds, or
-    # as surely failing.
+    # With each open state's own earliest arrivals (less 1e-9 s for rounding, as the floors),
+    # most are settled: by the same bounds, or as surely failing.
     g = np.maximum(np.maximum.accumulate(vis.fov_end(p), axis=1), g_parent[rows, None])
     hc = hidden_along(p, t_abs, start, hc_parent[rows], world, cfg.t_p)
     arrivals = [cw.arrival(t_abs, h, cfg.t_p) for cw, h in zip(world.crossings, hc, strict=True)]
     H = np.maximum(g, world.h0)
     open_ &= ~crossings_sure(
-        p, v_held, rest, rest, t_abs, [t_abs + x for x in arrivals], H, world, cfg
+        p, v_held, rest, rest, t_abs, [t_abs + x - 1e-9 for x in arrivals], H, world, cfg
     )
     failed = (open_ & crossings_fail(p, v, a, rest, arrivals, world, cfg)).any(axis=1)
     open_[failed] = False
@@ -765,10 +766,10 @@ def crossings_fail(
     until past the first exit and beyond). What is within `1e-6` (m, s) of either is left to
     the exact check."""
     lim = cfg.ego_limits
-    gap, L, room = cfg.min_gap + MARGIN, world.ego_length, 1e-6
+    L, room = world.ego_length, 1e-6  # (from the exact check's own stop line)
     stop = np.zeros(np.shape(p), dtype=bool)
     for cw in world.crossings:
-        stop |= (rest > cw.stop_line(gap) + room) & (rest < cw.exit(L) - room)
+        stop |= (rest > cw.stop_line(cfg.min_gap) + room) & (rest < cw.exit(L) - room)
     t_a, p_a, v_h = held(p, v, a, cfg.t_p, lim.v_max)
     p_h = p_a + v_h * (cfg.t_p - t_a)
     first = world.crossings[0].exit(L)
