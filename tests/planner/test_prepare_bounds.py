@@ -434,3 +434,70 @@ def test_the_first_level_s_bounds_decide_as_its_fallbacks_do(
         >= 0
     )
     assert np.array_equal(got, want)
+
+
+def test_a_clearing_front_a_rounding_short_of_the_exit_is_decided_as_the_exact_check_does() -> None:
+    """An ego standing before a zone, the hidden edge placed to the last bit where the last
+    instant's arrival is when its clearing fallback would be out (a review's case): the front
+    falls short by rounding, so the exact check fails that instant, and so must the shortcut
+    (its bounds keep 1e-9 s)."""
+    start, T = CFG.level_starts[2], CFG.level_durations[2]
+    cw = CrossingWorld(
+        25.383600291028873,
+        27.496134620760238,
+        7.0,
+        14.0,
+        ENV_A_MAX,
+        CrossingView(((0.0, 0.0),)),
+        0.0,
+        *([np.zeros(0)] * 3),
+    )
+    world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,), ego_length=4.5)
+    seg = brake_actions(np.array([23.853700281867475]), np.array([0.0]), CFG.ego_limits.a_min, T)
+    lv = {
+        "seg": seg,
+        "start": start,
+        "g_parent": np.array([-np.inf]),
+        "hc_parent": np.array([[52.38616800928567]]),
+        "world": world,
+        "vis": RangeVisibility(150.0),
+    }
+    want = definition(lv)
+    got, _ = check_prepare_crossings(
+        seg, start, lv["g_parent"], lv["hc_parent"], world, CFG, lv["vis"], extrema(seg)
+    )
+    assert not want[0] and not got[0]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    p=st.floats(0.0, 40.0),
+    v=st.floats(0.0, 15.0),
+    a=st.floats(-5.0, 3.0),
+    d=st.floats(-2e-6, 2e-6),
+)
+def test_crossings_fail_leaves_the_stop_line_to_the_exact_check(
+    p: float, v: float, a: float, d: float
+) -> None:
+    """The stop resting within 2e-6 m of a zone's stop line (the exact check's, `min_gap`
+    before it), someone arriving at once: the stop is safe where it rests before the line,
+    and `crossings_fail` must not say otherwise."""
+    rest = ego_stop(p, v, a)
+    z_in = float(rest[0]) + CFG.min_gap + 1e-6 + d  # (stop_line adds MARGIN = 1e-6)
+    cw = CrossingWorld(
+        z_in,
+        z_in + 3.5,
+        7.0,
+        14.0,
+        ENV_A_MAX,
+        CrossingView(((0.0, 0.0),)),
+        0.0,
+        *([np.zeros(0)] * 3),
+    )
+    world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,), ego_length=4.5)
+    one = lambda x: np.array([float(x)])  # noqa: E731
+    t, hc = np.zeros(1), [one(0.0)]
+    arrivals = [cw.arrival(t, hc[0], CFG.t_p)]
+    fail = crossings_fail(one(p), one(v), one(a), rest, arrivals, world, CFG)[0]
+    if fail:
+        assert not prepare_safe(one(p), one(v), one(a), t, one(-math.inf), hc, world, CFG)[0]
