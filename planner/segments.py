@@ -289,7 +289,9 @@ def extrema(seg: Segments) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     v_lo, a_lo = np.minimum(np.minimum(v1, v2), v_end), np.minimum(a_star, a_end)
     rows, a2_all = seg._second()
     if rows.size:  # they end slower, and brake at a2 if they still move after tau1
-        v_lo[rows] = np.minimum(v_lo[rows], seg.take(rows).end_state()[1])
+        s1 = np.minimum(tau1[rows], seg.T)  # (their end speed, as `end_state` has it)
+        v_t = v0[rows] + s1 * (a0[rows] + s1 * (C3[rows] + s1 * C4[rows]))
+        v_lo[rows] = np.minimum(v_lo[rows], _second_phase(v_t, a2_all[rows], seg.T - s1)[1])
         braking = (tau1[rows] < seg.T - EPS_T) & (v_end[rows] > 0)
         a_lo[rows] = np.where(braking, np.minimum(a_lo[rows], a2_all[rows]), a_lo[rows])
     return v_lo, np.maximum(np.maximum(v1, v2), v_end), a_lo, np.maximum(a_star, a_end)
