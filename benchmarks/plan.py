@@ -17,7 +17,8 @@ from clients.sim.scenario import load_scenario
 from clients.sim.simulator import simulate
 from clients.sim.transport import observation_from_dict
 from planner import Observation, Planner, PlannerConfig, VehicleObs
-from planner.tree import CONTINGENCY, World
+from planner.checks import World
+from planner.tree import CONTINGENCY
 from planner.visibility import PAPER_CREST
 
 Report = Callable[[str], None]

@@ -245,9 +245,9 @@ def crossing_obs_from_dicts(items: Any) -> tuple[CrossingObs, ...]:
 def advance_hidden(h: Any, dt: Any, seen: Any, v_max: float) -> Any:
     """The hidden set's near edge after `dt` unseen, then a view reaching `seen`: it advances
     toward the zone at `v_max`, and what is seen now is empty (up to `POSITION_SLACK`). The
-    tree's hoped-for world advances the edge by the same rule (`planner.tree.hidden_along`,
-    unrolled over a segment's instants), so that a branch's prediction of the edge is what the
-    next cycle's tracker will hold, to rounding."""
+    tree's hoped-for world advances the edge by the same rule
+    (`planner.crossing_checks.hidden_along`, unrolled over a segment's instants), so that a
+    branch's prediction of the edge is what the next cycle's tracker will hold, to rounding."""
     return np.maximum(h - v_max * dt, seen - POSITION_SLACK)
 
 
@@ -506,9 +506,9 @@ class CrossingWorld:
     def arrival_floor(self, h: np.ndarray, start: float, T: float, t_p: float) -> np.ndarray:
         """A lower bound on the absolute time `t + arrival(t)` over every planning instant `t`
         of `(start, start + T]`, for branches whose hidden edge is `h` (rows) at `start`, in
-        the hoped-for world (the edges `planner.tree.hidden_along` advances, observing once a
-        cycle `t_p`). The earliest arrival only recedes as a branch goes on, up to the time
-        allowance:
+        the hoped-for world (the edges `planner.crossing_checks.hidden_along` advances,
+        observing once a cycle `t_p`). The earliest arrival only recedes as a branch goes on, up
+        to the time allowance:
 
         - the hidden edge advances at most `v_max` per second allowed for, so
           `t + h(t) / v_max ≥ start + h / v_max - (stretch - 1) (t - start)`;

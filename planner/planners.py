@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.checks import World
 from planner.config import Limits, PlannerConfig
 from planner.conflict import fallback_motion
 from planner.crossing import (
@@ -27,6 +28,8 @@ from planner.crossing import (
     Motion,
     in_zone_order,
 )
+from planner.crossing_checks import check_first_level as _first_level
+from planner.crossing_checks import fallback_now
 from planner.errors import ConfigError
 from planner.segments import brake_actions
 from planner.smoothing import Smoother, SmoothingStatus, not_applied
@@ -37,11 +40,8 @@ from planner.tree import (
     HOPE_ONLY,
     Branch,
     TreeResult,
-    World,
     build_tree,
-    fallback_now,
 )
-from planner.tree import check_first_level as _first_level
 from planner.visibility import DEFAULT_VISIBILITY, ObservedVisibility, Visibility
 
 SPEED_ROUNDING = 1e-9  # [m/s] a served speed this far below zero is a rounding error

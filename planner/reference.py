@@ -36,10 +36,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.checks import World
 from planner.config import PlannerConfig
 from planner.reach import MARGIN
 from planner.segments import sample_targets
-from planner.tree import Checks, LevelStats, World
+from planner.tree import Checks, LevelStats
 from planner.visibility import Visibility
 
 # Limit tolerance of the feasibility check [m/s, m/s²] (the specification's, shared).

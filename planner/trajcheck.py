@@ -27,13 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.checks import World, planning_instants
 from planner.config import Limits, PlannerConfig
 from planner.crossing import hope_conflict
+from planner.crossing_checks import first_level_safe, hidden_along, prepare_safe
 from planner.reach import (
     fallback_clear_of_hidden,
     fallback_clear_of_seen,
 )
-from planner.tree import World, first_level_safe, hidden_along, planning_instants, prepare_safe
 from planner.visibility import Visibility
 
 SNAP = 1e-9  # times this close to a knot are evaluated at the knot itself [s]
@@ -199,7 +200,7 @@ def prepare_failure(prof: JerkProfile, world: World, cfg: PlannerConfig, vis: Vi
 
 def first_level_failure(prof: JerkProfile, world: World, cfg: PlannerConfig) -> str:
     """`""` if the first level's part + braking now is clear of every evolution from now (the
-    tree's own check, `planner.tree.first_level_clear`)."""
+    tree's own check, `planner.checks.first_level_clear`)."""
     T = cfg.level_durations[0]
     p, v, a = prof.state_at(np.array([T]))
     ok = first_level_safe(T, lambda tl: prof.state_at(tl)[0][None, :], (p, v, a), world, cfg)

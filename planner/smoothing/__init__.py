@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.checks import World
 from planner.config import PlannerConfig
 from planner.smoothing.bounds import QP_MARGIN, QPBounds
 from planner.smoothing.model import QPModel, qp_grid, shared_model
 from planner.smoothing.solve import EXACT_STEPS, QPSolution, QPSolver, SmoothingStatus
 from planner.smoothing.verify import SmoothingResult, failure, not_applied
 from planner.trajcheck import JerkProfile
-from planner.tree import Branch, World
+from planner.tree import Branch
 from planner.visibility import Visibility
 
 __all__ = [

@@ -37,6 +37,7 @@ import math
 
 import numpy as np
 
+from planner.checks import World
 from planner.reach import (
     MARGIN,
     ego_fallback_phases,
@@ -47,7 +48,6 @@ from planner.reach import (
 )
 from planner.smoothing.model import QPModel
 from planner.trajcheck import JerkProfile, view_bounds
-from planner.tree import World
 from planner.visibility import Visibility
 
 QP_MARGIN = 1e-6  # extra room the QP keeps from every bound it can (m, m/s, m/s²)

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from planner.checks import World
 from planner.config import PlannerConfig
 from planner.smoothing.solve import SmoothingStatus
 from planner.trajcheck import JerkProfile, verify
-from planner.tree import World
 from planner.visibility import Visibility
 
 JERK_TOL = 1e-9  # [m/s³] rounding allowed beyond the jerk limits

@@ -167,8 +167,9 @@ def test_crossings_clear_matches_the_worst_arrivals(
 
 
 def test_first_level_checks_the_first_segment_whichever_fallback_follows() -> None:
+    from planner.checks import World
+    from planner.crossing_checks import first_level_safe
     from planner.segments import brake_actions
-    from planner.tree import World, first_level_safe
 
     # The lead may brake at -2 m/s² only; the ego brakes at -5 from 11.5 m/s, 4.1 cm behind a
     # lead at 11 m/s: it closes 0.5² / (2 · 3) = 4.17 cm before the speeds match — contact.

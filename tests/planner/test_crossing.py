@@ -22,6 +22,7 @@ from clients.sim.simulator import (
     simulate,
 )
 from planner import EgoState, Observation, Planner, PlannerConfig, PlanningSession, RangeVisibility
+from planner.checks import World
 from planner.conflict import targets
 from planner.crossing import (
     Crossing,
@@ -34,10 +35,10 @@ from planner.crossing import (
     arrival_time,
     hope_conflict,
 )
+from planner.crossing_checks import check_prepare_crossings, hidden_along
 from planner.margins import POSITION_SLACK, TIME_SLACK
 from planner.reach import MARGIN, ego_stop_position
 from planner.segments import Segments, clear_actions, extrema, feasible, quartic_actions
-from planner.tree import World, check_prepare_crossings, hidden_along
 
 DT = 1e-3  # [s] the references' grid
 EGO_V_MAX, EGO_A_MIN, EGO_A_MAX = 15.0, -5.0, 3.0
@@ -372,9 +373,10 @@ def test_tracker_contains_every_unseen_vehicle(world: dict[str, Any]) -> None:
 def test_with_nothing_seen_the_tracker_holds_the_tree_prediction(
     view: list[float], cycles: int, t_p: float, v_max: float
 ) -> None:
-    """The tree's hoped-for edge (`planner.tree.hidden_along`, chained over two levels as the
-    tree chains them, nothing seen) is what the tracker holds when nothing is seen and it
-    observes once every cycle, its allowance for stamps off by `TIME_SLACK` included."""
+    """The tree's hoped-for edge (`planner.crossing_checks.hidden_along`, chained over two
+    levels as the tree chains them, nothing seen) is what the tracker holds when nothing is
+    seen and it observes once every cycle, its allowance for stamps off by `TIME_SLACK`
+    included."""
     table = CrossingView(tuple((10.0 * i, s) for i, s in enumerate(view)))
     crossing = Crossing("x", 50.0, 53.5, 7.0, v_max, table)
     tracker = CrossingTracker(crossing, ENV_A_MAX)

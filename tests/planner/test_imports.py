@@ -35,6 +35,8 @@ def test_planner_imports_none_of_the_service_stack() -> None:
     # The probe really imported the core modules, not just the package.
     assert {
         "planner.tree",
+        "planner.checks",
+        "planner.crossing_checks",
         "planner.reach",
         "planner.segments",
         "planner.tracker",

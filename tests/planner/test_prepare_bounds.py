@@ -18,8 +18,17 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planner import PlannerConfig, RangeVisibility
-from planner.conflict import fallback_motion, lane_clear, safe_fallbacks
+from planner.checks import World, braking_at, first_level_clear, planning_instants, segment_clear
+from planner.conflict import fallback_motion, lane_clear, safe_fallbacks, targets
 from planner.crossing import CrossingView, CrossingWorld
+from planner.crossing_checks import (
+    check_prepare_crossings,
+    crossings_fail,
+    crossings_sure,
+    first_level_safe,
+    hidden_along,
+    prepare_safe,
+)
 from planner.reach import ego_stop_position
 from planner.segments import (
     Segments,
@@ -30,20 +39,6 @@ from planner.segments import (
     feasible,
     quartic_actions,
     sample_targets,
-)
-from planner.tree import (
-    World,
-    braking_at,
-    check_prepare_crossings,
-    crossings_fail,
-    crossings_sure,
-    first_level_clear,
-    first_level_safe,
-    hidden_along,
-    planning_instants,
-    prepare_safe,
-    segment_clear,
-    targets,
 )
 
 CFG = PlannerConfig()
@@ -89,6 +84,12 @@ def ego_stop(p: float, v: float, a: float) -> np.ndarray:
     lim = CFG.ego_limits
     one = lambda x: np.array([float(x)])  # noqa: E731
     return ego_stop_position(one(p), one(v), one(a), CFG.t_p, lim.v_max, lim.a_min)
+
+
+def open_zone(z_in: float, z_out: float) -> CrossingWorld:
+    """A zone whose crossing road is not seen at all, someone able to be there at once."""
+    view = CrossingView(((0.0, 0.0),))
+    return CrossingWorld(z_in, z_out, 7.0, 14.0, ENV_A_MAX, view, 0.0, *([np.zeros(0)] * 3))
 
 
 def instants_of(start: float, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -442,16 +443,7 @@ def test_a_clearing_front_a_rounding_short_of_the_exit_is_decided_as_the_exact_c
     falls short by rounding, so the exact check fails that instant, and so must the shortcut
     (its bounds keep 1e-9 s)."""
     start, T = CFG.level_starts[2], CFG.level_durations[2]
-    cw = CrossingWorld(
-        25.383600291028873,
-        27.496134620760238,
-        7.0,
-        14.0,
-        ENV_A_MAX,
-        CrossingView(((0.0, 0.0),)),
-        0.0,
-        *([np.zeros(0)] * 3),
-    )
+    cw = open_zone(25.383600291028873, 27.496134620760238)
     world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,), ego_length=4.5)
     seg = brake_actions(np.array([23.853700281867475]), np.array([0.0]), CFG.ego_limits.a_min, T)
     lv = {
@@ -484,16 +476,7 @@ def test_crossings_fail_leaves_the_stop_line_to_the_exact_check(
     and `crossings_fail` must not say otherwise."""
     rest = ego_stop(p, v, a)
     z_in = float(rest[0]) + CFG.min_gap + 1e-6 + d  # (stop_line adds MARGIN = 1e-6)
-    cw = CrossingWorld(
-        z_in,
-        z_in + 3.5,
-        7.0,
-        14.0,
-        ENV_A_MAX,
-        CrossingView(((0.0, 0.0),)),
-        0.0,
-        *([np.zeros(0)] * 3),
-    )
+    cw = open_zone(z_in, z_in + 3.5)
     world = World(np.zeros(0), np.zeros(0), math.inf, crossings=(cw,), ego_length=4.5)
     one = lambda x: np.array([float(x)])  # noqa: E731
     t, hc = np.zeros(1), [one(0.0)]

@@ -24,7 +24,17 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from planner import reference as ref
+from planner.checks import (
+    World,
+    check_hope,
+    check_prepare,
+    lead_bound,
+    peak_state,
+    planning_instants,
+    stop_bound,
+)
 from planner.config import ENV_DEFAULT, Limits, PlannerConfig
+from planner.crossing_checks import check_first_level
 from planner.reach import ego_stop_position
 from planner.segments import (
     Segments,
@@ -34,19 +44,7 @@ from planner.segments import (
     quartic_actions,
     quartic_coefficients,
 )
-from planner.tree import (
-    CONTINGENCY,
-    HOPE_ONLY,
-    World,
-    build_tree,
-    check_first_level,
-    check_hope,
-    check_prepare,
-    lead_bound,
-    peak_state,
-    planning_instants,
-    stop_bound,
-)
+from planner.tree import CONTINGENCY, HOPE_ONLY, build_tree
 from planner.visibility import CrestVisibility, RangeVisibility, TableVisibility
 
 CREST = CrestVisibility()

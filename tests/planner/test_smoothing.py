@@ -11,6 +11,8 @@ import pytest
 import scipy.sparse as sp
 
 from planner import EgoState, Observation, Planner, PlannerConfig, VehicleObs
+from planner.checks import World, check_prepare
+from planner.crossing_checks import check_first_level
 from planner.planners import output_times
 from planner.segments import Segments
 from planner.smoothing import QPModel, QPSolution, QPSolver, Smoother, SmoothingStatus, qp_grid
@@ -22,7 +24,6 @@ from planner.trajcheck import (
     prepare_failure,
     prepare_instants,
 )
-from planner.tree import World, check_first_level, check_prepare
 from planner.visibility import PAPER_CREST
 
 CFG = PlannerConfig.paper()
