@@ -576,13 +576,14 @@ def hope_conflict(
 
 def held(
     p: np.ndarray, v: np.ndarray, a: np.ndarray, t_hold: float, v_max: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Holding `a` for `t_hold` from `(p, v)`, the speed kept in `[0, v_max]`: how long the
-    acceleration lasts (`hold_time`), where that leaves the front and the speed from then on,
-    `(t_a, p_a, v_h)`; the hold ends at `p_a + v_h (t_hold - t_a)`."""
+    acceleration lasts (`hold_time`), where that leaves the front, the speed from then on and
+    where the hold ends, `(t_a, p_a, v_h, p_h)`."""
     t_a = hold_time(v, a, t_hold, v_max)
     v_h = np.clip(v + a * t_a, 0.0, v_max)
-    return t_a, p + t_a * (v + 0.5 * a * t_a), v_h
+    p_a = p + t_a * (v + 0.5 * a * t_a)
+    return t_a, p_a, v_h, p_a + v_h * (t_hold - t_a)
 
 
 @dataclass(frozen=True, slots=True)
@@ -610,10 +611,9 @@ class Motion:
     _brake: tuple[np.ndarray, np.ndarray, np.ndarray] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        t_a, p_a, v_h = held(self.p, self.v, self.a, self.t_hold, self.v_max)
+        t_a, p_a, v_h, p_h = held(self.p, self.v, self.a, self.t_hold, self.v_max)
         # (a frozen dataclass sets its derived fields once, here)
         object.__setattr__(self, "_hold", (t_a, p_a, v_h))
-        p_h = p_a + v_h * (self.t_hold - t_a)
         if not math.isfinite(self.x_clear):
             brake = (np.full_like(p_h, self.t_hold), p_h, v_h)
         else:

@@ -87,8 +87,8 @@ def first_level_safe(
         # bounds settle most rows (braking or accelerating at once from its end, which they
         # allow for)
         lim = cfg.ego_limits
-        rest = pe + ve * ve / (-2.0 * lim.a_min)
-        v_held = np.maximum(ve + np.minimum(ae, 0.0) * cfg.t_p, 0.0)
+        rest = ego_stop_position(pe, ve, ae, 0.0, lim.v_max, lim.a_min)
+        v_held = slowest_after_hold(ve, ae, cfg.t_p)
         sure = crossings_sure(pe, v_held, rest, rest, T, arrivals, H, world, cfg)
         ok = stop_lane & sure
     rows = np.flatnonzero(~ok)
@@ -98,7 +98,7 @@ def first_level_safe(
             ve[rows],
             ae[rows],
             0.0,
-            [(x[rows] if np.ndim(x) else x, u[rows] if np.ndim(u) else u) for x, u in bases],
+            bases,  # (each participant's state at T: one for every row)
             H[rows],
             arrivals,
             world.crossings,
@@ -267,7 +267,7 @@ def check_prepare_crossings(
         a_held = np.minimum(a_held, sub.a2)
     whole = crossings_sure(
         sub.p0,
-        np.maximum(np.minimum(v_lo[rows], sub.v0) + a_held * cfg.t_p, 0.0),
+        slowest_after_hold(np.minimum(v_lo[rows], sub.v0), a_held, cfg.t_p),
         sub.p0 + sub.v0 * sub.v0 / (-2.0 * lim.a_min),
         top[rows],
         start + seg.T,
@@ -285,7 +285,7 @@ def check_prepare_crossings(
     # (the acceleration each fallback holds: braking where a clearing action brakes)
     p, v, a = sub.take(left).held_at(np.broadcast_to(local, (rows.size, local.size)))
     rest = ego_stop_position(p, v, a, cfg.t_p, lim.v_max, lim.a_min)
-    v_held = np.maximum(v + np.minimum(a, 0.0) * cfg.t_p, 0.0)
+    v_held = slowest_after_hold(v, a, cfg.t_p)
     open_ = ~crossings_sure(p, v_held, rest, rest, t_abs, floors, H, world, cfg)
     some = np.flatnonzero(open_.any(axis=1))
     if some.size == 0:
@@ -347,7 +347,7 @@ def crossings_sure(
     lim = cfg.ego_limits
     gap, L = cfg.min_gap + MARGIN, world.ego_length
     stop_lasts = cfg.t_p + lim.v_max / -lim.a_min
-    stop = np.ones(np.broadcast_shapes(np.shape(p), np.shape(t)), dtype=bool)
+    stop = np.ones(np.shape(p), dtype=bool)  # (`p` has the states' shape)
     for cw, floor in zip(world.crossings, floors, strict=True):
         exit_ = cw.exit(L)
         past = (rest_lo >= exit_ + MARGIN) & (floor - t >= stop_lasts)
@@ -362,6 +362,12 @@ def crossings_sure(
         until = np.maximum(floor - t - cfg.t_p, 0.0)
         clear &= p + accelerated(v_held, until, lim.a_max, lim.v_max)[0] >= cw.exit(L)
     return stop | clear
+
+
+def slowest_after_hold(v: np.ndarray, a: np.ndarray, t_p: float) -> np.ndarray:
+    """The least speed after holding an acceleration of at least `a` for `t_p` from the speed
+    `v` (a fallback's hold: it never reverses), from which the bounds let clearing accelerate."""
+    return np.maximum(v + np.minimum(a, 0.0) * t_p, 0.0)
 
 
 def crossings_fail(
@@ -384,8 +390,7 @@ def crossings_fail(
     stop = np.zeros(np.shape(p), dtype=bool)
     for cw in world.crossings:
         stop |= (rest > cw.stop_line(cfg.min_gap) + room) & (rest < cw.exit(L) - room)
-    t_a, p_a, v_h = held(p, v, a, cfg.t_p, lim.v_max)
-    p_h = p_a + v_h * (cfg.t_p - t_a)
+    _, _, v_h, p_h = held(p, v, a, cfg.t_p, lim.v_max)
     first = world.crossings[0].exit(L)
     out = cfg.t_p + time_to_cover(np.maximum(first - p_h, 0.0), v_h, lim.a_max, lim.v_max)
     return stop & (p_h < first - room) & (out > arrivals[0] + room)
